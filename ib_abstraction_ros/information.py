@@ -1,0 +1,128 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Information measures of the paper, in nats.
+
+X is a map cell with prior p(x), Y is "occupied" with p(y=1|x). Masses are joint
+probabilities: ``mass`` is p(t), ``occupied`` is p(t, y=1) and ``free`` is p(t, y=0).
+Every function is vectorised, and uses ``0 log 0 = 0`` exactly through
+:func:`scipy.special.rel_entr`.
+"""
+
+import numpy as np
+from scipy.special import rel_entr
+
+__all__ = [
+    'entropy',
+    'mutual_information',
+    'split_information',
+    'relevant_split_information',
+]
+
+
+def entropy(prior: np.ndarray) -> float:
+    """
+    Return the Shannon entropy H(X) of a distribution.
+
+    Parameters
+    ----------
+    prior : ndarray
+        Probabilities p(x) of any shape, summing to one.
+
+    Returns
+    -------
+    float
+        ``-sum p log p`` in nats.
+
+    """
+    return float(-rel_entr(prior, 1.0).sum())
+
+
+def mutual_information(occupied: np.ndarray, free: np.ndarray) -> float:
+    """
+    Return I(X;Y) for a binary Y from the joint masses of every cell.
+
+    Parameters
+    ----------
+    occupied, free : ndarray
+        p(x, y=1) and p(x, y=0) of every cell, same shape.
+
+    Returns
+    -------
+    float
+        ``sum_x p(x) KL(p(y|x), p(y))`` in nats.
+
+    """
+    mass = occupied + free
+    total_occupied = occupied.sum()
+    total_free = free.sum()
+    total = total_occupied + total_free
+    information = (rel_entr(occupied, mass * (total_occupied / total))
+                   + rel_entr(free, mass * (total_free / total)))
+    return float(information.sum())
+
+
+def split_information(child_mass: np.ndarray, axis=(1, 3)) -> np.ndarray:
+    """
+    Return dIx(t) = p(t) H(Pi) for every node, eq. (nodeWiseDeltaX).
+
+    Parameters
+    ----------
+    child_mass : ndarray
+        p(t'_i) of the children; the children of one node run along ``axis``.
+    axis : tuple of int
+        The axes that index the children.
+
+    Returns
+    -------
+    ndarray
+        ``-sum_i p(t'_i) log(p(t'_i) / p(t))``, zero where p(t) = 0 or one child holds it all.
+
+    """
+    mass = child_mass.sum(axis=axis, keepdims=True)
+    return -rel_entr(child_mass, mass).sum(axis=axis)
+
+
+def relevant_split_information(child_occupied: np.ndarray, child_free: np.ndarray,
+                               axis=(1, 3)) -> np.ndarray:
+    """
+    Return dIy(t) = p(t) JS_Pi(p(y|t'_1), ..., p(y|t'_4)), eq. (nodeWiseDeltaY).
+
+    The Jensen-Shannon divergence is summed as ``sum_i p(t'_i) KL(p(y|t'_i), p(y|t))``,
+    a sum of non-negative terms, so that small gains keep their relative precision.
+
+    Parameters
+    ----------
+    child_occupied, child_free : ndarray
+        p(t'_i, y=1) and p(t'_i, y=0) of the children, along ``axis``.
+    axis : tuple of int
+        The axes that index the children.
+
+    Returns
+    -------
+    ndarray
+        The gain of every node, zero where p(t) = 0; rounding below zero is clipped.
+
+    """
+    child_mass = child_occupied + child_free
+    occupied = child_occupied.sum(axis=axis, keepdims=True)
+    free = child_free.sum(axis=axis, keepdims=True)
+    mass = occupied + free
+    with np.errstate(invalid='ignore', divide='ignore'):
+        p_occupied = np.where(mass > 0, occupied / mass, 0.0)
+        p_free = np.where(mass > 0, free / mass, 0.0)
+    divergence = (rel_entr(child_occupied, child_mass * p_occupied)
+                  + rel_entr(child_free, child_mass * p_free))
+    return np.maximum(divergence.sum(axis=axis), 0.0)

@@ -1,0 +1,451 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The full quadtree T_W of a grid and the trees pruned from it.
+
+The (H, W) grid sits at the low corner of the smallest 2^L x 2^L square; padding cells get
+p(x) = 0. Level k of the tree is a 2^k x 2^k array of nodes, level L holds the cells, and the
+children of node (k, r, c) are (k + 1, 2r + i, 2c + j) for i, j in {0, 1}. The interior nodes
+N_int(T_W) of levels 0..L-1 are numbered level by level in row-major order, so node
+(k, r, c) has id ``(4^k - 1) / 3 + r 2^k + c``. A pruned tree is the boolean vector z over
+these ids that marks its expanded (interior) nodes.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .errors import InputError
+from .information import mutual_information, relevant_split_information, split_information
+
+__all__ = ['Leaves', 'QuadTree', 'level_offset', 'padded_depth']
+
+
+def padded_depth(shape: tuple[int, int]) -> int:
+    """
+    Return L, the depth of the smallest 2^L x 2^L square holding a grid.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        (H, W), both at least 1.
+
+    Returns
+    -------
+    int
+        ``ceil(log2(max(H, W)))``.
+
+    """
+    return max(int(max(shape)) - 1, 0).bit_length()
+
+
+def level_offset(level: int) -> int:
+    """
+    Return the id of the first node of a level, ``(4^level - 1) / 3``.
+
+    Parameters
+    ----------
+    level : int
+        Tree level, 0 for the root.
+
+    Returns
+    -------
+    int
+        The number of nodes above the level.
+
+    """
+    return ((1 << (2 * level)) - 1) // 3
+
+
+def _children(level_array: np.ndarray) -> np.ndarray:
+    """Return a (2s, 2s) level as (s, 2, s, 2) so that axes (1, 3) index the children."""
+    side = level_array.shape[0] // 2
+    return level_array.reshape(side, 2, side, 2)
+
+
+def _validate_grid(p_occupied, prior) -> tuple[np.ndarray, np.ndarray]:
+    """Check the inputs of :meth:`QuadTree.from_grid` and return them as float64 arrays."""
+    p_occupied = np.asarray(p_occupied, dtype=np.float64)
+    if p_occupied.ndim != 2 or min(p_occupied.shape) < 1:
+        raise InputError(f'p(y=1|x) must be a 2-D array with H, W >= 1, got shape '
+                         f'{p_occupied.shape}')
+    if not np.isfinite(p_occupied).all():
+        raise InputError(f'p(y=1|x) has {int((~np.isfinite(p_occupied)).sum())} '
+                         'NaN or infinite values')
+    outside = (p_occupied < 0) | (p_occupied > 1)
+    if outside.any():
+        raise InputError(f'p(y=1|x) must lie in [0, 1]; {int(outside.sum())} values do not, '
+                         f'e.g. {p_occupied[outside][0]!r}')
+    if prior is None:
+        return p_occupied, np.full(p_occupied.shape, 1.0 / p_occupied.size)
+    prior = np.asarray(prior, dtype=np.float64)
+    if prior.shape != p_occupied.shape:
+        raise InputError(f'the prior has shape {prior.shape}, p(y=1|x) has {p_occupied.shape}')
+    if not np.isfinite(prior).all() or (prior < 0).any():
+        raise InputError('the prior p(x) must be finite and non-negative')
+    total = prior.sum()
+    if not total > 0:
+        raise InputError('the prior p(x) is zero everywhere')
+    return p_occupied, prior / total
+
+
+@dataclass(frozen=True, eq=False)
+class Leaves:
+    """
+    The leaves N_leaf(T) of a pruned tree that overlap the map.
+
+    Leaves wholly in the padding are left out: they hold no cell of the map. Arrays are
+    ordered by level, then row-major.
+
+    Attributes
+    ----------
+    shape : tuple of int
+        (H, W) of the map.
+    depth : int
+        L, the depth of the full tree.
+    level : ndarray of int
+        Tree level k of each leaf.
+    row, col : ndarray of int
+        Low corner of each leaf in padded-square cells.
+    size : ndarray of int
+        Side of each leaf in cells, ``2^(L - k)``.
+    mass : ndarray of float
+        p(t).
+    occupied : ndarray of float
+        p(t, y=1).
+
+    """
+
+    shape: tuple[int, int]
+    depth: int
+    level: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+    size: np.ndarray
+    mass: np.ndarray
+    occupied: np.ndarray
+
+    def __len__(self) -> int:
+        """Return the number of leaves."""
+        return int(self.level.size)
+
+    @property
+    def p_occupied(self) -> np.ndarray:
+        """Return p(y=1|t), NaN for leaves of zero mass."""
+        with np.errstate(invalid='ignore', divide='ignore'):
+            return np.where(self.mass > 0, self.occupied / np.where(self.mass > 0, self.mass, 1),
+                            np.nan)
+
+    def information(self) -> tuple[float, float]:
+        """
+        Return (I_X, I_Y) computed from the leaf distribution itself.
+
+        Returns
+        -------
+        tuple of float
+            ``I(T;X) = H(T)`` for the deterministic encoder, and ``I(T;Y)``.
+
+        """
+        mass = self.mass[self.mass > 0]
+        occupied = self.occupied[self.mass > 0]
+        i_x = float(-(mass * np.log(mass)).sum())
+        return i_x, mutual_information(occupied, np.maximum(mass - occupied, 0.0))
+
+    def index_grid(self) -> np.ndarray:
+        """
+        Return the (H, W) array that holds, in every cell, the index of its leaf.
+
+        Returns
+        -------
+        ndarray of int32
+            Indices into the leaf arrays.
+
+        """
+        side = 1 << self.depth
+        index = np.empty((side, side), dtype=np.int32)
+        for level in np.unique(self.level):
+            count = 1 << int(level)
+            block = side // count
+            selected = np.flatnonzero(self.level == level)
+            ids = np.full((count, count), -1, dtype=np.int32)
+            ids[self.row[selected] // block, self.col[selected] // block] = selected
+            view = index.reshape(count, block, count, block)
+            np.copyto(view, ids[:, None, :, None], where=ids[:, None, :, None] >= 0)
+        return index[:self.shape[0], :self.shape[1]]
+
+    def paint(self, values: np.ndarray) -> np.ndarray:
+        """
+        Paint one value per leaf back onto the (H, W) grid.
+
+        Parameters
+        ----------
+        values : ndarray
+            One value per leaf, in the order of the leaf arrays.
+
+        Returns
+        -------
+        ndarray
+            (H, W) grid in which each cell holds its leaf's value.
+
+        """
+        return np.asarray(values)[self.index_grid()]
+
+
+@dataclass(frozen=True, eq=False)
+class QuadTree:
+    """
+    The full quadtree T_W of a grid with the gains of every interior node.
+
+    Build it with :meth:`from_grid`.
+
+    Attributes
+    ----------
+    shape : tuple of int
+        (H, W) of the grid.
+    depth : int
+        L; the padded square is 2^L cells wide.
+    mass : tuple of ndarray
+        p(t) for levels 0..L, each (2^k, 2^k).
+    occupied : tuple of ndarray
+        p(t, y=1) for levels 0..L.
+    dIx : ndarray
+        dIx(t) = p(t) H(Pi) of every interior node, by node id.
+    dIy : ndarray
+        dIy(t) = p(t) JS_Pi(p(y|t'_1..4)) of every interior node.
+    informative : ndarray of bool
+        Whether some cell of positive mass below the node differs in p(y=1|x) from another:
+        exactly the nodes with dIy > 0 somewhere in their subtree.
+    H_X : float
+        H(X) of the grid.
+    I_XY : float
+        I(X;Y) of the grid.
+
+    """
+
+    shape: tuple[int, int]
+    depth: int
+    mass: tuple[np.ndarray, ...]
+    occupied: tuple[np.ndarray, ...]
+    dIx: np.ndarray
+    dIy: np.ndarray
+    informative: np.ndarray
+    H_X: float
+    I_XY: float
+
+    @classmethod
+    def from_grid(cls, p_occupied, prior=None) -> 'QuadTree':
+        """
+        Build the full quadtree of a grid and every node's gains.
+
+        Parameters
+        ----------
+        p_occupied : array_like
+            p(y=1|x), shape (H, W), values in [0, 1]; row index is y.
+        prior : array_like, optional
+            p(x) of the same shape, non-negative; normalised here. Uniform by default.
+
+        Returns
+        -------
+        QuadTree
+            The tree; the grid sits at the low corner of the padded square.
+
+        Raises
+        ------
+        InputError
+            If an array has a wrong shape or values out of range.
+
+        """
+        p_occupied, prior = _validate_grid(p_occupied, prior)
+        height, width = p_occupied.shape
+        depth = padded_depth((height, width))
+        side = 1 << depth
+        mass = np.zeros((side, side))
+        occupied = np.zeros((side, side))
+        free = np.zeros((side, side))
+        mass[:height, :width] = prior
+        occupied[:height, :width] = prior * p_occupied
+        free[:height, :width] = prior * (1.0 - p_occupied)
+        low = np.full((side, side), np.inf)
+        high = np.full((side, side), -np.inf)
+        known = prior > 0
+        low[:height, :width][known] = p_occupied[known]
+        high[:height, :width][known] = p_occupied[known]
+        h_x = float(-(prior[known] * np.log(prior[known])).sum())
+        i_xy = mutual_information(occupied, free)
+
+        masses, occupieds = [mass], [occupied]
+        dix, diy, informative = [], [], []
+        for _ in range(depth):
+            child_occupied, child_free = _children(occupied), _children(free)
+            dix.append(split_information(_children(mass)))
+            gain = relevant_split_information(child_occupied, child_free)
+            low = _children(low).min(axis=(1, 3))
+            high = _children(high).max(axis=(1, 3))
+            mixed = low < high
+            diy.append(np.where(mixed, gain, 0.0))
+            informative.append(mixed)
+            mass = _children(mass).sum(axis=(1, 3))
+            occupied = child_occupied.sum(axis=(1, 3))
+            free = child_free.sum(axis=(1, 3))
+            masses.append(mass)
+            occupieds.append(occupied)
+
+        def flat(levels):
+            return np.concatenate([a.ravel() for a in reversed(levels)] or [np.zeros(0)])
+
+        return cls(shape=(height, width), depth=depth, mass=tuple(reversed(masses)),
+                   occupied=tuple(reversed(occupieds)), dIx=flat(dix), dIy=flat(diy),
+                   informative=flat(informative).astype(bool), H_X=h_x, I_XY=i_xy)
+
+    @property
+    def num_nodes(self) -> int:
+        """Return |N_int(T_W)|, the number of interior nodes."""
+        return level_offset(self.depth)
+
+    def level_of(self, expanded: np.ndarray, level: int) -> np.ndarray:
+        """
+        Return one level of a per-node vector as a (2^k, 2^k) array.
+
+        Parameters
+        ----------
+        expanded : ndarray
+            A vector over the interior node ids.
+        level : int
+            k in 0..L-1.
+
+        Returns
+        -------
+        ndarray
+            A view of the level.
+
+        """
+        count = 1 << level
+        return expanded[level_offset(level):level_offset(level + 1)].reshape(count, count)
+
+    def parents(self, ids: np.ndarray) -> np.ndarray:
+        """
+        Return the parent id of each node id, -1 for the root.
+
+        Parameters
+        ----------
+        ids : ndarray of int
+            Interior node ids.
+
+        Returns
+        -------
+        ndarray of int64
+            Parent ids.
+
+        """
+        level, row, col = self.coordinates(ids)
+        up = np.maximum(level - 1, 0)
+        parent = ((1 << (2 * up)) - 1) // 3 + (row >> 1) * (1 << up) + (col >> 1)
+        return np.where(level > 0, parent, -1)
+
+    def coordinates(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return (level, row, col) of node ids, row and col in level units.
+
+        Parameters
+        ----------
+        ids : ndarray of int
+            Interior node ids.
+
+        Returns
+        -------
+        tuple of ndarray
+            Level k and position (r, c) in the 2^k x 2^k level.
+
+        """
+        ids = np.asarray(ids, dtype=np.int64)
+        offsets = np.array([level_offset(k) for k in range(self.depth + 1)], dtype=np.int64)
+        level = np.searchsorted(offsets, ids, side='right') - 1
+        local = ids - offsets[level]
+        return level, local >> level, local & ((np.int64(1) << level) - 1)
+
+    def is_tree(self, expanded: np.ndarray) -> bool:
+        """
+        Check z_child <= z_parent for every node, eq. (intLinProg1_Cons2).
+
+        Parameters
+        ----------
+        expanded : ndarray of bool
+            z over the interior node ids.
+
+        Returns
+        -------
+        bool
+            Whether the expanded set is closed under ancestors.
+
+        """
+        ids = np.flatnonzero(expanded)
+        parents = self.parents(ids)
+        return bool(np.all(expanded[parents[parents >= 0]]))
+
+    def information(self, expanded: np.ndarray) -> tuple[float, float]:
+        """
+        Return (I_X, I_Y) = (z.dIx, z.dIy), eqs. (treeXinformationFunction, ...Y...).
+
+        Parameters
+        ----------
+        expanded : ndarray of bool
+            z over the interior node ids.
+
+        Returns
+        -------
+        tuple of float
+            Exactly rounded sums, in nats.
+
+        """
+        return math.fsum(self.dIx[expanded]), math.fsum(self.dIy[expanded])
+
+    def leaves(self, expanded: np.ndarray) -> Leaves:
+        """
+        Return the leaves of a pruned tree that overlap the map.
+
+        Parameters
+        ----------
+        expanded : ndarray of bool
+            z over the interior node ids, closed under ancestors.
+
+        Returns
+        -------
+        Leaves
+            Position, size, p(t) and p(t, y=1) of every leaf.
+
+        """
+        height, width = self.shape
+        side = 1 << self.depth
+        parts = []
+        for level in range(self.depth + 1):
+            count = 1 << level
+            block = side // count
+            if level == 0:
+                is_leaf = np.ones((1, 1), dtype=bool)
+            else:
+                parent = self.level_of(expanded, level - 1)
+                is_leaf = np.repeat(np.repeat(parent, 2, axis=0), 2, axis=1)
+            if level < self.depth:
+                is_leaf = is_leaf & ~self.level_of(expanded, level)
+            rows = (np.arange(count) * block < height)[:, None]
+            cols = (np.arange(count) * block < width)[None, :]
+            row, col = np.nonzero(is_leaf & rows & cols)
+            parts.append((np.full(row.size, level), row * block, col * block,
+                          np.full(row.size, block), self.mass[level][row, col],
+                          self.occupied[level][row, col]))
+        level, row, col, size, mass, occupied = (np.concatenate(a) for a in zip(*parts))
+        return Leaves(shape=self.shape, depth=self.depth, level=level, row=row, col=col,
+                      size=size, mass=mass, occupied=occupied)

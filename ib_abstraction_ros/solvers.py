@@ -1,0 +1,526 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Solvers of the information-bottleneck tree problem.
+
+Rate form, eqs. (intLinProg1)-(intLinProg1_Cons3)::
+
+    max z.dIy  s.t.  z.dIx <= D,  z_child <= z_parent,  z binary
+
+Relevance form, eqs. (intLinProg2)-(intLinProg2_Cons3)::
+
+    min z.dIx  s.t.  z.dIy >= D_hat,  z_child <= z_parent,  z binary
+
+Every solver returns an :class:`Abstraction`. Before a tree is returned it is checked
+exactly: closed under ancestors, and within its budget by an exactly rounded sum. It is also
+made minimal: no expanded node's expanded subtree adds zero relevant information.
+"""
+
+from dataclasses import dataclass
+import math
+import time
+
+import highspy
+import numpy as np
+
+from .errors import InputError, SolverError
+from .quadtree import Leaves, QuadTree, level_offset
+
+__all__ = [
+    'Abstraction',
+    'Core',
+    'METHODS',
+    'convex_relaxation',
+    'informative_core',
+    'qtree_search',
+    'solve',
+    'solve_milp',
+]
+
+METHODS = ('milp', 'milp-full', 'qtree', 'relaxation')
+
+
+@dataclass(frozen=True, eq=False)
+class Abstraction:
+    """
+    A pruned tree and how it was found.
+
+    Attributes
+    ----------
+    tree : QuadTree
+        The full tree it was pruned from.
+    expanded : ndarray of bool
+        z, the expanded interior nodes.
+    leaves : Leaves
+        Its leaves that overlap the map.
+    I_X, I_Y : float
+        z.dIx and z.dIy in nats.
+    method : str
+        One of :data:`METHODS`.
+    status : str
+        ``optimal``, ``time_limit``, ``interrupted`` or ``infeasible``.
+    objective : float
+        The solved form's objective in nats: I_Y (rate form, Q-tree search) or I_X (relevance).
+    dual_bound : float or None
+        The solver's bound on the objective, in nats, where it has one.
+    gap : float or None
+        ``|dual_bound - objective| / max(|objective|, tiny)``, where there is a bound.
+    seconds : float
+        Wall time of the solve, without building the tree.
+
+    """
+
+    tree: QuadTree
+    expanded: np.ndarray
+    leaves: Leaves
+    I_X: float
+    I_Y: float
+    method: str
+    status: str
+    objective: float
+    dual_bound: float | None
+    gap: float | None
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class Core:
+    """
+    The informative core of a tree: its informative nodes, in preorder.
+
+    Nodes outside the core have dIy = 0 in their whole subtree, so a minimal optimal tree never
+    expands them; the core is closed under ancestors.
+
+    Attributes
+    ----------
+    ids : ndarray of int64
+        Node ids in preorder.
+    parent : ndarray of int64
+        Index into ``ids`` of each node's parent, -1 for the root.
+    cost, gain : ndarray of float
+        dIx and dIy of each node.
+
+    """
+
+    ids: np.ndarray
+    parent: np.ndarray
+    cost: np.ndarray
+    gain: np.ndarray
+
+
+def informative_core(tree: QuadTree) -> Core:
+    """
+    Return the informative core of a tree in preorder.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree.
+
+    Returns
+    -------
+    Core
+        Node ids, parents, costs and gains.
+
+    """
+    ids = np.flatnonzero(tree.informative)
+    level, row, col = tree.coordinates(ids)
+    subtree = np.array([level_offset(tree.depth - j) for j in range(tree.depth + 1)],
+                       dtype=np.int64)
+    position = np.zeros(ids.size, dtype=np.int64)
+    for j in range(1, tree.depth):
+        shift = np.maximum(level - j, 0)
+        digit = ((row >> shift) & 1) * 2 + ((col >> shift) & 1)
+        position += np.where(level >= j, digit * subtree[j] + 1, 0)
+    order = np.argsort(position, kind='stable')
+    ids = ids[order]
+    parent_ids = tree.parents(ids)
+    by_id = np.argsort(ids)
+    parent = np.where(parent_ids >= 0,
+                      by_id[np.searchsorted(ids, parent_ids, sorter=by_id).clip(0, ids.size - 1)],
+                      -1)
+    return Core(ids=ids, parent=parent, cost=tree.dIx[ids], gain=tree.dIy[ids])
+
+
+def _validate_budget(D, D_hat) -> tuple[str, float]:
+    """Return the form and its bound, or raise InputError."""
+    if (D is None) == (D_hat is None):
+        raise InputError('give exactly one of D (rate form) and D_hat (relevance form)')
+    form, bound = ('rate', D) if D is not None else ('relevance', D_hat)
+    name = 'D' if form == 'rate' else 'D_hat'
+    try:
+        bound = float(bound)
+    except (TypeError, ValueError):
+        raise InputError(f'{name} must be a number of nats, got {bound!r}') from None
+    if not math.isfinite(bound) or bound < 0:
+        raise InputError(f'{name} must be finite and >= 0 nats, got {bound!r}')
+    return form, bound
+
+
+def _minimal(tree: QuadTree, expanded: np.ndarray) -> np.ndarray:
+    """Drop every expanded node whose expanded subtree adds zero relevant information."""
+    useful = np.zeros(tree.num_nodes, dtype=bool)
+    below = False
+    for level in range(tree.depth - 1, -1, -1):
+        count = 1 << level
+        here = tree.level_of(expanded, level) & ((tree.level_of(tree.dIy, level) > 0) | below)
+        tree.level_of(useful, level)[...] = here
+        if level:
+            below = here.reshape(count // 2, 2, count // 2, 2).any(axis=(1, 3))
+    return useful
+
+
+def _finish(tree: QuadTree, expanded: np.ndarray, *, method: str, status: str, form: str,
+            dual_bound, seconds: float) -> Abstraction:
+    """Make a tree minimal, check it and wrap it as an Abstraction."""
+    expanded = _minimal(tree, expanded)
+    if not tree.is_tree(expanded):
+        raise SolverError(f'{method} returned a set of nodes that is not a tree')
+    i_x, i_y = tree.information(expanded)
+    objective = i_y if form == 'rate' else i_x
+    gap = None
+    if dual_bound is not None:
+        gap = abs(dual_bound - objective) / max(abs(objective), 1e-300)
+        gap = 0.0 if dual_bound == objective else gap
+    return Abstraction(tree=tree, expanded=expanded, leaves=tree.leaves(expanded), I_X=i_x,
+                       I_Y=i_y, method=method, status=status, objective=objective,
+                       dual_bound=dual_bound, gap=gap, seconds=seconds)
+
+
+_STATUS = {
+    highspy.HighsModelStatus.kOptimal: 'optimal',
+    highspy.HighsModelStatus.kTimeLimit: 'time_limit',
+    highspy.HighsModelStatus.kInterrupt: 'interrupted',
+    highspy.HighsModelStatus.kInfeasible: 'infeasible',
+}
+
+
+def _precedence_model(parent: np.ndarray, budget: np.ndarray, objective: np.ndarray,
+                      form: str, integral: bool) -> tuple:
+    """
+    Return the arguments of ``Highs.passModel`` for the scaled tree model.
+
+    Row 0 is the budget row scaled by its bound; rows 1.. are z_child - z_parent <= 0.
+    """
+    n = parent.size
+    children = np.flatnonzero(parent >= 0)
+    num_rows = 1 + children.size
+    starts = np.concatenate([[0, n], n + 2 * np.arange(1, children.size + 1)])
+    index = np.empty(n + 2 * children.size, dtype=np.int32)
+    value = np.empty(n + 2 * children.size)
+    index[:n] = np.arange(n)
+    value[:n] = budget
+    index[n::2] = children
+    index[n + 1::2] = parent[children]
+    value[n::2] = 1.0
+    value[n + 1::2] = -1.0
+    inf = highspy.kHighsInf
+    if form == 'rate':
+        row_lower = np.concatenate([[-inf], np.full(children.size, -inf)])
+        row_upper = np.concatenate([[1.0], np.zeros(children.size)])
+        sense = highspy.ObjSense.kMaximize
+    else:
+        row_lower = np.concatenate([[1.0], np.full(children.size, -inf)])
+        row_upper = np.concatenate([[inf], np.zeros(children.size)])
+        sense = highspy.ObjSense.kMinimize
+    integrality = np.full(n, 1 if integral else 0, dtype=np.int32)
+    return (n, num_rows, index.size, highspy.MatrixFormat.kRowwise, sense, 0.0,
+            objective, np.zeros(n), np.ones(n), row_lower, row_upper,
+            starts.astype(np.int32), index, value, integrality)
+
+
+def _run_highs(model: tuple, *, time_limit: float, mip_rel_gap: float,
+               warm_start: np.ndarray | None = None) -> tuple:
+    """Solve a model with tight tolerances; return (status, x, objective, bound)."""
+    highs = highspy.Highs()
+    highs.setOptionValue('output_flag', False)
+    highs.setOptionValue('time_limit', float(time_limit))
+    highs.setOptionValue('mip_rel_gap', float(mip_rel_gap))
+    highs.setOptionValue('mip_abs_gap', 0.0)
+    highs.setOptionValue('mip_feasibility_tolerance', 1e-9)
+    highs.setOptionValue('primal_feasibility_tolerance', 1e-9)
+    highs.setOptionValue('small_matrix_value', 1e-12)
+    status = highs.passModel(*model)
+    if status == highspy.HighsStatus.kError:
+        raise SolverError('HiGHS rejected the model')
+    if warm_start is not None:
+        solution = highspy.HighsSolution()
+        solution.col_value = warm_start.astype(np.float64).tolist()
+        highs.setSolution(solution)
+    highs.run()
+    model_status = highs.getModelStatus()
+    info = highs.getInfo()
+    has_solution = info.primal_solution_status == 2
+    x = np.asarray(highs.getSolution().col_value) if has_solution else None
+    integral = model[-1].any()
+    bound = info.mip_dual_bound if integral else info.objective_function_value
+    objective = info.objective_function_value if has_solution else None
+    return _STATUS.get(model_status, model_status.name), x, objective, bound
+
+
+def _repair(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, chosen: np.ndarray,
+            form: str, bound: float) -> np.ndarray:
+    """Make a rounded solution a tree, and within its budget when tolerances let it slip."""
+    chosen = chosen.copy()
+    for node in range(1, parent.size):
+        chosen[node] &= chosen[parent[node]]
+    if form == 'rate':
+        while math.fsum(cost[chosen]) > bound:
+            has_child = np.zeros(parent.size, dtype=bool)
+            has_child[parent[chosen & (parent >= 0)]] = True
+            tips = np.flatnonzero(chosen & ~has_child)
+            chosen[tips[np.argmin(gain[tips] / np.maximum(cost[tips], 1e-300))]] = False
+    else:
+        while math.fsum(gain[chosen]) < bound:
+            frontier = np.flatnonzero(~chosen & ((parent < 0) | chosen[np.maximum(parent, 0)]))
+            chosen[frontier[np.argmax(gain[frontier] / np.maximum(cost[frontier], 1e-300))]] = True
+    return chosen
+
+
+def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
+               mip_rel_gap: float = 1e-6, full: bool = False) -> Abstraction:
+    """
+    Solve the rate or the relevance form as a MILP with HiGHS.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    D : float, optional
+        Rate budget in nats: maximise I_Y s.t. I_X <= D.
+    D_hat : float, optional
+        Relevance floor in nats: minimise I_X s.t. I_Y >= D_hat.
+    time_limit : float
+        Seconds HiGHS may take; on expiry the best incumbent is returned with its gap.
+    mip_rel_gap : float
+        HiGHS's relative gap tolerance.
+    full : bool
+        Give HiGHS every interior node (``milp-full``) instead of the informative core.
+
+    Returns
+    -------
+    Abstraction
+        The tree, with HiGHS's status, dual bound and gap.
+
+    Raises
+    ------
+    InputError
+        If the budget or the options are out of range.
+    SolverError
+        If D_hat exceeds I(X;Y) or HiGHS fails.
+
+    """
+    form, bound = _validate_budget(D, D_hat)
+    if not time_limit > 0:
+        raise InputError(f'time_limit must be > 0 seconds, got {time_limit!r}')
+    if not mip_rel_gap >= 0:
+        raise InputError(f'mip_rel_gap must be >= 0, got {mip_rel_gap!r}')
+    method = 'milp-full' if full else 'milp'
+    start = time.perf_counter()
+    if full:
+        ids = np.arange(tree.num_nodes)
+        parent = tree.parents(ids)
+    else:
+        core = informative_core(tree)
+        ids, parent = core.ids, core.parent
+    cost, gain = tree.dIx[ids], tree.dIy[ids]
+    total_gain = math.fsum(gain)
+    if form == 'relevance' and bound > total_gain:
+        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the map\'s '
+                          f'information I(X;Y) = {tree.I_XY:.6g} nats')
+    chosen = np.zeros(ids.size, dtype=bool)
+    status, dual_bound = 'optimal', None
+    if ids.size and total_gain > 0 and bound > 0:
+        if form == 'rate':
+            model = _precedence_model(parent, cost / bound, gain / total_gain, form, True)
+            scale = total_gain
+        else:
+            total_cost = math.fsum(cost)
+            model = _precedence_model(parent, gain / bound, cost / total_cost, form, True)
+            scale = total_cost
+        status, x, _, scaled_bound = _run_highs(model, time_limit=time_limit,
+                                                mip_rel_gap=mip_rel_gap)
+        if status == 'infeasible':
+            raise SolverError('HiGHS found the model infeasible')
+        if x is not None:
+            chosen = x > 0.5
+        elif form == 'relevance':
+            chosen = np.ones(ids.size, dtype=bool)
+        chosen = _repair(cost, gain, parent, chosen, form, bound)
+        dual_bound = scaled_bound * scale
+    elif form == 'relevance' and bound > 0:
+        chosen[:] = True
+    expanded = np.zeros(tree.num_nodes, dtype=bool)
+    expanded[ids[chosen]] = True
+    if dual_bound is None:
+        dual_bound = math.fsum(gain[chosen]) if form == 'rate' else math.fsum(cost[chosen])
+    return _finish(tree, expanded, method=method, status=status, form=form,
+                   dual_bound=dual_bound, seconds=time.perf_counter() - start)
+
+
+def qtree_search(tree: QuadTree, beta: float) -> Abstraction:
+    """
+    Maximise I_Y - I_X / beta over pruned trees by the bottom-up Q recursion.
+
+    Q(t) = dIy(t) - dIx(t) / beta + sum over children of max(0, Q(t')), and a node is expanded
+    when Q > 0 and its parent is expanded (Larsson et al. 2020).
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    beta : float
+        The trade-off parameter, > 0; ``inf`` keeps all of I(X;Y).
+
+    Returns
+    -------
+    Abstraction
+        The Lagrangian-optimal tree; its objective is ``I_Y - I_X / beta``.
+
+    Raises
+    ------
+    InputError
+        If beta is not > 0.
+
+    """
+    try:
+        beta = float(beta)
+    except (TypeError, ValueError):
+        raise InputError(f'beta must be a number > 0, got {beta!r}') from None
+    if not beta > 0:
+        raise InputError(f'beta must be > 0, got {beta!r}')
+    start = time.perf_counter()
+    price = 1.0 / beta
+    q_value = np.empty(tree.num_nodes)
+    below = None
+    for level in range(tree.depth - 1, -1, -1):
+        count = 1 << level
+        q = tree.level_of(tree.dIy, level) - price * tree.level_of(tree.dIx, level)
+        if below is not None:
+            q = q + below
+        tree.level_of(q_value, level)[...] = q
+        below = np.maximum(q, 0.0).reshape(count // 2, 2, count // 2, 2).sum(axis=(1, 3)) \
+            if level else None
+    expanded = np.zeros(tree.num_nodes, dtype=bool)
+    parent_open = np.ones((1, 1), dtype=bool)
+    for level in range(tree.depth):
+        z = parent_open & (tree.level_of(q_value, level) > 0)
+        tree.level_of(expanded, level)[...] = z
+        parent_open = np.repeat(np.repeat(z, 2, axis=0), 2, axis=1)
+    return _finish(tree, expanded, method='qtree', status='optimal', form='rate',
+                   dual_bound=None, seconds=time.perf_counter() - start)
+
+
+def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
+                      time_limit: float = 60.0) -> Abstraction:
+    """
+    Solve the LP relaxation z in [0, 1] with HiGHS and keep the nodes with z >= 0.5.
+
+    The truncation follows the paper: because z_child <= z_parent holds in the LP, the nodes
+    with z >= 0.5 form a tree. That tree may break the budget; its I_X and I_Y are reported.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    D, D_hat : float, optional
+        Exactly one: the rate budget or the relevance floor, in nats.
+    time_limit : float
+        Seconds HiGHS may take.
+
+    Returns
+    -------
+    Abstraction
+        The truncated tree; ``dual_bound`` is the LP optimum in nats.
+
+    Raises
+    ------
+    InputError
+        If the budget is out of range.
+    SolverError
+        If D_hat exceeds I(X;Y) or HiGHS fails.
+
+    """
+    form, bound = _validate_budget(D, D_hat)
+    start = time.perf_counter()
+    core = informative_core(tree)
+    total_gain = math.fsum(core.gain)
+    if form == 'relevance' and bound > total_gain:
+        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the map\'s '
+                          f'information I(X;Y) = {tree.I_XY:.6g} nats')
+    expanded = np.zeros(tree.num_nodes, dtype=bool)
+    status, lp_bound = 'optimal', 0.0
+    if core.ids.size and total_gain > 0 and bound > 0:
+        if form == 'rate':
+            model = _precedence_model(core.parent, core.cost / bound, core.gain / total_gain,
+                                      form, False)
+            scale = total_gain
+        else:
+            total_cost = math.fsum(core.cost)
+            model = _precedence_model(core.parent, core.gain / bound, core.cost / total_cost,
+                                      form, False)
+            scale = total_cost
+        status, x, objective, _ = _run_highs(model, time_limit=time_limit, mip_rel_gap=0.0)
+        if x is None:
+            raise SolverError(f'HiGHS did not solve the relaxation: {status}')
+        expanded[core.ids[x >= 0.5 - 1e-9]] = True
+        lp_bound = objective * scale
+    elif form == 'relevance' and bound > 0:
+        expanded[core.ids] = True
+    return _finish(tree, expanded, method='relaxation', status=status, form=form,
+                   dual_bound=lp_bound, seconds=time.perf_counter() - start)
+
+
+def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None,
+          time_limit: float = 60.0, mip_rel_gap: float = 1e-6) -> Abstraction:
+    """
+    Solve with any of :data:`METHODS`.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    D, D_hat : float, optional
+        Exactly one, except for ``qtree``, which takes ``beta`` instead.
+    method : str
+        ``milp``, ``milp-full``, ``qtree`` or ``relaxation``.
+    beta : float, optional
+        Q-tree search's trade-off parameter.
+    time_limit : float
+        Seconds the solver may take.
+    mip_rel_gap : float
+        Relative gap tolerance of the MILP.
+
+    Returns
+    -------
+    Abstraction
+        The solved tree.
+
+    Raises
+    ------
+    InputError
+        If the method or its arguments are invalid.
+
+    """
+    if method not in METHODS:
+        raise InputError(f'unknown method {method!r}; choose one of {", ".join(METHODS)}')
+    if method == 'qtree':
+        if beta is None:
+            raise InputError('qtree needs --beta')
+        return qtree_search(tree, beta)
+    if method == 'relaxation':
+        return convex_relaxation(tree, D=D, D_hat=D_hat, time_limit=time_limit)
+    return solve_milp(tree, D=D, D_hat=D_hat, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
+                      full=method == 'milp-full')
