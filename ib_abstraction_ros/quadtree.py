@@ -231,7 +231,8 @@ class QuadTree:
     H_X : float
         H(X) of the grid.
     I_XY : float
-        I(X;Y) of the grid.
+        I(X;Y) of the grid, as the exactly rounded sum of dIy; it is zero exactly on a grid
+        without information.
 
     """
 
@@ -283,8 +284,7 @@ class QuadTree:
         known = prior > 0
         low[:height, :width][known] = p_occupied[known]
         high[:height, :width][known] = p_occupied[known]
-        h_x = float(-(prior[known] * np.log(prior[known])).sum())
-        i_xy = mutual_information(occupied, free)
+        h_x = float(-(prior[known] * np.log(prior[known])).sum()) + 0.0
 
         masses, occupieds = [mass], [occupied]
         dix, diy, informative = [], [], []
@@ -306,9 +306,11 @@ class QuadTree:
         def flat(levels):
             return np.concatenate([a.ravel() for a in reversed(levels)] or [np.zeros(0)])
 
+        gains = flat(diy)
         return cls(shape=(height, width), depth=depth, mass=tuple(reversed(masses)),
-                   occupied=tuple(reversed(occupieds)), dIx=flat(dix), dIy=flat(diy),
-                   informative=flat(informative).astype(bool), H_X=h_x, I_XY=i_xy)
+                   occupied=tuple(reversed(occupieds)), dIx=flat(dix), dIy=gains,
+                   informative=flat(informative).astype(bool), H_X=h_x,
+                   I_XY=math.fsum(gains))
 
     @property
     def num_nodes(self) -> int:

@@ -244,7 +244,8 @@ def _precedence_model(parent: np.ndarray, budget: np.ndarray, objective: np.ndar
 def _run_highs(model: tuple, *, time_limit: float, mip_rel_gap: float,
                warm_start: np.ndarray | None = None) -> tuple:
     """Solve a model with tight tolerances; return (status, x, objective, bound)."""
-    highs = highspy.Highs()
+    # The bare binding: highspy.Highs() prints a banner to stdout when it is constructed.
+    highs = highspy._core._Highs()
     highs.setOptionValue('output_flag', False)
     highs.setOptionValue('time_limit', float(time_limit))
     highs.setOptionValue('mip_rel_gap', float(mip_rel_gap))

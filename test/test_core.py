@@ -1,0 +1,204 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Tests of the information measures and the quadtree against the paper's identities."""
+
+import itertools
+import math
+
+from ib_abstraction_ros.errors import InputError
+from ib_abstraction_ros.information import entropy, mutual_information
+from ib_abstraction_ros.quadtree import level_offset, padded_depth, QuadTree
+import numpy as np
+import pytest
+
+
+def random_tree(shape, seed, prior=False):
+    rng = np.random.default_rng(seed)
+    p = rng.random(shape)
+    return QuadTree.from_grid(p, rng.random(shape) if prior else None), p
+
+
+def random_rooted_subtree(tree, rng):
+    """Grow a random tree by expanding random leaves of the full tree."""
+    expanded = np.zeros(tree.num_nodes, dtype=bool)
+    if tree.num_nodes == 0:
+        return expanded
+    expanded[0] = rng.random() < 0.9
+    for level in range(1, tree.depth):
+        parent = np.repeat(np.repeat(tree.level_of(expanded, level - 1), 2, 0), 2, 1)
+        tree.level_of(expanded, level)[...] = parent & (rng.random(parent.shape) < 0.6)
+    return expanded
+
+
+def test_padded_depth_and_offsets():
+    assert [padded_depth((h, 1)) for h in (1, 2, 3, 4, 5, 8, 9)] == [0, 1, 2, 2, 3, 3, 4]
+    assert padded_depth((604, 307)) == 10
+    assert [level_offset(k) for k in range(4)] == [0, 1, 5, 21]
+
+
+@pytest.mark.parametrize('shape,prior', [((8, 8), False), ((5, 7), False), ((3, 11), True),
+                                         ((16, 1), True), ((2, 2), False)])
+def test_gains_sum_to_entropy_and_information(shape, prior):
+    tree, p = random_tree(shape, 3, prior)
+    px = tree.mass[-1][:shape[0], :shape[1]]
+    assert math.isclose(px.sum(), 1.0, rel_tol=1e-12)
+    assert math.isclose(tree.dIx.sum(), tree.H_X, rel_tol=1e-12)
+    assert math.isclose(tree.dIy.sum(), tree.I_XY, rel_tol=1e-12)
+    assert math.isclose(tree.H_X, entropy(px), rel_tol=1e-12)
+    # I(X;Y) = H(Y) - H(Y|X), written out directly.
+    py = (px * p).sum()
+    h_y = -(py * math.log(py) + (1 - py) * math.log(1 - py))
+    h_y_x = -(px * (p * np.log(p) + (1 - p) * np.log(1 - p))).sum()
+    assert math.isclose(tree.I_XY, h_y - h_y_x, rel_tol=1e-10)
+    cells = tree.occupied[-1], tree.mass[-1] - tree.occupied[-1]
+    assert math.isclose(tree.I_XY, mutual_information(*cells), rel_tol=1e-12)
+    assert (tree.dIx >= 0).all() and (tree.dIy >= 0).all()
+
+
+def test_padding_has_no_mass_and_grid_sits_at_low_corner():
+    p = np.arange(15, dtype=float).reshape(3, 5) / 14
+    tree = QuadTree.from_grid(p)
+    assert tree.depth == 3
+    cells = tree.mass[-1]
+    assert cells.shape == (8, 8)
+    assert (cells[:3, :5] == 1 / 15).all()
+    assert cells[3:, :].sum() == 0 and cells[:, 5:].sum() == 0
+    assert math.isclose(tree.occupied[-1][2, 4], 1 / 15)
+    assert math.isclose(tree.occupied[0][0, 0], p.mean(), rel_tol=1e-12)
+
+
+def test_split_information_of_a_single_node_by_hand():
+    p = np.array([[0.1, 0.9], [0.5, 0.5]])
+    prior = np.array([[1.0, 1.0], [1.0, 3.0]])
+    tree = QuadTree.from_grid(p, prior)
+    pi = prior.ravel() / 6
+    q = p.ravel()
+    q_t = (pi * q).sum()
+    kl = q * np.log(q / q_t) + (1 - q) * np.log((1 - q) / (1 - q_t))
+    assert math.isclose(tree.dIx[0], -(pi * np.log(pi)).sum(), rel_tol=1e-14)
+    assert math.isclose(tree.dIy[0], (pi * kl).sum(), rel_tol=1e-13)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_random_trees_information_from_leaves_equals_sums(seed):
+    tree, _ = random_tree([(8, 8), (5, 7), (13, 6)][seed % 3], seed, prior=seed % 2 == 1)
+    rng = np.random.default_rng(seed)
+    for _ in range(10):
+        expanded = random_rooted_subtree(tree, rng)
+        assert tree.is_tree(expanded)
+        leaves = tree.leaves(expanded)
+        i_x, i_y = leaves.information()
+        assert math.isclose(i_x, tree.dIx[expanded].sum(), rel_tol=1e-10, abs_tol=1e-14)
+        assert math.isclose(i_y, tree.dIy[expanded].sum(), rel_tol=1e-9, abs_tol=1e-14)
+        assert math.isclose(leaves.mass.sum(), 1.0, rel_tol=1e-12)
+
+
+def test_leaves_partition_the_map_and_paint_back():
+    tree, p = random_tree((5, 7), 1)
+    rng = np.random.default_rng(5)
+    expanded = random_rooted_subtree(tree, rng)
+    leaves = tree.leaves(expanded)
+    index = leaves.index_grid()
+    assert index.shape == (5, 7) and (index >= 0).all()
+    covered = np.zeros((5, 7), dtype=int)
+    for r, c, s in zip(leaves.row, leaves.col, leaves.size):
+        covered[r:r + s, c:c + s] += 1
+    assert (covered == 1).all()
+    painted = leaves.paint(leaves.p_occupied)
+    for i in range(len(leaves)):
+        r, c, s = leaves.row[i], leaves.col[i], leaves.size[i]
+        block = p[r:r + s, c:c + s]
+        assert np.allclose(painted[r:r + s, c:c + s], block.mean())
+    assert (leaves.size == 1 << (tree.depth - leaves.level)).all()
+
+
+def test_not_a_tree_is_detected():
+    tree, _ = random_tree((4, 4), 0)
+    expanded = np.zeros(tree.num_nodes, dtype=bool)
+    expanded[2] = True
+    assert not tree.is_tree(expanded)
+    expanded[0] = True
+    assert tree.is_tree(expanded)
+
+
+def test_uniform_grid_has_no_information():
+    tree = QuadTree.from_grid(np.full((6, 9), 0.37))
+    assert tree.I_XY == 0 and not tree.dIy.any() and not tree.informative.any()
+    assert math.isclose(tree.H_X, math.log(54), rel_tol=1e-12)
+
+
+def test_probabilities_exactly_zero_and_one():
+    p = np.zeros((4, 4))
+    p[:2, :2] = 1.0
+    tree = QuadTree.from_grid(p)
+    assert math.isclose(tree.I_XY, -(0.25 * math.log(0.25) + 0.75 * math.log(0.75)))
+    assert math.isclose(tree.dIy[0], tree.I_XY, rel_tol=1e-14)
+    assert not tree.dIy[1:].any()
+    assert tree.informative.tolist() == [True] + [False] * 4
+
+
+def test_one_cell_map():
+    tree = QuadTree.from_grid([[0.25]])
+    assert tree.depth == 0 and tree.num_nodes == 0
+    assert tree.H_X == 0 and tree.I_XY == 0
+    leaves = tree.leaves(np.zeros(0, dtype=bool))
+    assert len(leaves) == 1 and leaves.p_occupied.tolist() == [0.25]
+
+
+def test_zero_prior_cells_are_ignored_for_uniformity():
+    p = np.array([[0.2, 0.9], [0.2, 0.2]])
+    prior = np.array([[1.0, 0.0], [1.0, 1.0]])
+    tree = QuadTree.from_grid(p, prior)
+    assert tree.I_XY == 0 and not tree.informative.any()
+    assert math.isclose(tree.H_X, math.log(3))
+
+
+def test_mutual_information_matches_definition():
+    rng = np.random.default_rng(2)
+    px = rng.random(50)
+    px /= px.sum()
+    q = rng.random(50)
+    py = (px * q).sum()
+    direct = sum(px[i] * (q[i] * math.log(q[i] / py) + (1 - q[i]) * math.log((1 - q[i]) / (1 - py)))
+                 for i in range(50))
+    assert math.isclose(mutual_information(px * q, px * (1 - q)), direct, rel_tol=1e-12)
+
+
+@pytest.mark.parametrize('p,prior,match', [
+    (np.zeros(3), None, 'shape'),
+    (np.zeros((0, 3)), None, 'shape'),
+    (np.array([[0.5, np.nan]]), None, 'NaN'),
+    (np.array([[0.5, 1.5]]), None, r'\[0, 1\]'),
+    (np.array([[0.5, -0.1]]), None, r'\[0, 1\]'),
+    (np.zeros((2, 2)), np.zeros((2, 3)), 'shape'),
+    (np.zeros((2, 2)), -np.ones((2, 2)), 'non-negative'),
+    (np.zeros((2, 2)), np.zeros((2, 2)), 'zero everywhere'),
+])
+def test_bad_grids_are_rejected(p, prior, match):
+    with pytest.raises(InputError, match=match):
+        QuadTree.from_grid(p, prior)
+
+
+def test_coordinates_and_parents_round_trip():
+    tree, _ = random_tree((8, 8), 0)
+    ids = np.arange(tree.num_nodes)
+    level, row, col = tree.coordinates(ids)
+    assert ids.tolist() == [level_offset(k) + r * (1 << k) + c
+                            for k, r, c in zip(level, row, col)]
+    for node, parent in zip(ids, tree.parents(ids)):
+        k, r, c = level[node], row[node], col[node]
+        expected = -1 if k == 0 else level_offset(k - 1) + (r // 2) * (1 << (k - 1)) + c // 2
+        assert parent == expected
+    assert list(itertools.islice(tree.parents(ids), 6)) == [-1, 0, 0, 0, 0, 1]

@@ -1,0 +1,217 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Solvers against brute-force enumeration of every rooted subtree, and edge cases."""
+
+import functools
+import math
+
+from ib_abstraction_ros import solvers
+from ib_abstraction_ros.errors import InputError, SolverError
+from ib_abstraction_ros.quadtree import QuadTree
+import numpy as np
+import pytest
+
+TOLERANCE = 1e-9
+
+
+def enumerate_trees(tree):
+    """Return every rooted subtree of the full tree as rows of a boolean matrix."""
+    ids = np.arange(tree.num_nodes)
+    parents = tree.parents(ids)
+    children = {node: np.flatnonzero(parents == node) for node in ids}
+
+    def options(node):
+        # Subtrees rooted at node: not expanded, or expanded with any choice per child.
+        rows = [np.zeros((1, tree.num_nodes), dtype=bool)]
+        expanded = np.zeros((1, tree.num_nodes), dtype=bool)
+        expanded[0, node] = True
+        for child in children[node]:
+            child_rows = options(child)
+            expanded = (expanded[:, None, :] | child_rows[None, :, :]).reshape(-1, tree.num_nodes)
+        rows.append(expanded)
+        return np.concatenate(rows)
+
+    return options(0)
+
+
+@functools.lru_cache(maxsize=None)
+def brute_force(shape, seed):
+    rng = np.random.default_rng(seed)
+    p = rng.random(shape)
+    p[rng.random(shape) < 0.3] = 0.5
+    tree = QuadTree.from_grid(p, rng.random(shape) if seed % 2 else None)
+    trees = enumerate_trees(tree)
+    return tree, trees, trees @ tree.dIx, trees @ tree.dIy
+
+
+def test_enumeration_counts():
+    assert len(brute_force((4, 4), 0)[1]) == 17
+    assert len(brute_force((8, 8), 0)[1]) == 83522
+
+
+def assert_minimal(result):
+    tree = result.tree
+    assert tree.is_tree(result.expanded)
+    for node in np.flatnonzero(result.expanded):
+        below = np.zeros(tree.num_nodes, dtype=bool)
+        below[node] = True
+        for _ in range(tree.depth):
+            below |= result.expanded & below[np.maximum(tree.parents(np.arange(tree.num_nodes)),
+                                                          0)]
+        assert tree.dIy[below & result.expanded].sum() > 0
+
+
+CASES = [((4, 4), 0), ((3, 2), 1), ((2, 4), 2), ((8, 8), 3), ((5, 7), 4), ((6, 3), 5),
+         ((8, 5), 6)]
+
+
+@pytest.mark.parametrize('shape,seed', CASES)
+@pytest.mark.parametrize('fraction', [0.0, 0.05, 0.2, 0.45, 0.7, 1.001])
+def test_rate_form_matches_brute_force(shape, seed, fraction):
+    tree, _, cost, gain = brute_force(shape, seed)
+    budget = fraction * tree.H_X
+    best = gain[cost <= budget].max()
+    result = solvers.solve(tree, D=budget, mip_rel_gap=0.0)
+    assert result.status == 'optimal'
+    assert result.I_X <= budget
+    assert math.isclose(result.I_Y, best, rel_tol=TOLERANCE, abs_tol=1e-15)
+    assert math.isclose(result.objective, result.I_Y)
+    assert_minimal(result)
+
+
+@pytest.mark.parametrize('shape,seed', CASES)
+@pytest.mark.parametrize('fraction', [0.0, 0.1, 0.5, 0.9, 0.99, 1.0])
+def test_relevance_form_matches_brute_force(shape, seed, fraction):
+    tree, _, cost, gain = brute_force(shape, seed)
+    floor = fraction * tree.I_XY
+    best = cost[gain >= floor * (1 - 1e-12)].min()
+    result = solvers.solve(tree, D_hat=floor, mip_rel_gap=0.0)
+    assert result.status == 'optimal'
+    assert result.I_Y >= floor
+    assert math.isclose(result.I_X, best, rel_tol=TOLERANCE, abs_tol=1e-15)
+    assert_minimal(result)
+
+
+@pytest.mark.parametrize('shape,seed', CASES)
+@pytest.mark.parametrize('beta', [0.5, 5.0, 50.0, math.inf])
+def test_qtree_search_maximises_the_lagrangian(shape, seed, beta):
+    tree, _, cost, gain = brute_force(shape, seed)
+    result = solvers.qtree_search(tree, beta)
+    best = (gain - cost / beta).max()
+    assert math.isclose(result.I_Y - result.I_X / beta, best, rel_tol=1e-12, abs_tol=1e-15)
+    assert_minimal(result)
+
+
+@pytest.mark.parametrize('shape,seed', CASES)
+@pytest.mark.parametrize('fraction', [0.1, 0.3, 0.6])
+def test_milp_dominates_qtree_and_relaxation(shape, seed, fraction):
+    tree, _, cost, gain = brute_force(shape, seed)
+    relaxed = solvers.convex_relaxation(tree, D=fraction * tree.H_X)
+    assert tree.is_tree(relaxed.expanded)
+    assert relaxed.dual_bound >= gain[cost <= fraction * tree.H_X].max() - 1e-12
+    searched = solvers.qtree_search(tree, 1.0 / (fraction * 0.1))
+    for other in (relaxed, searched):
+        milp = solvers.solve(tree, D=other.I_X, mip_rel_gap=0.0)
+        assert milp.I_Y >= other.I_Y - 1e-12
+        assert milp.I_X <= other.I_X
+
+
+@pytest.mark.parametrize('fraction', [0.2, 0.6])
+def test_relaxation_relevance_form_is_a_tree(fraction):
+    tree, _, cost, gain = brute_force((8, 8), 3)
+    relaxed = solvers.convex_relaxation(tree, D_hat=fraction * tree.I_XY)
+    assert tree.is_tree(relaxed.expanded)
+    assert relaxed.dual_bound <= cost[gain >= fraction * tree.I_XY].min() + 1e-12
+
+
+def test_full_model_agrees_with_core_model():
+    tree, _, cost, gain = brute_force((5, 7), 4)
+    for budget in (0.3 * tree.H_X, 0.8 * tree.H_X):
+        core = solvers.solve(tree, D=budget, mip_rel_gap=0.0)
+        full = solvers.solve(tree, D=budget, method='milp-full', mip_rel_gap=0.0)
+        assert full.method == 'milp-full'
+        assert math.isclose(core.I_Y, full.I_Y, rel_tol=TOLERANCE)
+
+
+def test_uniform_grid_gives_one_leaf():
+    tree = QuadTree.from_grid(np.full((7, 5), 0.2))
+    for result in (solvers.solve(tree, D=100.0), solvers.solve(tree, D_hat=0.0),
+                   solvers.qtree_search(tree, 10.0), solvers.convex_relaxation(tree, D=5.0)):
+        assert len(result.leaves) == 1 and result.I_X == 0 and result.I_Y == 0
+        assert not result.expanded.any()
+
+
+def test_zero_budget_is_the_root_alone():
+    tree, _, _, _ = brute_force((8, 8), 3)
+    result = solvers.solve(tree, D=0.0)
+    assert not result.expanded.any() and len(result.leaves) == 1
+    assert result.I_Y == 0 and result.status == 'optimal'
+
+
+def test_budget_above_entropy_keeps_all_information():
+    tree, _, _, _ = brute_force((5, 7), 4)
+    result = solvers.solve(tree, D=tree.H_X + 1.0)
+    assert math.isclose(result.I_Y, tree.I_XY, rel_tol=1e-12)
+    assert result.I_X <= tree.H_X * (1 + 1e-12)
+    floor = solvers.solve(tree, D_hat=tree.I_XY)
+    assert math.isclose(floor.I_Y, tree.I_XY, rel_tol=1e-12)
+    assert math.isclose(floor.I_X, result.I_X, rel_tol=1e-12)
+
+
+def test_exact_zero_and_one_probabilities():
+    p = np.zeros((8, 8))
+    p[:4, :4] = 1.0
+    p[5, 6] = 1.0
+    tree = QuadTree.from_grid(p)
+    result = solvers.solve(tree, D=tree.H_X)
+    assert math.isclose(result.I_Y, tree.I_XY, rel_tol=1e-12)
+    assert set(result.leaves.p_occupied.tolist()) == {0.0, 1.0}
+    # Blocks of one value are never split: 3 quadrants, 3 blocks of 2x2 and 4 cells.
+    assert sorted(result.leaves.size.tolist()) == [1] * 4 + [2] * 3 + [4] * 3
+
+
+def test_one_cell_map_solves():
+    tree = QuadTree.from_grid([[0.7]])
+    result = solvers.solve(tree, D=1.0)
+    assert len(result.leaves) == 1 and result.I_Y == 0 and result.status == 'optimal'
+
+
+def test_padding_is_not_expanded():
+    rng = np.random.default_rng(9)
+    tree = QuadTree.from_grid(rng.random((5, 3)))
+    result = solvers.solve(tree, D=tree.H_X)
+    assert math.isclose(result.I_Y, tree.I_XY, rel_tol=1e-12)
+    level, row, col = tree.coordinates(np.flatnonzero(result.expanded))
+    size = 1 << (tree.depth - level)
+    assert ((row * size < 5) & (col * size < 3)).all()
+
+
+def test_relevance_floor_above_information_is_an_error():
+    tree, _, _, _ = brute_force((4, 4), 0)
+    with pytest.raises(SolverError, match='exceeds the map'):
+        solvers.solve(tree, D_hat=tree.I_XY * 1.01)
+
+
+@pytest.mark.parametrize('kwargs,match', [
+    ({'D': -1.0}, '>= 0'), ({'D': math.nan}, 'finite'), ({'D': math.inf}, 'finite'),
+    ({'D_hat': -0.1}, '>= 0'), ({}, 'exactly one'), ({'D': 1.0, 'D_hat': 1.0}, 'exactly one'),
+    ({'D': 'x'}, 'number'), ({'D': 1.0, 'method': 'simplex'}, 'unknown method'),
+    ({'method': 'qtree'}, 'beta'), ({'method': 'qtree', 'beta': 0.0}, '> 0'),
+    ({'D': 1.0, 'time_limit': 0.0}, 'time_limit'), ({'D': 1.0, 'mip_rel_gap': -1.0}, 'gap'),
+])
+def test_bad_arguments_are_rejected(kwargs, match):
+    tree, _, _, _ = brute_force((4, 4), 0)
+    with pytest.raises(InputError, match=match):
+        solvers.solve(tree, **kwargs)
