@@ -27,9 +27,30 @@ from scipy.special import rel_entr
 __all__ = [
     'entropy',
     'mutual_information',
-    'split_information',
     'relevant_split_information',
+    'xlogx',
 ]
+
+
+def xlogx(mass: np.ndarray) -> np.ndarray:
+    """
+    Return ``m log m`` elementwise, 0 where m = 0.
+
+    With it, dIx(t) = p(t) H(Pi) = xlogx(p(t)) - sum_i xlogx(p(t'_i)), eq. (nodeWiseDeltaX),
+    which is exactly zero when one child holds all of p(t).
+
+    Parameters
+    ----------
+    mass : ndarray
+        Non-negative masses.
+
+    Returns
+    -------
+    ndarray
+        ``m log m``, same shape.
+
+    """
+    return rel_entr(mass, 1.0)
 
 
 def entropy(prior: np.ndarray) -> float:
@@ -47,7 +68,7 @@ def entropy(prior: np.ndarray) -> float:
         ``-sum p log p`` in nats.
 
     """
-    return float(-rel_entr(prior, 1.0).sum())
+    return float(-xlogx(prior).sum()) + 0.0
 
 
 def mutual_information(occupied: np.ndarray, free: np.ndarray) -> float:
@@ -74,29 +95,7 @@ def mutual_information(occupied: np.ndarray, free: np.ndarray) -> float:
     return float(information.sum())
 
 
-def split_information(child_mass: np.ndarray, axis=(1, 3)) -> np.ndarray:
-    """
-    Return dIx(t) = p(t) H(Pi) for every node, eq. (nodeWiseDeltaX).
-
-    Parameters
-    ----------
-    child_mass : ndarray
-        p(t'_i) of the children; the children of one node run along ``axis``.
-    axis : tuple of int
-        The axes that index the children.
-
-    Returns
-    -------
-    ndarray
-        ``-sum_i p(t'_i) log(p(t'_i) / p(t))``, zero where p(t) = 0 or one child holds it all.
-
-    """
-    mass = child_mass.sum(axis=axis, keepdims=True)
-    return -rel_entr(child_mass, mass).sum(axis=axis)
-
-
-def relevant_split_information(child_occupied: np.ndarray, child_free: np.ndarray,
-                               axis=(1, 3)) -> np.ndarray:
+def relevant_split_information(child_mass: np.ndarray, child_occupied: np.ndarray) -> np.ndarray:
     """
     Return dIy(t) = p(t) JS_Pi(p(y|t'_1), ..., p(y|t'_4)), eq. (nodeWiseDeltaY).
 
@@ -105,24 +104,20 @@ def relevant_split_information(child_occupied: np.ndarray, child_free: np.ndarra
 
     Parameters
     ----------
-    child_occupied, child_free : ndarray
-        p(t'_i, y=1) and p(t'_i, y=0) of the children, along ``axis``.
-    axis : tuple of int
-        The axes that index the children.
+    child_mass, child_occupied : ndarray
+        p(t'_i) and p(t'_i, y=1), shape (4, n): the children of n nodes.
 
     Returns
     -------
     ndarray
-        The gain of every node, zero where p(t) = 0; rounding below zero is clipped.
+        The gain of each of the n nodes, zero where p(t) = 0; rounding below zero is clipped.
 
     """
-    child_mass = child_occupied + child_free
-    occupied = child_occupied.sum(axis=axis, keepdims=True)
-    free = child_free.sum(axis=axis, keepdims=True)
-    mass = occupied + free
+    child_free = np.maximum(child_mass - child_occupied, 0.0)
+    mass = child_mass.sum(axis=0)
+    occupied = child_occupied.sum(axis=0)
     with np.errstate(invalid='ignore', divide='ignore'):
         p_occupied = np.where(mass > 0, occupied / mass, 0.0)
-        p_free = np.where(mass > 0, free / mass, 0.0)
     divergence = (rel_entr(child_occupied, child_mass * p_occupied)
-                  + rel_entr(child_free, child_mass * p_free))
-    return np.maximum(divergence.sum(axis=axis), 0.0)
+                  + rel_entr(child_free, child_mass * (1.0 - p_occupied)))
+    return np.maximum(divergence.sum(axis=0), 0.0)

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from .errors import InputError
-from .information import mutual_information, relevant_split_information, split_information
+from .information import entropy, mutual_information, relevant_split_information, xlogx
 
 __all__ = ['Leaves', 'QuadTree', 'level_offset', 'padded_depth']
 
@@ -70,10 +70,33 @@ def level_offset(level: int) -> int:
     return ((1 << (2 * level)) - 1) // 3
 
 
-def _children(level_array: np.ndarray) -> np.ndarray:
-    """Return a (2s, 2s) level as (s, 2, s, 2) so that axes (1, 3) index the children."""
-    side = level_array.shape[0] // 2
-    return level_array.reshape(side, 2, side, 2)
+_CHUNK = 1 << 20
+
+
+def _even(level_array: np.ndarray, fill) -> np.ndarray:
+    """Pad a level with one row and column of ``fill`` where its sides are odd."""
+    rows, cols = level_array.shape
+    if rows % 2 == 0 and cols % 2 == 0:
+        return level_array
+    return np.pad(level_array, ((0, rows % 2), (0, cols % 2)), constant_values=fill)
+
+
+def _children_reduce(ufunc, level_array: np.ndarray, fill) -> np.ndarray:
+    """Combine the four children of every node of the level above with a binary ufunc."""
+    level_array = _even(level_array, fill)
+    return ufunc(ufunc(level_array[0::2, 0::2], level_array[0::2, 1::2]),
+                 ufunc(level_array[1::2, 0::2], level_array[1::2, 1::2]))
+
+
+def _sum_children(level_array: np.ndarray, fill) -> np.ndarray:
+    """Return the sum over the four children of every node of the level above."""
+    return _children_reduce(np.add, level_array, fill)
+
+
+def _gather_children(level_array: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Return the children of nodes (rows, cols) of the level above as a (4, n) array."""
+    level_array = _even(level_array, 0.0)
+    return np.stack([level_array[2 * rows + i, 2 * cols + j] for i in (0, 1) for j in (0, 1)])
 
 
 def _validate_grid(p_occupied, prior) -> tuple[np.ndarray, np.ndarray]:
@@ -218,9 +241,10 @@ class QuadTree:
     depth : int
         L; the padded square is 2^L cells wide.
     mass : tuple of ndarray
-        p(t) for levels 0..L, each (2^k, 2^k).
+        p(t) for levels 0..L; level k covers the nodes (r, c) of the 2^k x 2^k level that
+        overlap the map, ``r < ceil(H / 2^(L - k))`` and likewise c. The rest has no mass.
     occupied : tuple of ndarray
-        p(t, y=1) for levels 0..L.
+        p(t, y=1) for levels 0..L, over the same extent.
     dIx : ndarray
         dIx(t) = p(t) H(Pi) of every interior node, by node id.
     dIy : ndarray
@@ -272,45 +296,46 @@ class QuadTree:
         p_occupied, prior = _validate_grid(p_occupied, prior)
         height, width = p_occupied.shape
         depth = padded_depth((height, width))
-        side = 1 << depth
-        mass = np.zeros((side, side))
-        occupied = np.zeros((side, side))
-        free = np.zeros((side, side))
-        mass[:height, :width] = prior
-        occupied[:height, :width] = prior * p_occupied
-        free[:height, :width] = prior * (1.0 - p_occupied)
-        low = np.full((side, side), np.inf)
-        high = np.full((side, side), -np.inf)
+        # Levels are stored over the map's extent only; the padding beyond has no mass.
+        mass = prior
+        occupied = prior * p_occupied
         known = prior > 0
-        low[:height, :width][known] = p_occupied[known]
-        high[:height, :width][known] = p_occupied[known]
-        h_x = float(-(prior[known] * np.log(prior[known])).sum()) + 0.0
+        # The range of p(y=1|x) over the cells of positive mass below each node.
+        low = np.where(known, p_occupied, np.inf)
+        high = np.where(known, p_occupied, -np.inf)
+        mixed = np.zeros((height, width), dtype=bool)
+        negentropy = xlogx(mass)
+        num_nodes = level_offset(depth)
+        dix, diy = np.zeros(num_nodes), np.zeros(num_nodes)
+        informative = np.zeros(num_nodes, dtype=bool)
 
         masses, occupieds = [mass], [occupied]
-        dix, diy, informative = [], [], []
-        for _ in range(depth):
-            child_occupied, child_free = _children(occupied), _children(free)
-            dix.append(split_information(_children(mass)))
-            gain = relevant_split_information(child_occupied, child_free)
-            low = _children(low).min(axis=(1, 3))
-            high = _children(high).max(axis=(1, 3))
-            mixed = low < high
-            diy.append(np.where(mixed, gain, 0.0))
-            informative.append(mixed)
-            mass = _children(mass).sum(axis=(1, 3))
-            occupied = child_occupied.sum(axis=(1, 3))
-            free = child_free.sum(axis=(1, 3))
+        for level in range(depth - 1, -1, -1):
+            child_mass, child_occupied = masses[-1], occupieds[-1]
+            mass, occupied = _sum_children(child_mass, 0.0), _sum_children(child_occupied, 0.0)
+            parent_negentropy = xlogx(mass)
+            count = 1 << level
+            rect = (slice(0, mass.shape[0]), slice(0, mass.shape[1]))
+            level_ids = slice(level_offset(level), level_offset(level + 1))
+            dix[level_ids].reshape(count, count)[rect] = np.maximum(
+                parent_negentropy - _sum_children(negentropy, 0.0), 0.0)
+            low = _children_reduce(np.minimum, low, np.inf)
+            high = _children_reduce(np.maximum, high, -np.inf)
+            mixed = (low < high) | _children_reduce(np.logical_or, mixed, False)
+            informative[level_ids].reshape(count, count)[rect] = mixed
+            gain = diy[level_ids].reshape(count, count)
+            rows, cols = np.nonzero(mixed)
+            for chunk in range(0, rows.size, _CHUNK):
+                r, c = rows[chunk:chunk + _CHUNK], cols[chunk:chunk + _CHUNK]
+                gain[r, c] = relevant_split_information(_gather_children(child_mass, r, c),
+                                                        _gather_children(child_occupied, r, c))
+            negentropy = parent_negentropy
             masses.append(mass)
             occupieds.append(occupied)
 
-        def flat(levels):
-            return np.concatenate([a.ravel() for a in reversed(levels)] or [np.zeros(0)])
-
-        gains = flat(diy)
         return cls(shape=(height, width), depth=depth, mass=tuple(reversed(masses)),
-                   occupied=tuple(reversed(occupieds)), dIx=flat(dix), dIy=gains,
-                   informative=flat(informative).astype(bool), H_X=h_x,
-                   I_XY=math.fsum(gains))
+                   occupied=tuple(reversed(occupieds)), dIx=dix, dIy=diy,
+                   informative=informative, H_X=entropy(prior), I_XY=math.fsum(diy))
 
     @property
     def num_nodes(self) -> int:

@@ -36,7 +36,7 @@ import highspy
 import numpy as np
 
 from .errors import InputError, SolverError
-from .quadtree import Leaves, QuadTree, level_offset
+from .quadtree import Leaves, level_offset, QuadTree
 
 __all__ = [
     'Abstraction',
@@ -339,8 +339,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     cost, gain = tree.dIx[ids], tree.dIy[ids]
     total_gain = math.fsum(gain)
     if form == 'relevance' and bound > total_gain:
-        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the map\'s '
-                          f'information I(X;Y) = {tree.I_XY:.6g} nats')
+        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the '
+                          f'information of the map, I(X;Y) = {tree.I_XY:.6g} nats')
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:
@@ -459,8 +459,8 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
     core = informative_core(tree)
     total_gain = math.fsum(core.gain)
     if form == 'relevance' and bound > total_gain:
-        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the map\'s '
-                          f'information I(X;Y) = {tree.I_XY:.6g} nats')
+        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the '
+                          f'information of the map, I(X;Y) = {tree.I_XY:.6g} nats')
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     status, lp_bound = 'optimal', 0.0
     if core.ids.size and total_gain > 0 and bound > 0:

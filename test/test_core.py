@@ -52,7 +52,7 @@ def test_padded_depth_and_offsets():
                                          ((16, 1), True), ((2, 2), False)])
 def test_gains_sum_to_entropy_and_information(shape, prior):
     tree, p = random_tree(shape, 3, prior)
-    px = tree.mass[-1][:shape[0], :shape[1]]
+    px = tree.mass[-1]
     assert math.isclose(px.sum(), 1.0, rel_tol=1e-12)
     assert math.isclose(tree.dIx.sum(), tree.H_X, rel_tol=1e-12)
     assert math.isclose(tree.dIy.sum(), tree.I_XY, rel_tol=1e-12)
@@ -72,9 +72,11 @@ def test_padding_has_no_mass_and_grid_sits_at_low_corner():
     tree = QuadTree.from_grid(p)
     assert tree.depth == 3
     cells = tree.mass[-1]
-    assert cells.shape == (8, 8)
-    assert (cells[:3, :5] == 1 / 15).all()
-    assert cells[3:, :].sum() == 0 and cells[:, 5:].sum() == 0
+    assert cells.shape == (3, 5) and (cells == 1 / 15).all()
+    assert [m.shape for m in tree.mass] == [(1, 1), (1, 2), (2, 3), (3, 5)]
+    # The upper quadrants are padding: the root splits 12 cells against 3.
+    assert np.allclose(tree.mass[1], [[12 / 15, 3 / 15]])
+    assert math.isclose(tree.dIx[0], -(0.8 * math.log(0.8) + 0.2 * math.log(0.2)))
     assert math.isclose(tree.occupied[-1][2, 4], 1 / 15)
     assert math.isclose(tree.occupied[0][0, 0], p.mean(), rel_tol=1e-12)
 
@@ -171,8 +173,8 @@ def test_mutual_information_matches_definition():
     px /= px.sum()
     q = rng.random(50)
     py = (px * q).sum()
-    direct = sum(px[i] * (q[i] * math.log(q[i] / py) + (1 - q[i]) * math.log((1 - q[i]) / (1 - py)))
-                 for i in range(50))
+    direct = sum(px[i] * (q[i] * math.log(q[i] / py)
+                          + (1 - q[i]) * math.log((1 - q[i]) / (1 - py))) for i in range(50))
     assert math.isclose(mutual_information(px * q, px * (1 - q)), direct, rel_tol=1e-12)
 
 

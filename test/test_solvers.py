@@ -67,9 +67,9 @@ def assert_minimal(result):
     for node in np.flatnonzero(result.expanded):
         below = np.zeros(tree.num_nodes, dtype=bool)
         below[node] = True
+        parents = np.maximum(tree.parents(np.arange(tree.num_nodes)), 0)
         for _ in range(tree.depth):
-            below |= result.expanded & below[np.maximum(tree.parents(np.arange(tree.num_nodes)),
-                                                          0)]
+            below |= result.expanded & below[parents]
         assert tree.dIy[below & result.expanded].sum() > 0
 
 
@@ -200,7 +200,7 @@ def test_padding_is_not_expanded():
 
 def test_relevance_floor_above_information_is_an_error():
     tree, _, _, _ = brute_force((4, 4), 0)
-    with pytest.raises(SolverError, match='exceeds the map'):
+    with pytest.raises(SolverError, match='exceeds the information'):
         solvers.solve(tree, D_hat=tree.I_XY * 1.01)
 
 
