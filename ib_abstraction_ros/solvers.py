@@ -28,6 +28,7 @@ exactly: closed under ancestors, and within its budget by an exactly rounded sum
 made minimal: no expanded node's expanded subtree adds zero relevant information.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 import time
@@ -50,6 +51,10 @@ __all__ = [
 ]
 
 METHODS = ('milp', 'milp-full', 'qtree', 'relaxation')
+
+# Q-tree search for a budget bisects log(1 / beta) over this range.
+_LOG_PRICE_RANGE = 40.0
+_BISECTIONS = 60
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,6 +204,11 @@ def _finish(tree: QuadTree, expanded: np.ndarray, *, method: str, status: str, f
                        dual_bound=dual_bound, gap=gap, seconds=seconds)
 
 
+def _floor_message(tree: QuadTree, bound: float) -> str:
+    return (f'the relevance floor D_hat = {bound:.6g} nats exceeds the information of the '
+            f'map, I(X;Y) = {tree.I_XY:.6g} nats')
+
+
 _STATUS = {
     highspy.HighsModelStatus.kOptimal: 'optimal',
     highspy.HighsModelStatus.kTimeLimit: 'time_limit',
@@ -339,8 +349,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     cost, gain = tree.dIx[ids], tree.dIy[ids]
     total_gain = math.fsum(gain)
     if form == 'relevance' and bound > total_gain:
-        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the '
-                          f'information of the map, I(X;Y) = {tree.I_XY:.6g} nats')
+        raise SolverError(_floor_message(tree, bound))
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:
@@ -371,57 +380,104 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
                    dual_bound=dual_bound, seconds=time.perf_counter() - start)
 
 
-def qtree_search(tree: QuadTree, beta: float) -> Abstraction:
-    """
-    Maximise I_Y - I_X / beta over pruned trees by the bottom-up Q recursion.
-
-    Q(t) = dIy(t) - dIx(t) / beta + sum over children of max(0, Q(t')), and a node is expanded
-    when Q > 0 and its parent is expanded (Larsson et al. 2020).
-
-    Parameters
-    ----------
-    tree : QuadTree
-        The full tree with its gains.
-    beta : float
-        The trade-off parameter, > 0; ``inf`` keeps all of I(X;Y).
-
-    Returns
-    -------
-    Abstraction
-        The Lagrangian-optimal tree; its objective is ``I_Y - I_X / beta``.
-
-    Raises
-    ------
-    InputError
-        If beta is not > 0.
-
-    """
-    try:
-        beta = float(beta)
-    except (TypeError, ValueError):
-        raise InputError(f'beta must be a number > 0, got {beta!r}') from None
-    if not beta > 0:
-        raise InputError(f'beta must be > 0, got {beta!r}')
-    start = time.perf_counter()
-    price = 1.0 / beta
+def _lagrangian_tree(tree: QuadTree, price: float) -> np.ndarray:
+    """Return the tree maximising z.dIy - price z.dIx, expanding only where Q > 0."""
     q_value = np.empty(tree.num_nodes)
-    below = None
+    below = 0.0
     for level in range(tree.depth - 1, -1, -1):
         count = 1 << level
-        q = tree.level_of(tree.dIy, level) - price * tree.level_of(tree.dIx, level)
-        if below is not None:
-            q = q + below
+        q = tree.level_of(tree.dIy, level) - price * tree.level_of(tree.dIx, level) + below
         tree.level_of(q_value, level)[...] = q
-        below = np.maximum(q, 0.0).reshape(count // 2, 2, count // 2, 2).sum(axis=(1, 3)) \
-            if level else None
+        if level:
+            below = np.maximum(q, 0.0).reshape(count // 2, 2, count // 2, 2).sum(axis=(1, 3))
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     parent_open = np.ones((1, 1), dtype=bool)
     for level in range(tree.depth):
         z = parent_open & (tree.level_of(q_value, level) > 0)
         tree.level_of(expanded, level)[...] = z
         parent_open = np.repeat(np.repeat(z, 2, axis=0), 2, axis=1)
-    return _finish(tree, expanded, method='qtree', status='optimal', form='rate',
-                   dual_bound=None, seconds=time.perf_counter() - start)
+    return expanded
+
+
+def _lagrangian_tree_within(tree: QuadTree, form: str, bound: float) -> np.ndarray:
+    """Return the best Q-tree search tree that meets a budget, by bisection on the price."""
+    def meets(expanded):
+        if form == 'rate':
+            return math.fsum(tree.dIx[expanded]) <= bound
+        return math.fsum(tree.dIy[expanded]) >= bound
+
+    low, high = -_LOG_PRICE_RANGE, _LOG_PRICE_RANGE
+    largest, smallest = _lagrangian_tree(tree, 0.0), _lagrangian_tree(tree, math.exp(high))
+    if form == 'rate':
+        if meets(largest):
+            return largest
+        best = smallest
+    else:
+        if meets(smallest):
+            return smallest
+        best = largest
+    for _ in range(_BISECTIONS):
+        middle = 0.5 * (low + high)
+        expanded = _lagrangian_tree(tree, math.exp(middle))
+        # A higher price gives a smaller tree: for the rate form search down towards the
+        # cheapest price that still fits, for the relevance form up to the highest that does.
+        if meets(expanded):
+            best = expanded
+            low, high = (low, middle) if form == 'rate' else (middle, high)
+        else:
+            low, high = (middle, high) if form == 'rate' else (low, middle)
+    return best
+
+
+def qtree_search(tree: QuadTree, beta=None, *, D=None, D_hat=None) -> Abstraction:
+    """
+    Maximise I_Y - I_X / beta over pruned trees by the bottom-up Q recursion.
+
+    Q(t) = dIy(t) - dIx(t) / beta + sum over children of max(0, Q(t')), and a node is expanded
+    when Q > 0 and its parent is expanded (Larsson et al. 2020). Given a budget instead of
+    beta, it returns the Q-tree search tree, over all beta, that is best within the budget.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    beta : float, optional
+        The trade-off parameter, > 0; ``inf`` keeps all of I(X;Y).
+    D, D_hat : float, optional
+        Without beta: the rate budget or the relevance floor the tree must meet.
+
+    Returns
+    -------
+    Abstraction
+        The Lagrangian-optimal tree. Its objective is ``I_Y - I_X / beta`` for a beta, and
+        the solved form's objective for a budget.
+
+    Raises
+    ------
+    InputError
+        If beta is not > 0, or neither beta nor exactly one budget is given.
+    SolverError
+        If D_hat exceeds I(X;Y).
+
+    """
+    start = time.perf_counter()
+    if beta is None:
+        form, bound = _validate_budget(D, D_hat)
+        if form == 'relevance' and bound > math.fsum(tree.dIy):
+            raise SolverError(_floor_message(tree, bound))
+        expanded = _lagrangian_tree_within(tree, form, bound)
+        return _finish(tree, expanded, method='qtree', status='optimal', form=form,
+                       dual_bound=None, seconds=time.perf_counter() - start)
+    try:
+        beta = float(beta)
+    except (TypeError, ValueError):
+        raise InputError(f'beta must be a number > 0, got {beta!r}') from None
+    if not beta > 0:
+        raise InputError(f'beta must be > 0, got {beta!r}')
+    result = _finish(tree, _lagrangian_tree(tree, 1.0 / beta), method='qtree',
+                     status='optimal', form='rate', dual_bound=None,
+                     seconds=time.perf_counter() - start)
+    return dataclasses.replace(result, objective=result.I_Y - result.I_X / beta)
 
 
 def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
@@ -459,8 +515,7 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
     core = informative_core(tree)
     total_gain = math.fsum(core.gain)
     if form == 'relevance' and bound > total_gain:
-        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the '
-                          f'information of the map, I(X;Y) = {tree.I_XY:.6g} nats')
+        raise SolverError(_floor_message(tree, bound))
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     status, lp_bound = 'optimal', 0.0
     if core.ids.size and total_gain > 0 and bound > 0:
@@ -494,7 +549,7 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
     tree : QuadTree
         The full tree with its gains.
     D, D_hat : float, optional
-        Exactly one, except for ``qtree``, which takes ``beta`` instead.
+        Exactly one, except for ``qtree`` given ``beta``, which then ignores them.
     method : str
         ``milp``, ``milp-full``, ``qtree`` or ``relaxation``.
     beta : float, optional
@@ -518,9 +573,9 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
     if method not in METHODS:
         raise InputError(f'unknown method {method!r}; choose one of {", ".join(METHODS)}')
     if method == 'qtree':
-        if beta is None:
-            raise InputError('qtree needs --beta')
-        return qtree_search(tree, beta)
+        if beta is None and D is None and D_hat is None:
+            raise InputError('qtree needs beta, or a budget D or D_hat')
+        return qtree_search(tree, beta, D=None if beta else D, D_hat=None if beta else D_hat)
     if method == 'relaxation':
         return convex_relaxation(tree, D=D, D_hat=D_hat, time_limit=time_limit)
     return solve_milp(tree, D=D, D_hat=D_hat, time_limit=time_limit, mip_rel_gap=mip_rel_gap,

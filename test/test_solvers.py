@@ -215,3 +215,20 @@ def test_bad_arguments_are_rejected(kwargs, match):
     tree, _, _, _ = brute_force((4, 4), 0)
     with pytest.raises(InputError, match=match):
         solvers.solve(tree, **kwargs)
+
+
+@pytest.mark.parametrize('shape,seed', CASES[:5])
+@pytest.mark.parametrize('fraction', [0.0, 0.2, 0.5, 0.9])
+def test_qtree_for_a_budget_is_the_best_lagrangian_tree_within_it(shape, seed, fraction):
+    tree, trees, cost, gain = brute_force(shape, seed)
+    # Every Lagrangian-optimal tree over a fine grid of prices.
+    candidates = [solvers.qtree_search(tree, beta) for beta in np.geomspace(1e-3, 1e6, 400)]
+    rate = solvers.qtree_search(tree, D=fraction * tree.H_X)
+    assert rate.I_X <= fraction * tree.H_X
+    assert rate.I_Y >= max(c.I_Y for c in candidates if c.I_X <= fraction * tree.H_X) - 1e-12
+    floor = fraction * tree.I_XY
+    relevance = solvers.qtree_search(tree, D_hat=floor)
+    assert relevance.I_Y >= floor
+    assert relevance.I_X <= min(c.I_X for c in candidates if c.I_Y >= floor) + 1e-12
+    milp = solvers.solve(tree, D=rate.I_X, mip_rel_gap=0.0)
+    assert milp.I_Y >= rate.I_Y - 1e-12
