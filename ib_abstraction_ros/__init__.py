@@ -1,0 +1,27 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+Information-bottleneck quadtree abstractions of occupancy grid maps.
+
+The package reads map_server maps (:mod:`ib_abstraction_ros.maps`), makes synthetic test maps
+(:mod:`ib_abstraction_ros.scenarios`) and computes quadtree abstractions that keep the most
+relevant information under a compression budget. Importing the package loads nothing heavy:
+import the submodules you need.
+"""
+
+__all__ = ['__version__']
+
+__version__ = '0.1.0'
