@@ -23,6 +23,7 @@ N_int(T_W) of levels 0..L-1 are numbered level by level in row-major order, so n
 these ids that marks its expanded (interior) nodes.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -91,6 +92,35 @@ def _children_reduce(ufunc, level_array: np.ndarray, fill) -> np.ndarray:
 def _sum_children(level_array: np.ndarray, fill) -> np.ndarray:
     """Return the sum over the four children of every node of the level above."""
     return _children_reduce(np.add, level_array, fill)
+
+
+def _level_view(per_node: np.ndarray, level: int, shape: tuple[int, int]) -> np.ndarray:
+    """Return the part of a per-node vector's level that overlaps the map, as 2-D."""
+    count = 1 << level
+    block = per_node[level_offset(level):level_offset(level + 1)].reshape(count, count)
+    return block[:shape[0], :shape[1]]
+
+
+def _relevance_step(child_mass: np.ndarray, child_occupied: np.ndarray,
+                    child_value: np.ndarray, child_mixed: np.ndarray) -> tuple:
+    """
+    Return occupied mass, uniform value, mixedness and dIy of the parents of a block.
+
+    A node is mixed when two cells of positive mass below it differ in p(y=1|x); its
+    uniform value is that common p(y=1|x), NaN when it is mixed or has no mass.
+    """
+    occupied = _sum_children(child_occupied, 0.0)
+    low = _children_reduce(np.fmin, child_value, np.nan)
+    high = _children_reduce(np.fmax, child_value, np.nan)
+    mixed = (low < high) | _children_reduce(np.logical_or, child_mixed, False)
+    value = np.where(mixed, np.nan, low)
+    gain = np.zeros(occupied.shape)
+    rows, cols = np.nonzero(mixed)
+    for chunk in range(0, rows.size, _CHUNK):
+        r, c = rows[chunk:chunk + _CHUNK], cols[chunk:chunk + _CHUNK]
+        gain[r, c] = relevant_split_information(_gather_children(child_mass, r, c),
+                                                _gather_children(child_occupied, r, c))
+    return occupied, value, mixed, gain
 
 
 def _gather_children(level_array: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -245,6 +275,9 @@ class QuadTree:
         overlap the map, ``r < ceil(H / 2^(L - k))`` and likewise c. The rest has no mass.
     occupied : tuple of ndarray
         p(t, y=1) for levels 0..L, over the same extent.
+    value : tuple of ndarray
+        For levels 0..L, the p(y=1|x) that all cells of positive mass below a node share; NaN
+        where they differ or there are none. Level L holds p(y=1|x) of the cells.
     dIx : ndarray
         dIx(t) = p(t) H(Pi) of every interior node, by node id.
     dIy : ndarray
@@ -255,8 +288,8 @@ class QuadTree:
     H_X : float
         H(X) of the grid.
     I_XY : float
-        I(X;Y) of the grid, as the exactly rounded sum of dIy; it is zero exactly on a grid
-        without information.
+        I(X;Y) of the grid, as the sum of dIy; it is zero exactly on a grid without
+        information.
 
     """
 
@@ -264,6 +297,7 @@ class QuadTree:
     depth: int
     mass: tuple[np.ndarray, ...]
     occupied: tuple[np.ndarray, ...]
+    value: tuple[np.ndarray, ...]
     dIx: np.ndarray
     dIy: np.ndarray
     informative: np.ndarray
@@ -296,46 +330,85 @@ class QuadTree:
         p_occupied, prior = _validate_grid(p_occupied, prior)
         height, width = p_occupied.shape
         depth = padded_depth((height, width))
-        # Levels are stored over the map's extent only; the padding beyond has no mass.
-        mass = prior
-        occupied = prior * p_occupied
-        known = prior > 0
-        # The range of p(y=1|x) over the cells of positive mass below each node.
-        low = np.where(known, p_occupied, np.inf)
-        high = np.where(known, p_occupied, -np.inf)
-        mixed = np.zeros((height, width), dtype=bool)
-        negentropy = xlogx(mass)
         num_nodes = level_offset(depth)
         dix, diy = np.zeros(num_nodes), np.zeros(num_nodes)
         informative = np.zeros(num_nodes, dtype=bool)
-
-        masses, occupieds = [mass], [occupied]
+        # Levels are stored over the map's extent only; the padding beyond has no mass.
+        masses, occupieds = [prior], [prior * p_occupied]
+        values = [np.where(prior > 0, p_occupied, np.nan)]
+        mixed = np.zeros((height, width), dtype=bool)
+        negentropy = xlogx(prior)
         for level in range(depth - 1, -1, -1):
-            child_mass, child_occupied = masses[-1], occupieds[-1]
-            mass, occupied = _sum_children(child_mass, 0.0), _sum_children(child_occupied, 0.0)
+            mass = _sum_children(masses[-1], 0.0)
             parent_negentropy = xlogx(mass)
-            count = 1 << level
-            rect = (slice(0, mass.shape[0]), slice(0, mass.shape[1]))
-            level_ids = slice(level_offset(level), level_offset(level + 1))
-            dix[level_ids].reshape(count, count)[rect] = np.maximum(
-                parent_negentropy - _sum_children(negentropy, 0.0), 0.0)
-            low = _children_reduce(np.minimum, low, np.inf)
-            high = _children_reduce(np.maximum, high, -np.inf)
-            mixed = (low < high) | _children_reduce(np.logical_or, mixed, False)
-            informative[level_ids].reshape(count, count)[rect] = mixed
-            gain = diy[level_ids].reshape(count, count)
-            rows, cols = np.nonzero(mixed)
-            for chunk in range(0, rows.size, _CHUNK):
-                r, c = rows[chunk:chunk + _CHUNK], cols[chunk:chunk + _CHUNK]
-                gain[r, c] = relevant_split_information(_gather_children(child_mass, r, c),
-                                                        _gather_children(child_occupied, r, c))
+            dix_level = _level_view(dix, level, mass.shape)
+            dix_level[...] = np.maximum(parent_negentropy - _sum_children(negentropy, 0.0), 0.0)
+            occupied, value, mixed, gain = _relevance_step(masses[-1], occupieds[-1], values[-1],
+                                                           mixed)
+            _level_view(diy, level, mass.shape)[...] = gain
+            _level_view(informative, level, mass.shape)[...] = mixed
             negentropy = parent_negentropy
             masses.append(mass)
             occupieds.append(occupied)
-
+            values.append(value)
         return cls(shape=(height, width), depth=depth, mass=tuple(reversed(masses)),
-                   occupied=tuple(reversed(occupieds)), dIx=dix, dIy=diy,
-                   informative=informative, H_X=entropy(prior), I_XY=math.fsum(diy))
+                   occupied=tuple(reversed(occupieds)), value=tuple(reversed(values)),
+                   dIx=dix, dIy=diy, informative=informative, H_X=entropy(prior),
+                   I_XY=float(diy.sum()))
+
+    def updated(self, p_occupied, prior=None) -> 'QuadTree':
+        """
+        Return the tree of a changed grid, recomputing only the nodes above changed cells.
+
+        With the same shape and prior, dIx is unchanged and dIy changes only on the paths
+        from the changed cells to the root, so only the bounding box of the changes is
+        recomputed, level by level. Otherwise the tree is built anew.
+
+        Parameters
+        ----------
+        p_occupied : array_like
+            The new p(y=1|x), shape (H, W).
+        prior : array_like, optional
+            The new prior, as in :meth:`from_grid`.
+
+        Returns
+        -------
+        QuadTree
+            A tree equal to ``QuadTree.from_grid(p_occupied, prior)``; this one is unchanged.
+
+        """
+        p_occupied, prior = _validate_grid(p_occupied, prior)
+        if p_occupied.shape != self.shape or not np.array_equal(prior, self.mass[-1]):
+            return QuadTree.from_grid(p_occupied, prior)
+        known = prior > 0
+        rows, cols = np.nonzero(known & (p_occupied != self.value[-1]))
+        if rows.size == 0:
+            return self
+        top, bottom, left, right = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        occupieds = [a.copy() for a in self.occupied]
+        values = [a.copy() for a in self.value]
+        diy, informative = self.dIy.copy(), self.informative.copy()
+        box = (slice(top, bottom), slice(left, right))
+        occupieds[-1][box] = prior[box] * p_occupied[box]
+        values[-1][box] = np.where(known[box], p_occupied[box], np.nan)
+        mixed = np.zeros(self.shape, dtype=bool)
+        for level in range(self.depth - 1, -1, -1):
+            # The parents of the box, and their children's box aligned to pairs.
+            top, bottom, left, right = top // 2, (bottom + 1) // 2, left // 2, (right + 1) // 2
+            child = (slice(2 * top, 2 * bottom), slice(2 * left, 2 * right))
+            child_mixed = mixed[child] if level == self.depth - 1 else \
+                _level_view(informative, level + 1, self.mass[level + 1].shape)[child]
+            occupied, value, parent_mixed, gain = _relevance_step(
+                self.mass[level + 1][child], occupieds[level + 1][child],
+                values[level + 1][child], child_mixed)
+            box = (slice(top, bottom), slice(left, right))
+            shape = self.mass[level].shape
+            occupieds[level][box] = occupied
+            values[level][box] = value
+            _level_view(diy, level, shape)[box] = gain
+            _level_view(informative, level, shape)[box] = parent_mixed
+        return dataclasses.replace(self, occupied=tuple(occupieds), value=tuple(values),
+                                   dIy=diy, informative=informative, I_XY=float(diy.sum()))
 
     @property
     def num_nodes(self) -> int:

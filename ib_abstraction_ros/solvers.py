@@ -54,6 +54,8 @@ METHODS = ('milp', 'milp-full', 'qtree', 'relaxation')
 
 # Q-tree search for a budget bisects log(1 / beta) over this range.
 _LOG_PRICE_RANGE = 40.0
+# D_hat = I(X;Y) may come out of another summation order a few ulps above the tree's gain.
+_SUM_TOLERANCE = 1e-12
 _BISECTIONS = 60
 
 
@@ -204,9 +206,12 @@ def _finish(tree: QuadTree, expanded: np.ndarray, *, method: str, status: str, f
                        dual_bound=dual_bound, gap=gap, seconds=seconds)
 
 
-def _floor_message(tree: QuadTree, bound: float) -> str:
-    return (f'the relevance floor D_hat = {bound:.6g} nats exceeds the information of the '
-            f'map, I(X;Y) = {tree.I_XY:.6g} nats')
+def _reachable_floor(tree: QuadTree, bound: float, total_gain: float) -> float:
+    """Return D_hat, capped at the gain of the whole tree when it is rounding above it."""
+    if bound > total_gain * (1 + _SUM_TOLERANCE):
+        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the '
+                          f'information of the map, I(X;Y) = {tree.I_XY:.6g} nats')
+    return min(bound, total_gain)
 
 
 _STATUS = {
@@ -348,8 +353,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
         ids, parent = core.ids, core.parent
     cost, gain = tree.dIx[ids], tree.dIy[ids]
     total_gain = math.fsum(gain)
-    if form == 'relevance' and bound > total_gain:
-        raise SolverError(_floor_message(tree, bound))
+    if form == 'relevance':
+        bound = _reachable_floor(tree, bound, total_gain)
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:
@@ -463,8 +468,8 @@ def qtree_search(tree: QuadTree, beta=None, *, D=None, D_hat=None) -> Abstractio
     start = time.perf_counter()
     if beta is None:
         form, bound = _validate_budget(D, D_hat)
-        if form == 'relevance' and bound > math.fsum(tree.dIy):
-            raise SolverError(_floor_message(tree, bound))
+        if form == 'relevance':
+            bound = _reachable_floor(tree, bound, math.fsum(tree.dIy[tree.informative]))
         expanded = _lagrangian_tree_within(tree, form, bound)
         return _finish(tree, expanded, method='qtree', status='optimal', form=form,
                        dual_bound=None, seconds=time.perf_counter() - start)
@@ -514,8 +519,8 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
     start = time.perf_counter()
     core = informative_core(tree)
     total_gain = math.fsum(core.gain)
-    if form == 'relevance' and bound > total_gain:
-        raise SolverError(_floor_message(tree, bound))
+    if form == 'relevance':
+        bound = _reachable_floor(tree, bound, total_gain)
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     status, lp_bound = 'optimal', 0.0
     if core.ids.size and total_gain > 0 and bound > 0:

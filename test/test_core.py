@@ -204,3 +204,32 @@ def test_coordinates_and_parents_round_trip():
         expected = -1 if k == 0 else level_offset(k - 1) + (r // 2) * (1 << (k - 1)) + c // 2
         assert parent == expected
     assert list(itertools.islice(tree.parents(ids), 6)) == [-1, 0, 0, 0, 0, 1]
+
+
+@pytest.mark.parametrize('shape,box', [((37, 53), (3, 9, 40, 52)), ((64, 64), (0, 1, 0, 1)),
+                                       ((20, 9), (19, 20, 8, 9)), ((33, 17), (0, 33, 0, 17))])
+def test_incremental_update_equals_a_fresh_build(shape, box):
+    rng = np.random.default_rng(4)
+    p = np.round(rng.random(shape), 1)
+    tree = QuadTree.from_grid(p)
+    changed = p.copy()
+    top, bottom, left, right = box
+    changed[top:bottom, left:right] = np.round(rng.random((bottom - top, right - left)), 1)
+    updated, fresh = tree.updated(changed), QuadTree.from_grid(changed)
+    assert np.array_equal(updated.dIx, fresh.dIx)
+    assert np.allclose(updated.dIy, fresh.dIy, rtol=1e-13, atol=0)
+    assert np.array_equal(updated.informative, fresh.informative)
+    for ours, theirs in zip(updated.value, fresh.value):
+        assert np.array_equal(ours, theirs, equal_nan=True)
+    assert math.isclose(updated.I_XY, fresh.I_XY, rel_tol=1e-13)
+    assert tree.updated(p) is tree
+    assert not np.array_equal(tree.dIy, updated.dIy) or np.array_equal(p, changed)
+
+
+def test_update_with_another_prior_or_shape_rebuilds():
+    p = np.random.default_rng(0).random((6, 6))
+    tree = QuadTree.from_grid(p)
+    prior = np.ones((6, 6))
+    prior[0, 0] = 0
+    assert math.isclose(tree.updated(p, prior).H_X, math.log(35))
+    assert tree.updated(p[:5]).shape == (5, 6)
