@@ -15,8 +15,17 @@
 """
 The ``ib-abstraction`` command: run the core on map files.
 
-``ib-abstraction solve MAP (--D NATS | --D-hat NATS) [--method ...] [--json]`` where MAP is a
-map_server YAML, a ``.npy`` array of p(occupied) (rows = y) or ``scenario:NAME[:SIZE[:SEED]]``.
+MAP is a map_server YAML, a ``.npy`` array of p(occupied) (rows = y) or
+``scenario:NAME[:SIZE[:SEED]]``.
+
+- ``ib-abstraction solve MAP (--D NATS | --D-hat NATS) [--method ...] [--json]`` solves one
+  budget.
+- ``ib-abstraction render MAP (--D NATS... | --D-hat NATS...) -o FIGURE`` draws the map beside
+  its abstractions.
+- ``ib-abstraction plane MAP [-o FIGURE] [--json POINTS]`` computes the information plane of
+  the MILP, Q-tree search, the convex relaxation and uniform coarsening.
+
+``render`` and ``plane -o`` need the ``plot`` extra (matplotlib), imported only by them.
 """
 
 import argparse
@@ -30,7 +39,9 @@ import numpy as np
 
 from .errors import AbstractionError, InputError, MapFileError
 from .maps import load_map, occupancy_to_probability, UNKNOWN_POLICIES
+from .plane import COMPARISONS, dominance_pairs, information_plane
 from .quadtree import QuadTree
+from .render import check_figure_path, plane_figure, render_abstractions
 from .scenarios import make_scenario
 from .solvers import Abstraction, METHODS, solve
 
@@ -49,6 +60,27 @@ def _scenario(spec: str) -> np.ndarray:
     size = numbers[0] if numbers else None
     seed = numbers[1] if len(numbers) > 1 else 0
     return make_scenario(parts[0], size=size, seed=seed)
+
+
+def _read_map(spec: str, unknown_policy: str, unknown_probability: float) -> tuple:
+    """Return p(y=1|x), the prior and the mask of unknown cells, None for a .npy array."""
+    if spec.startswith('scenario:'):
+        occupancy = _scenario(spec)
+    elif spec.endswith('.npy'):
+        try:
+            grid = np.load(spec, allow_pickle=False)
+        except (OSError, ValueError) as error:
+            raise MapFileError(f'cannot read {spec}: {error}') from None
+        if not np.issubdtype(grid.dtype, np.number) or grid.dtype == np.complex128:
+            raise MapFileError(f'{spec} does not hold a real array')
+        return np.asarray(grid, dtype=np.float64), None, None
+    elif Path(spec).suffix in ('.yaml', '.yml'):
+        occupancy = load_map(spec).occupancy
+    else:
+        raise InputError(f'MAP must be a .yaml, a .npy or scenario:NAME, got {spec!r}')
+    p_occupied, prior = occupancy_to_probability(occupancy, unknown_policy,
+                                                 unknown_probability)
+    return p_occupied, prior, np.asarray(occupancy) == -1
 
 
 def load_grid(spec: str, unknown_policy: str = 'probability',
@@ -76,21 +108,19 @@ def load_grid(spec: str, unknown_policy: str = 'probability',
         On a bad specification or file.
 
     """
-    if spec.startswith('scenario:'):
-        occupancy = _scenario(spec)
-    elif spec.endswith('.npy'):
-        try:
-            grid = np.load(spec, allow_pickle=False)
-        except (OSError, ValueError) as error:
-            raise MapFileError(f'cannot read {spec}: {error}') from None
-        if not np.issubdtype(grid.dtype, np.number) or grid.dtype == np.complex128:
-            raise MapFileError(f'{spec} does not hold a real array')
-        return np.asarray(grid, dtype=np.float64), None
-    elif Path(spec).suffix in ('.yaml', '.yml'):
-        occupancy = load_map(spec).occupancy
-    else:
-        raise InputError(f'MAP must be a .yaml, a .npy or scenario:NAME, got {spec!r}')
-    return occupancy_to_probability(occupancy, unknown_policy, unknown_probability)
+    p_occupied, prior, _ = _read_map(spec, unknown_policy, unknown_probability)
+    return p_occupied, prior
+
+
+def _map_arguments(command: argparse.ArgumentParser) -> None:
+    """Add MAP, the unknown-cell options and the time limit to a subcommand."""
+    command.add_argument(
+        'map', metavar='MAP',
+        help='map_server YAML, .npy array of p(occupied) or scenario:NAME[:SIZE[:SEED]]')
+    command.add_argument('--unknown-policy', choices=UNKNOWN_POLICIES, default='probability')
+    command.add_argument('--unknown-probability', type=float, default=0.5, metavar='P')
+    command.add_argument('--time-limit', type=float, default=60.0, metavar='S',
+                         help='seconds each solve may take')
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -101,9 +131,7 @@ def _parser() -> argparse.ArgumentParser:
     solve_command = commands.add_parser(
         'solve', help='solve one budget and print the abstraction',
         description='Solve the rate form (--D) or the relevance form (--D-hat).')
-    solve_command.add_argument(
-        'map', metavar='MAP',
-        help='map_server YAML, .npy array of p(occupied) or scenario:NAME[:SIZE[:SEED]]')
+    _map_arguments(solve_command)
     budget = solve_command.add_mutually_exclusive_group()
     budget.add_argument('--D', type=float, metavar='NATS', dest='D',
                         help='rate budget: maximise I_Y s.t. I_X <= D')
@@ -112,13 +140,53 @@ def _parser() -> argparse.ArgumentParser:
     solve_command.add_argument('--method', choices=METHODS, default='milp')
     solve_command.add_argument('--beta', type=float,
                                help='Q-tree search trade-off (required by --method qtree)')
-    solve_command.add_argument('--unknown-policy', choices=UNKNOWN_POLICIES,
-                               default='probability')
-    solve_command.add_argument('--unknown-probability', type=float, default=0.5, metavar='P')
-    solve_command.add_argument('--time-limit', type=float, default=60.0, metavar='S')
     solve_command.add_argument('--mip-rel-gap', type=float, default=1e-6)
     solve_command.add_argument('--json', action='store_true',
                                help='print one JSON object instead of a summary')
+
+    render_command = commands.add_parser(
+        'render', help='draw the map beside its abstractions',
+        description='Draw the map beside its abstractions at one or more budgets: leaves '
+                    'outlined and shaded by p(y=1|t), unknown cells tinted. Needs the plot '
+                    'extra (matplotlib).')
+    _map_arguments(render_command)
+    budgets = render_command.add_mutually_exclusive_group(required=True)
+    budgets.add_argument('--D', type=float, nargs='+', metavar='NATS', dest='D',
+                         help='rate budgets: maximise I_Y s.t. I_X <= D, one panel each')
+    budgets.add_argument('--D-hat', type=float, nargs='+', metavar='NATS', dest='D_hat',
+                         help='relevance floors: minimise I_X s.t. I_Y >= D_hat')
+    render_command.add_argument('-o', '--output', required=True, metavar='FIGURE',
+                                help='image to write; .png, .pdf, .svg, ...')
+    render_command.add_argument('--method', choices=METHODS, default='milp')
+    render_command.add_argument('--mip-rel-gap', type=float, default=1e-6, metavar='G')
+    render_command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
+                                help='resolution of raster images')
+
+    plane_command = commands.add_parser(
+        'plane', help='compare the methods in the information plane',
+        description='Sweep the MILP densely over D and solve it at the rate of every point '
+                    'of Q-tree search (swept over beta), the convex relaxation (truncated at '
+                    '0.5) and uniform coarsening to 2^k x 2^k blocks; plot the normalised '
+                    'information plane (-o, needs the plot extra) and write the points '
+                    '(--json).')
+    _map_arguments(plane_command)
+    plane_command.add_argument('-o', '--output', metavar='FIGURE',
+                               help='image to write; .png, .pdf, .svg, ...')
+    plane_command.add_argument('--json', metavar='POINTS', dest='json_path',
+                               help='write the points as a JSON list')
+    plane_command.add_argument('--points', type=int, default=41, metavar='N',
+                               help='evenly spaced budgets of the dense MILP sweep')
+    plane_command.add_argument('--betas', type=int, default=40, metavar='N',
+                               help='beta values of the Q-tree search sweep')
+    plane_command.add_argument('--relaxations', type=int, default=12, metavar='N',
+                               help='budgets of the convex relaxation sweep')
+    plane_command.add_argument('--methods', nargs='+', choices=COMPARISONS,
+                               default=list(COMPARISONS),
+                               help='the methods to compare with the MILP')
+    plane_command.add_argument('--mip-rel-gap', type=float, default=0.0, metavar='G',
+                               help='relative gap of the MILP solves; 0 asks for proven optima')
+    plane_command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
+                               help='resolution of raster images')
     return parser
 
 
@@ -151,11 +219,20 @@ def _summary(spec: str, result: Abstraction, seconds: float) -> str:
     ])
 
 
-def _solve(args: argparse.Namespace) -> int:
-    for name in ('D', 'D_hat', 'beta', 'unknown_probability', 'time_limit', 'mip_rel_gap'):
-        value = getattr(args, name)
-        if value is not None and math.isnan(value):
+def _check_numbers(args: argparse.Namespace, names: tuple[str, ...]) -> None:
+    """Raise InputError if an option, or a value of a list option, is NaN."""
+    for name in names:
+        value = getattr(args, name, None)
+        values = value if isinstance(value, list) else [value]
+        if any(item is not None and math.isnan(item) for item in values):
             raise InputError(f'--{name.replace("_", "-")} is NaN')
+
+
+_NUMBERS = ('D', 'D_hat', 'beta', 'unknown_probability', 'time_limit', 'mip_rel_gap', 'dpi')
+
+
+def _solve(args: argparse.Namespace) -> int:
+    _check_numbers(args, _NUMBERS)
     if args.method != 'qtree' and args.D is None and args.D_hat is None:
         raise InputError('give --D NATS (rate form) or --D-hat NATS (relevance form)')
     start = time.perf_counter()
@@ -169,6 +246,91 @@ def _solve(args: argparse.Namespace) -> int:
     else:
         print(_summary(args.map, result, seconds))
     return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    _check_numbers(args, _NUMBERS)
+    check_figure_path(args.output)
+    p_occupied, prior, unknown = _read_map(args.map, args.unknown_policy,
+                                           args.unknown_probability)
+    tree = QuadTree.from_grid(p_occupied, prior)
+    form, bounds = ('D', args.D) if args.D is not None else ('D_hat', args.D_hat)
+    suffix = '' if args.method == 'milp' else f' ({args.method})'
+    panels = []
+    for bound in bounds:
+        result = solve(tree, method=args.method, time_limit=args.time_limit,
+                       mip_rel_gap=args.mip_rel_gap, **{form: bound})
+        panels.append((f'{form} = {bound:g} nats{suffix}', result))
+    render_abstractions(tree, p_occupied, panels, args.output, unknown=unknown, title=args.map,
+                        dpi=args.dpi)
+    for label, result in panels:
+        share = result.I_Y / tree.I_XY if tree.I_XY > 0 else 1.0
+        print(f'{label:<24} I_X {result.I_X:9.6f}  I_Y {result.I_Y:9.6f} '
+              f'({100 * share:5.1f}% of I(X;Y))  leaves {len(result.leaves)}  {result.status}')
+    print(f'wrote {args.output}')
+    return 0
+
+
+def _plane_summary(spec: str, tree: QuadTree, points: list[dict], seconds: float) -> str:
+    """Describe the plane: point counts, dominance and the uniform baseline at equal rate."""
+    def share(value: float) -> str:
+        return f'{100 * (value / tree.I_XY if tree.I_XY > 0 else 1.0):6.2f}%'
+
+    counts = ', '.join(f'{method} {sum(point["method"] == method for point in points)}'
+                       for method in ('milp', *COMPARISONS))
+    pairs = dominance_pairs(points)
+    below = [best['I_Y'] - other['I_Y'] for other, best in pairs
+             if best['I_Y'] < other['I_Y']]
+    dominance = (f'the MILP is at or above all {len(pairs)} comparison points at their I_X'
+                 if not below else
+                 f'the MILP is below {len(below)} of {len(pairs)} comparison points at their '
+                 f'I_X, by up to {-min(below):.3g} nats')
+    lines = [
+        f'map        {spec}: {tree.shape[1]} x {tree.shape[0]} cells, tree depth {tree.depth}',
+        f'H(X)       {tree.H_X:.6f} nats, I(X;Y) {tree.I_XY:.6f} nats',
+        f'points     {counts}',
+        f'dominance  {dominance}',
+    ]
+    uniform = [(other, best) for other, best in pairs if other['method'] == 'uniform']
+    if uniform:
+        lines.append('equal rate  share of I(X;Y) kept by uniform 2^k x 2^k blocks and by the '
+                     'MILP at the same I_X')
+        lines.append('    k  block side  I_X nats   uniform     milp  milp status')
+        for other, best in uniform:
+            lines.append(f'   {other["k"]:2d}  {1 << other["k"]:10d}  {other["I_X"]:8.4f}  '
+                         f'{share(other["I_Y"])}  {share(best["I_Y"])}  {best["status"]}')
+    lines.append(f'seconds    {seconds:.1f}')
+    return '\n'.join(lines)
+
+
+def _plane(args: argparse.Namespace) -> int:
+    _check_numbers(args, _NUMBERS)
+    if args.output is None and args.json_path is None:
+        raise InputError('give -o FIGURE, --json POINTS or both')
+    if args.output is not None:
+        check_figure_path(args.output)
+    start = time.perf_counter()
+    p_occupied, prior = load_grid(args.map, args.unknown_policy, args.unknown_probability)
+    tree = QuadTree.from_grid(p_occupied, prior)
+    points = information_plane(tree, methods=args.methods, points=args.points,
+                               betas=args.betas, relaxations=args.relaxations,
+                               time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap)
+    seconds = time.perf_counter() - start
+    written = []
+    if args.json_path is not None:
+        with open(args.json_path, 'w', encoding='utf-8') as stream:
+            json.dump(points, stream, indent=1)
+        written.append(args.json_path)
+    if args.output is not None:
+        plane_figure(points, args.output, h_x=tree.H_X, i_xy=tree.I_XY, title=args.map,
+                     dpi=args.dpi)
+        written.append(args.output)
+    print(_plane_summary(args.map, tree, points, seconds))
+    print(f'wrote      {", ".join(written)}')
+    return 0
+
+
+_COMMANDS = {'solve': _solve, 'render': _render, 'plane': _plane}
 
 
 def main(argv=None) -> int:
@@ -188,7 +350,7 @@ def main(argv=None) -> int:
     """
     args = _parser().parse_args(argv)
     try:
-        return _solve(args)
+        return _COMMANDS[args.command](args)
     except (AbstractionError, OSError) as error:
         print(f'ib-abstraction: error: {error}', file=sys.stderr)
         return 1
