@@ -265,8 +265,10 @@ def _run_highs(model: tuple, *, time_limit: float, mip_rel_gap: float,
     highs.setOptionValue('time_limit', float(time_limit))
     highs.setOptionValue('mip_rel_gap', float(mip_rel_gap))
     highs.setOptionValue('mip_abs_gap', 0.0)
-    highs.setOptionValue('mip_feasibility_tolerance', 1e-9)
-    highs.setOptionValue('primal_feasibility_tolerance', 1e-9)
+    # HiGHS's smallest tolerances: deep nodes' scaled gains are far below the defaults.
+    for tolerance in ('mip_feasibility_tolerance', 'primal_feasibility_tolerance',
+                      'dual_feasibility_tolerance'):
+        highs.setOptionValue(tolerance, 1e-10)
     highs.setOptionValue('small_matrix_value', 1e-12)
     status = highs.passModel(*model)
     if status == highspy.HighsStatus.kError:
