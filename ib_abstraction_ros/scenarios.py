@@ -20,18 +20,35 @@ Every scenario is deterministic: the same seed and size give the same array, bui
 :func:`numpy.random.default_rng`. A scenario returns ``int8`` occupancy in -1..100 in the
 ``nav_msgs/OccupancyGrid`` convention (row index = y, row 0 at the bottom). Its layout is
 drawn in coordinates relative to the map's sides, so one seed gives the same world at every
-size, sampled more finely on a larger grid.
+size, sampled more finely on a larger grid. :func:`slam_frames` plays a floor plan as the
+growing map of a robot that explores it, one :class:`~ib_abstraction_ros.maps.MapData` per
+step.
 """
 
 from collections.abc import Callable
+from collections.abc import Iterator
+from dataclasses import dataclass
+import math
 from numbers import Integral
+from numbers import Real
 
 import numpy as np
 from scipy import ndimage
 
 from .errors import InputError
+from .maps import MapData
 
-__all__ = ['SCENARIOS', 'floorplan', 'make_scenario', 'terrain']
+__all__ = [
+    'DEFAULT_FRAME_COUNTS',
+    'SCENARIOS',
+    'SCENARIO_RESOLUTION',
+    'floorplan',
+    'make_scenario',
+    'scenario_frames',
+    'slam',
+    'slam_frames',
+    'terrain',
+]
 
 _UNKNOWN = -1
 _FREE = 0
@@ -53,8 +70,32 @@ _UNEXPLORED_ROOM_CHANCE = 0.25
 _FURNISHED_ROOM_CHANCE = 0.6
 _SIDE_INDEX = {'left': 0, 'bottom': 1, 'right': 2, 'top': 3}
 
+# SLAM: the robot's sensor range and path step as fractions of the map's longer side, the
+# grid on which the reveal times are computed, how many frames the door stays put, and the
+# final map's default side.
+_SENSOR_RANGE = 0.18
+_PATH_STEP = 0.005
+_REVEAL_GRID = 64
+_DOOR_FRAMES = 2
+_SLAM_SIZE = 128
+
+# Side of a cell of a scenario frame, in metres.
+SCENARIO_RESOLUTION = 0.05
+
 _Rect = tuple[float, float, float, float]
 _Segment = tuple[str, float, float, float]
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where a floor plan's building and corridors lie, in map-relative units."""
+
+    left: float
+    bottom: float
+    right: float
+    top: float
+    cross_x: float
+    cross_y: float
 
 
 def terrain(size: int | tuple[int, int] = 128, seed: int = 0) -> np.ndarray:
@@ -134,7 +175,206 @@ def floorplan(size: int | tuple[int, int] = 256, seed: int = 0) -> np.ndarray:
 
     """
     height, width = _grid_shape(size)
-    rng = np.random.default_rng(_checked_seed(seed))
+    plan, _ = _draw_floorplan(height, width, _checked_seed(seed))
+    return plan.grid
+
+
+def slam(size: int | tuple[int, int] = _SLAM_SIZE, seed: int = 0) -> np.ndarray:
+    """
+    Make the final map of the ``slam`` scenario: the fully explored floor plan.
+
+    It is the last frame of :func:`slam_frames` for any frame count, and equals
+    :func:`floorplan` of the same size and seed.
+
+    Parameters
+    ----------
+    size : int or tuple of int
+        Side length of a square map, or (height, width); each at least 1.
+    seed : int
+        Seed of the random layout, at least 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``int8`` array of shape (height, width) with values -1, 0 and 100.
+
+    Raises
+    ------
+    InputError
+        If the size or seed is invalid.
+
+    """
+    return next(slam_frames(1, size, seed)).occupancy
+
+
+def slam_frames(
+    count: int = 10,
+    size: int | tuple[int, int] = _SLAM_SIZE,
+    seed: int = 0,
+    resolution: float = SCENARIO_RESOLUTION,
+) -> Iterator[MapData]:
+    """
+    Make the growing map of a robot that explores a floor plan, one frame per step.
+
+    The world is :func:`floorplan` of ``size`` and ``seed``. The robot starts where the
+    corridors cross, at the map frame's origin (0, 0), drives to the ends of the horizontal
+    corridor and then of the vertical one, and sees everything within a fixed range of its
+    path, through walls. Frame k (0-based) shows what it has seen after the fraction
+    (k + 1) / count of its drive; the rest is unknown (-1). A frame's grid is the bounding
+    box of what has been seen, so width and height grow and, when the box grows to the left
+    or down, the origin moves: a world feature keeps its place in the map frame. The last
+    frame is the whole floor plan, including space the path never came near. One door seen
+    early is open in the last two frames, closed in the two before them, and so on back.
+
+    Parameters
+    ----------
+    count : int
+        Number of frames, at least 1.
+    size : int or tuple of int
+        Side of the final, square map, or its (height, width); each at least 1.
+    seed : int
+        Seed of the floor plan, at least 0.
+    resolution : float
+        Side of a cell in metres.
+
+    Returns
+    -------
+    collections.abc.Iterator of MapData
+        The frames, made one at a time; ``source`` reads e.g. ``'slam frame 3/10'``.
+
+    Raises
+    ------
+    InputError
+        If the count, size, seed or resolution is invalid (raised by this call, before the
+        first frame).
+
+    """
+    checked_count = _checked_count(count)
+    height, width = _grid_shape(size)
+    checked_seed = _checked_seed(seed)
+    return _slam_frames(checked_count, height, width, checked_seed,
+                        _checked_resolution(resolution))
+
+
+SCENARIOS: dict[str, Callable[..., np.ndarray]] = {
+    'terrain': terrain,
+    'floorplan': floorplan,
+    'slam': slam,
+}
+
+
+# Frames that scenario_frames makes when not told how many.
+DEFAULT_FRAME_COUNTS = {'terrain': 1, 'floorplan': 1, 'slam': 10}
+
+
+def scenario_frames(
+    name: str,
+    count: int | None = None,
+    size: int | tuple[int, int] | None = None,
+    seed: int = 0,
+    resolution: float = SCENARIO_RESOLUTION,
+) -> Iterator[MapData]:
+    """
+    Make a sequence of maps of a scenario, placed in the world.
+
+    ``slam`` gives the frames of :func:`slam_frames`. Any other scenario gives ``count``
+    maps of seeds ``seed``, ``seed + 1``, ... with their origin at (0, 0).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`SCENARIOS`.
+    count : int or None
+        Number of maps, at least 1; ``None`` takes :data:`DEFAULT_FRAME_COUNTS`.
+    size : int or tuple of int or None
+        Side length of a square (final) map, or (height, width); ``None`` takes the
+        scenario's default size.
+    seed : int
+        Seed of the first map, at least 0.
+    resolution : float
+        Side of a cell in metres.
+
+    Returns
+    -------
+    collections.abc.Iterator of MapData
+        The maps, made one at a time; ``source`` reads e.g. ``'terrain seed 3'``.
+
+    Raises
+    ------
+    InputError
+        If an argument is invalid (raised by this call, before the first map).
+
+    """
+    _checked_name(name)
+    count = DEFAULT_FRAME_COUNTS[name] if count is None else _checked_count(count)
+    if name == 'slam':
+        return slam_frames(count, _SLAM_SIZE if size is None else size, seed, resolution)
+    if size is not None:
+        _grid_shape(size)
+    first_seed = _checked_seed(seed)
+    resolution = _checked_resolution(resolution)
+    return (MapData(make_scenario(name, size, first_seed + index), resolution, (0.0, 0.0, 0.0),
+                    f'{name} seed {first_seed + index}')
+            for index in range(count))
+
+
+def make_scenario(
+    name: str,
+    size: int | tuple[int, int] | None = None,
+    seed: int = 0,
+) -> np.ndarray:
+    """
+    Make the synthetic map called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`SCENARIOS`.
+    size : int or tuple of int or None
+        Side length of a square map, or (height, width); ``None`` takes the scenario's
+        default size.
+    seed : int
+        Seed of the random layout, at least 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``int8`` occupancy of the scenario, values in -1..100.
+
+    Raises
+    ------
+    InputError
+        If the name is not a scenario, or the size or seed is invalid.
+
+    """
+    _checked_name(name)
+    if size is None:
+        return SCENARIOS[name](seed=seed)
+    return SCENARIOS[name](size=size, seed=seed)
+
+
+def _draw_floorplan(height: int, width: int, seed: int) -> tuple['_Plan', _Layout]:
+    """
+    Draw the floor plan of :func:`floorplan`.
+
+    Parameters
+    ----------
+    height : int
+        Number of rows.
+    width : int
+        Number of columns.
+    seed : int
+        Seed of the random layout.
+
+    Returns
+    -------
+    plan : _Plan
+        The drawn plan: its grid and the doors it opened.
+    layout : _Layout
+        Where the building and the corridors lie.
+
+    """
+    rng = np.random.default_rng(seed)
     plan = _Plan(height, width)
     left, right = rng.uniform(0.03, 0.08), rng.uniform(0.92, 0.97)
     bottom, top = rng.uniform(0.03, 0.08), rng.uniform(0.92, 0.97)
@@ -171,50 +411,7 @@ def floorplan(size: int | tuple[int, int] = 256, seed: int = 0) -> np.ndarray:
             for _ in range(rng.integers(1, 3)):
                 plan.fill(_furniture(plan.inside(room), rng), _OCCUPIED)
     plan.keep_reachable(rooms)
-    return plan.grid
-
-
-SCENARIOS: dict[str, Callable[..., np.ndarray]] = {
-    'terrain': terrain,
-    'floorplan': floorplan,
-}
-
-
-def make_scenario(
-    name: str,
-    size: int | tuple[int, int] | None = None,
-    seed: int = 0,
-) -> np.ndarray:
-    """
-    Make the synthetic map called ``name``.
-
-    Parameters
-    ----------
-    name : str
-        A key of :data:`SCENARIOS`.
-    size : int or tuple of int or None
-        Side length of a square map, or (height, width); ``None`` takes the scenario's
-        default size.
-    seed : int
-        Seed of the random layout, at least 0.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``int8`` occupancy of the scenario, values in -1..100.
-
-    Raises
-    ------
-    InputError
-        If the name is not a scenario, or the size or seed is invalid.
-
-    """
-    if not isinstance(name, str) or name not in SCENARIOS:
-        raise InputError(f'Unknown scenario {name!r}; the scenarios are '
-                         f'{", ".join(sorted(SCENARIOS))}.')
-    if size is None:
-        return SCENARIOS[name](seed=seed)
-    return SCENARIOS[name](size=size, seed=seed)
+    return plan, _Layout(left, bottom, right, top, cross_x, cross_y)
 
 
 class _Plan:
@@ -234,6 +431,7 @@ class _Plan:
         """
         self.grid = np.full((height, width), _UNKNOWN, dtype=np.int8)
         self.wall = max(1, round(_WALL * min(height, width)))
+        self.doors: list[_Rect] = []
 
     def fill(self, rect: _Rect, value: int) -> None:
         """
@@ -247,7 +445,7 @@ class _Plan:
             The occupancy value to write.
 
         """
-        self.grid[self._cells(rect)] = value
+        self.grid[self.cells(rect)] = value
 
     def outline(self, rect: _Rect) -> None:
         """
@@ -265,7 +463,7 @@ class _Plan:
     def door(self, orientation: str, position: float, start: float, stop: float,
              rng: np.random.Generator) -> None:
         """
-        Open a door at a random place in a wall segment.
+        Open a door at a random place in a wall segment, and note the wall it opened.
 
         Parameters
         ----------
@@ -284,8 +482,9 @@ class _Plan:
         margin = 0.5 * _DOOR + _WALL
         centre = rng.uniform(start + margin, stop - margin) if stop - start > 2 * margin \
             else 0.5 * (start + stop)
-        self.fill(self._band(orientation, position, centre - 0.5 * _DOOR,
-                             centre + 0.5 * _DOOR, 1.0), _FREE)
+        start, stop = centre - 0.5 * _DOOR, centre + 0.5 * _DOOR
+        self.fill(self._band(orientation, position, start, stop, 1.0), _FREE)
+        self.doors.append(self._band(orientation, position, start, stop, 0.0))
 
     def keep_reachable(self, rooms: list[_Rect]) -> None:
         """
@@ -302,7 +501,7 @@ class _Plan:
             return
         largest = np.argmax(np.bincount(labels.ravel())[1:]) + 1
         for room in rooms:
-            inside = self._cells(self.inside(room))
+            inside = self.cells(self.inside(room))
             if not np.any(labels[inside] == largest):
                 self.grid[inside] = _UNKNOWN
         self.grid[(labels != 0) & (labels != largest)] = _UNKNOWN
@@ -328,7 +527,7 @@ class _Plan:
         x0, y0, x1, y1 = rect
         return (x0 + dx, y0 + dy, x1 - dx, y1 - dy)
 
-    def _cells(self, rect: _Rect) -> tuple[slice, slice]:
+    def cells(self, rect: _Rect) -> tuple[slice, slice]:
         """
         Return the rows and columns of the cells whose centres lie in a rectangle.
 
@@ -380,6 +579,151 @@ class _Plan:
         if orientation == 'vertical':
             return (low, start - 0.5 * along, high, stop + 0.5 * along)
         return (start - 0.5 * along, low, stop + 0.5 * along, high)
+
+
+def _slam_frames(count: int, height: int, width: int, seed: int,
+                 resolution: float) -> Iterator[MapData]:
+    """
+    Yield the frames of :func:`slam_frames`, whose arguments are checked.
+
+    Parameters
+    ----------
+    count : int
+        Number of frames.
+    height : int
+        Rows of the final map.
+    width : int
+        Columns of the final map.
+    seed : int
+        Seed of the floor plan.
+    resolution : float
+        Side of a cell in metres.
+
+    Yields
+    ------
+    MapData
+        One frame per step of the robot's drive.
+
+    """
+    plan, layout = _draw_floorplan(height, width, seed)
+    world = plan.grid
+    reveal = _reveal_times(height, width, layout)
+    rows = (np.arange(height) * reveal.shape[0]) // height
+    cols = (np.arange(width) * reveal.shape[1]) // width
+    start_row = min(int(layout.cross_y * height), height - 1)
+    start_col = min(int(layout.cross_x * width), width - 1)
+    door = _first_door(plan, reveal, rows, cols)
+    # The times at which the robot sees new tiles; the frames before the last are spread
+    # evenly over them, so each frame sees more than the one before while there are enough.
+    events = np.unique(reveal[reveal < 1.0])
+    for index in range(count):
+        # Door state counts back from the last frame, which shows the floor plan as drawn.
+        closed = door is not None and (count - 1 - index) // _DOOR_FRAMES % 2 == 1
+        if index == count - 1 or events.size == 0:
+            seen = np.ones(reveal.shape, dtype=bool)
+        else:
+            seen = reveal <= events[index * events.size // (count - 1)]
+        seen_rows = np.flatnonzero(seen.any(axis=1)[rows])
+        seen_cols = np.flatnonzero(seen.any(axis=0)[cols])
+        row0, row1 = int(seen_rows[0]), int(seen_rows[-1]) + 1
+        col0, col1 = int(seen_cols[0]), int(seen_cols[-1]) + 1
+        drawn = world
+        if closed:
+            drawn = world.copy()
+            drawn[door] = _OCCUPIED
+        frame = drawn[row0:row1, col0:col1].copy()
+        frame[~seen[np.ix_(rows[row0:row1], cols[col0:col1])]] = _UNKNOWN
+        yield MapData(
+            occupancy=frame, resolution=resolution,
+            origin=((col0 - start_col) * resolution, (row0 - start_row) * resolution, 0.0),
+            source=f'slam frame {index + 1}/{count}')
+
+
+def _reveal_times(height: int, width: int, layout: _Layout) -> np.ndarray:
+    """
+    Return when the robot of :func:`slam_frames` first sees each part of the map.
+
+    Parameters
+    ----------
+    height : int
+        Rows of the map.
+    width : int
+        Columns of the map.
+    layout : _Layout
+        The floor plan's corridors, along which the robot drives.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``float64`` array of at most ``_REVEAL_GRID`` x ``_REVEAL_GRID`` tiles covering the map:
+        the fraction of the drive done when a tile's centre first lies within sensor range,
+        or 1 for tiles never in range.
+
+    """
+    scale = np.array([width, height], dtype=float) / max(height, width)
+    start = np.array([layout.cross_x, layout.cross_y])
+    ends = [(layout.right, layout.cross_y), (layout.cross_x, layout.top),
+            (layout.left, layout.cross_y), (layout.cross_x, layout.bottom)]
+    corners = [(layout.right, layout.top), (layout.left, layout.top),
+               (layout.left, layout.bottom), (layout.right, layout.bottom)]
+    # Out along each corridor arm in turn, crossing the block between it and the next.
+    waypoints = [start]
+    for end, corner in zip(ends, corners):
+        waypoints.extend([np.asarray(end), 0.5 * (start + corner)])
+    waypoints = np.array(waypoints) * scale
+    legs = np.diff(waypoints, axis=0)
+    lengths = np.hypot(legs[:, 0], legs[:, 1])
+    total = float(lengths.sum())
+    samples = max(2, math.ceil(total / _PATH_STEP) + 1)
+    distance = np.linspace(0.0, total, samples)
+    leg_ends = np.cumsum(lengths)
+    leg = np.minimum(np.searchsorted(leg_ends, distance, side='right'), len(legs) - 1)
+    along = (distance - (leg_ends[leg] - lengths[leg])) / np.maximum(lengths[leg], 1e-12)
+    path = waypoints[leg] + legs[leg] * along[:, np.newaxis]
+    tile_rows, tile_cols = min(height, _REVEAL_GRID), min(width, _REVEAL_GRID)
+    tile_x = (np.arange(tile_cols) + 0.5) / tile_cols * scale[0]
+    tile_y = (np.arange(tile_rows) + 0.5) / tile_rows * scale[1]
+    fraction = distance / max(total, 1e-12)
+    reveal = np.ones((tile_rows, tile_cols))
+    for (x, y), done in zip(path[::-1], fraction[::-1]):
+        in_range = (tile_y[:, np.newaxis] - y) ** 2 + (tile_x - x) ** 2 <= _SENSOR_RANGE ** 2
+        reveal[in_range] = done
+    return reveal
+
+
+def _first_door(plan: '_Plan', reveal: np.ndarray, rows: np.ndarray,
+                cols: np.ndarray) -> tuple[slice, slice] | None:
+    """
+    Pick the door that the robot of :func:`slam_frames` sees whole first.
+
+    Parameters
+    ----------
+    plan : _Plan
+        The floor plan, with the doors it opened.
+    reveal : numpy.ndarray
+        The reveal times of :func:`_reveal_times`.
+    rows : numpy.ndarray
+        The reveal tile row of each map row.
+    cols : numpy.ndarray
+        The reveal tile column of each map column.
+
+    Returns
+    -------
+    tuple of slice or None
+        The rows and columns of the door's wall, or None when no door is open and free in the
+        plan (on very small maps).
+
+    """
+    best, best_time = None, math.inf
+    for rect in plan.doors:
+        door_rows, door_cols = plan.cells(rect)
+        cells = plan.grid[door_rows, door_cols]
+        if cells.size == 0 or np.any(cells != _FREE):
+            continue
+        time = float(reveal[np.ix_(rows[door_rows], cols[door_cols])].max())
+        if time < best_time:
+            best, best_time = (door_rows, door_cols), time
+    return best
 
 
 def _side_segment(rect: _Rect, side: str) -> _Segment:
@@ -522,3 +866,80 @@ def _checked_seed(seed: int) -> int:
     if not isinstance(seed, Integral) or isinstance(seed, bool) or seed < 0:
         raise InputError(f'seed must be an integer of at least 0, not {seed!r}.')
     return int(seed)
+
+
+def _checked_name(name: str) -> str:
+    """
+    Check a scenario name.
+
+    Parameters
+    ----------
+    name : str
+        The name.
+
+    Returns
+    -------
+    str
+        The name.
+
+    Raises
+    ------
+    InputError
+        If it is not a key of :data:`SCENARIOS`.
+
+    """
+    if not isinstance(name, str) or name not in SCENARIOS:
+        raise InputError(f'Unknown scenario {name!r}; the scenarios are '
+                         f'{", ".join(sorted(SCENARIOS))}.')
+    return name
+
+
+def _checked_count(count: int) -> int:
+    """
+    Check a frame count.
+
+    Parameters
+    ----------
+    count : int
+        The count.
+
+    Returns
+    -------
+    int
+        The count, as an int.
+
+    Raises
+    ------
+    InputError
+        If it is not an integer of at least 1.
+
+    """
+    if not isinstance(count, Integral) or isinstance(count, bool) or count < 1:
+        raise InputError(f'count must be an integer of at least 1, not {count!r}.')
+    return int(count)
+
+
+def _checked_resolution(resolution: float) -> float:
+    """
+    Check a cell side.
+
+    Parameters
+    ----------
+    resolution : float
+        The side in metres.
+
+    Returns
+    -------
+    float
+        The side, as a float.
+
+    Raises
+    ------
+    InputError
+        If it is not a positive finite number.
+
+    """
+    if isinstance(resolution, bool) or not isinstance(resolution, Real) \
+            or not math.isfinite(resolution) or resolution <= 0.0:
+        raise InputError(f'resolution must be a positive finite number, not {resolution!r}.')
+    return float(resolution)
