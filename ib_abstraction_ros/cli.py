@@ -39,7 +39,7 @@ import numpy as np
 
 from .errors import AbstractionError, InputError, MapFileError
 from .maps import load_map, occupancy_to_probability, UNKNOWN_POLICIES
-from .plane import COMPARISONS, dominance_pairs, information_plane
+from .plane import COMPARISONS, dominance_pairs, information_plane, kept_share
 from .quadtree import QuadTree
 from .render import check_figure_path, plane_figure, render_abstractions
 from .scenarios import make_scenario
@@ -124,6 +124,7 @@ def _map_arguments(command: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
+    """Return the parser of the solve, render and plane subcommands."""
     parser = argparse.ArgumentParser(
         prog='ib-abstraction',
         description='Information-bottleneck quadtree abstractions of occupancy maps.')
@@ -191,6 +192,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _report(result: Abstraction, seconds: float) -> dict:
+    """Return the object that ``solve --json`` prints."""
     leaves = result.leaves
     return {
         'I_X': result.I_X,
@@ -206,8 +208,9 @@ def _report(result: Abstraction, seconds: float) -> dict:
 
 
 def _summary(spec: str, result: Abstraction, seconds: float) -> str:
+    """Return the summary that ``solve`` prints without ``--json``."""
     tree = result.tree
-    share = result.I_Y / tree.I_XY if tree.I_XY > 0 else 1.0
+    share = kept_share(result.I_Y, tree.I_XY)
     gap = 'n/a' if result.gap is None else f'{result.gap:.2e}'
     return '\n'.join([
         f'map      {spec}: {tree.shape[1]} x {tree.shape[0]} cells, tree depth {tree.depth}',
@@ -232,6 +235,7 @@ _NUMBERS = ('D', 'D_hat', 'beta', 'unknown_probability', 'time_limit', 'mip_rel_
 
 
 def _solve(args: argparse.Namespace) -> int:
+    """Run ``solve``: one budget, printed as JSON or as a summary."""
     _check_numbers(args, _NUMBERS)
     if args.method != 'qtree' and args.D is None and args.D_hat is None:
         raise InputError('give --D NATS (rate form) or --D-hat NATS (relevance form)')
@@ -249,6 +253,7 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
+    """Run ``render``: the map beside its abstractions, one panel per budget."""
     _check_numbers(args, _NUMBERS)
     check_figure_path(args.output)
     p_occupied, prior, unknown = _read_map(args.map, args.unknown_policy,
@@ -264,7 +269,7 @@ def _render(args: argparse.Namespace) -> int:
     render_abstractions(tree, p_occupied, panels, args.output, unknown=unknown, title=args.map,
                         dpi=args.dpi)
     for label, result in panels:
-        share = result.I_Y / tree.I_XY if tree.I_XY > 0 else 1.0
+        share = kept_share(result.I_Y, tree.I_XY)
         print(f'{label:<24} I_X {result.I_X:9.6f}  I_Y {result.I_Y:9.6f} '
               f'({100 * share:5.1f}% of I(X;Y))  leaves {len(result.leaves)}  {result.status}')
     print(f'wrote {args.output}')
@@ -274,7 +279,7 @@ def _render(args: argparse.Namespace) -> int:
 def _plane_summary(spec: str, tree: QuadTree, points: list[dict], seconds: float) -> str:
     """Describe the plane: point counts, dominance and the uniform baseline at equal rate."""
     def share(value: float) -> str:
-        return f'{100 * (value / tree.I_XY if tree.I_XY > 0 else 1.0):6.2f}%'
+        return f'{100 * kept_share(value, tree.I_XY):6.2f}%'
 
     counts = ', '.join(f'{method} {sum(point["method"] == method for point in points)}'
                        for method in ('milp', *COMPARISONS))
@@ -304,6 +309,7 @@ def _plane_summary(spec: str, tree: QuadTree, points: list[dict], seconds: float
 
 
 def _plane(args: argparse.Namespace) -> int:
+    """Run ``plane``: the information plane, as a figure, a JSON list or both."""
     _check_numbers(args, _NUMBERS)
     if args.output is None and args.json_path is None:
         raise InputError('give -o FIGURE, --json POINTS or both')

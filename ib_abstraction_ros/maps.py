@@ -196,7 +196,7 @@ def load_map(yaml_path: str | Path) -> MapData:
     return MapData(
         occupancy=occupancy[::-1].copy(),
         resolution=resolution,
-        origin=tuple(float(value) for value in origin),
+        origin=origin,
         source=str(path),
     )
 

@@ -43,6 +43,7 @@ __all__ = [
     'default_budgets',
     'dominance_pairs',
     'information_plane',
+    'kept_share',
     'milp_curve',
     'qtree_points',
     'relaxation_points',
@@ -51,6 +52,11 @@ __all__ = [
 ]
 
 COMPARISONS = ('qtree', 'relaxation', 'uniform')
+
+
+def kept_share(i_y: float, i_xy: float) -> float:
+    """Return I_Y / I(X;Y), the share of I(X;Y) a tree keeps; 1 on a map without any."""
+    return i_y / i_xy if i_xy > 0 else 1.0
 
 
 def _point(method: str, parameter: str, value, result: Abstraction) -> dict:

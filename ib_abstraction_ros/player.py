@@ -27,6 +27,7 @@ from collections.abc import Callable
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+import itertools
 import math
 import signal
 import sys
@@ -255,9 +256,9 @@ class GridPlayer(Node):
         """Publish the passes of a sequence; return the count and when the first went out."""
         published = 0
         started = due = end = None
-        first_pass = True
-        while first_pass or playback.loop:
-            for position, entry in enumerate(sequence):
+        passes = itertools.repeat(sequence) if playback.loop else (sequence,)
+        for one_pass in passes:
+            for position, entry in enumerate(one_pass):
                 if due is None:
                     due = time.monotonic()
                     started = due
@@ -270,7 +271,6 @@ class GridPlayer(Node):
                 self._spin_until(executor, due)
                 published += 1
                 self.publish_entry(entry, published)
-            first_pass = False
         return published, started
 
     def _wait_for_subscriber(self, executor: SingleThreadedExecutor,

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import AbstractionError, InputError
-from .plane import dominance_pairs
+from .plane import dominance_pairs, kept_share
 from .quadtree import QuadTree
 from .solvers import Abstraction
 
@@ -104,11 +104,6 @@ def _new_figure(path, figsize: tuple[float, float], dpi: float):
     figure = figure_class(figsize=figsize, dpi=dpi, layout='constrained')
     canvas_class(figure)
     return figure
-
-
-def _share(i_y: float, i_xy: float) -> float:
-    """Return the share of I(X;Y) kept, 1 on a map without information."""
-    return i_y / i_xy if i_xy > 0 else 1.0
 
 
 def _draw_grid(axes, values: np.ndarray, unknown: np.ndarray | None):
@@ -207,7 +202,7 @@ def render_abstractions(tree: QuadTree, p_occupied: np.ndarray,
         _draw_grid(panel_axes, leaves.paint(leaves.p_occupied), unknown)
         _draw_outlines(panel_axes, result, linewidth)
         panel_axes.set_title(f'{label}\nI_X = {result.I_X:.3f}, I_Y = {result.I_Y:.4f} nats\n'
-                             f'{_share(result.I_Y, tree.I_XY):.1%} of I(X;Y), '
+                             f'{kept_share(result.I_Y, tree.I_XY):.1%} of I(X;Y), '
                              f'{len(leaves)} leaves', fontsize=9)
     figure.colorbar(image, ax=list(axes), shrink=0.8, label='p(y=1|t)')
     if unknown is not None and unknown.any():
@@ -224,7 +219,7 @@ def render_abstractions(tree: QuadTree, p_occupied: np.ndarray,
 def _normalised(points: list[dict], h_x: float, i_xy: float) -> tuple[np.ndarray, np.ndarray]:
     """Return I_X / H(X) and I_Y / I(X;Y) of points."""
     x = np.array([point['I_X'] / h_x if h_x > 0 else 0.0 for point in points])
-    y = np.array([_share(point['I_Y'], i_xy) for point in points])
+    y = np.array([kept_share(point['I_Y'], i_xy) for point in points])
     return x, y
 
 

@@ -183,8 +183,8 @@ def slam(size: int | tuple[int, int] = _SLAM_SIZE, seed: int = 0) -> np.ndarray:
     """
     Make the final map of the ``slam`` scenario: the fully explored floor plan.
 
-    It is the last frame of :func:`slam_frames` for any frame count, and equals
-    :func:`floorplan` of the same size and seed.
+    It is :func:`floorplan` of the same size and seed, which is the last frame of
+    :func:`slam_frames` for any frame count.
 
     Parameters
     ----------
@@ -204,7 +204,7 @@ def slam(size: int | tuple[int, int] = _SLAM_SIZE, seed: int = 0) -> np.ndarray:
         If the size or seed is invalid.
 
     """
-    return next(slam_frames(1, size, seed)).occupancy
+    return floorplan(size, seed)
 
 
 def slam_frames(
@@ -844,28 +844,42 @@ def _grid_shape(size: int | tuple[int, int]) -> tuple[int, int]:
 
 
 def _checked_seed(seed: int) -> int:
+    """Check a scenario seed: an integer of at least 0."""
+    return _checked_integer('seed', seed, 0)
+
+
+def _checked_count(count: int) -> int:
+    """Check a frame count: an integer of at least 1."""
+    return _checked_integer('count', count, 1)
+
+
+def _checked_integer(name: str, value: int, minimum: int) -> int:
     """
-    Check a scenario seed.
+    Check an integer argument that has a lower bound.
 
     Parameters
     ----------
-    seed : int
-        The seed.
+    name : str
+        The argument's name, for the error message.
+    value : int
+        Its value.
+    minimum : int
+        The least value it may take.
 
     Returns
     -------
     int
-        The seed, as an int.
+        The value, as an int.
 
     Raises
     ------
     InputError
-        If it is not an integer of at least 0.
+        If it is not an integer (a bool is not) of at least ``minimum``.
 
     """
-    if not isinstance(seed, Integral) or isinstance(seed, bool) or seed < 0:
-        raise InputError(f'seed must be an integer of at least 0, not {seed!r}.')
-    return int(seed)
+    if not isinstance(value, Integral) or isinstance(value, bool) or value < minimum:
+        raise InputError(f'{name} must be an integer of at least {minimum}, not {value!r}.')
+    return int(value)
 
 
 def _checked_name(name: str) -> str:
@@ -892,31 +906,6 @@ def _checked_name(name: str) -> str:
         raise InputError(f'Unknown scenario {name!r}; the scenarios are '
                          f'{", ".join(sorted(SCENARIOS))}.')
     return name
-
-
-def _checked_count(count: int) -> int:
-    """
-    Check a frame count.
-
-    Parameters
-    ----------
-    count : int
-        The count.
-
-    Returns
-    -------
-    int
-        The count, as an int.
-
-    Raises
-    ------
-    InputError
-        If it is not an integer of at least 1.
-
-    """
-    if not isinstance(count, Integral) or isinstance(count, bool) or count < 1:
-        raise InputError(f'count must be an integer of at least 1, not {count!r}.')
-    return int(count)
 
 
 def _checked_resolution(resolution: float) -> float:

@@ -19,10 +19,10 @@ A :class:`MapSequence` is a re-iterable series of :class:`Entry` items, each an
 ``nav_msgs/OccupancyGrid`` message with the delay since the entry before it. It comes from
 a built-in scenario (:func:`scenario_sequence`) or from map_server YAML files and rosbag2
 recordings (:func:`path_sequence`). Recordings are read with the pure-Python ``rosbags``
-package (the ``bag`` extra) and deserialized with :mod:`rclpy.serialization`; a recorded
-message keeps its serialized bytes too, so that it is played exactly as it was recorded, as
-``ros2 bag play`` does. This module makes messages but creates no
-node; every problem with an input is raised as a one-sentence
+package (the ``bag`` extra) and deserialized with :mod:`rclpy.serialization`, which is
+imported only then; a recorded message keeps its serialized bytes too, so that it is played
+exactly as it was recorded, as ``ros2 bag play`` does. This module makes messages but creates
+no node; every problem with an input is raised as a one-sentence
 :class:`~ib_abstraction_ros.errors.AbstractionError` before anything is played.
 """
 
@@ -41,7 +41,6 @@ import struct
 
 from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Header
 
 from .conversions import array_to_occupancy_grid
@@ -386,6 +385,9 @@ def _bag_segment(path: Path, topic: str | None, period_ns: int | None,
             raise MapFileError(f'Recording {path} has no message on {topic}.')
 
     def segment() -> Iterator[Entry]:
+        # Imported here so that making scenario and file sequences does not load rclpy.
+        from rclpy.serialization import deserialize_message
+
         with _opened_bag(path) as reader:
             previous = None
             for index, (timestamp, data) in enumerate(_bag_messages(path, reader, topic), 1):

@@ -23,8 +23,8 @@ from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.information import entropy, mutual_information
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.plane import (COMPARISONS, default_betas, default_budgets,
-                                      dominance_pairs, information_plane, milp_curve,
-                                      qtree_points, uniform_points, uniform_tree)
+                                      dominance_pairs, information_plane, kept_share,
+                                      milp_curve, qtree_points, uniform_points, uniform_tree)
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import informative_core, qtree_search, solve
@@ -213,6 +213,11 @@ def test_maps_without_information_and_of_one_cell():
             list(range(tree.depth + 1))
         for other, best in dominance_pairs(points):
             assert best['I_Y'] >= other['I_Y']
+
+
+def test_kept_share():
+    assert kept_share(0.5, 2.0) == 0.25
+    assert kept_share(0.0, 0.0) == 1.0
 
 
 def test_only_some_methods():

@@ -168,6 +168,14 @@ def test_map_to_occupancy_grid_places_and_rotates():
     np.testing.assert_array_equal(grid_array(message), occupancy)
 
 
+@pytest.mark.parametrize('module', ['maps', 'scenarios', 'sequences', 'plane'])
+def test_pure_modules_do_not_import_rclpy(module):
+    code = f'import sys; import ib_abstraction_ros.{module}; print("rclpy" in sys.modules)'
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.stdout.strip() == 'False', done.stderr
+
+
 def write_maps(folder, count):
     """Save ``count`` small map files; return their paths and maps."""
     paths, maps = [], []
