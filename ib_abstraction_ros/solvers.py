@@ -37,6 +37,7 @@ import highspy
 import numpy as np
 
 from .errors import InputError, SolverError
+from .frontier import TreeKnapsack
 from .quadtree import Leaves, level_offset, QuadTree
 
 __all__ = [
@@ -54,6 +55,9 @@ METHODS = ('milp', 'milp-full', 'qtree', 'relaxation')
 
 # Q-tree search for a budget bisects log(1 / beta) over this range.
 _LOG_PRICE_RANGE = 40.0
+# The share of the time limit the exact combinatorial solver gets before HiGHS takes over.
+_EXACT_SHARE = 0.5
+_MIN_HIGHS_SECONDS = 0.05
 # D_hat = I(X;Y) may come out of another summation order a few ulps above the tree's gain.
 _SUM_TOLERANCE = 1e-12
 _BISECTIONS = 60
@@ -310,7 +314,13 @@ def _repair(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, chosen: np.n
 def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
                mip_rel_gap: float = 1e-6, full: bool = False) -> Abstraction:
     """
-    Solve the rate or the relevance form as a MILP with HiGHS.
+    Solve the rate or the relevance form of the MILP exactly.
+
+    ``milp`` works on the informative core. An exact combinatorial solver
+    (:class:`~ib_abstraction_ros.frontier.TreeKnapsack`: Lagrangian bounds, enumeration of the
+    top levels and a bounded Pareto DP) proves the optimum, and its bound is the optimum; when
+    it runs out of its share of the time, HiGHS solves the core MILP from its incumbent.
+    ``milp-full`` gives the paper's whole-tree model to HiGHS, for comparison.
 
     Parameters
     ----------
@@ -325,7 +335,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     mip_rel_gap : float
         HiGHS's relative gap tolerance.
     full : bool
-        Give HiGHS every interior node (``milp-full``) instead of the informative core.
+        Give HiGHS every interior node (``milp-full``) instead of the pipeline above.
 
     Returns
     -------
@@ -360,23 +370,23 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:
-        if form == 'rate':
-            model = _precedence_model(parent, cost / bound, gain / total_gain, form, True)
-            scale = total_gain
-        else:
-            total_cost = math.fsum(cost)
-            model = _precedence_model(parent, gain / bound, cost / total_cost, form, True)
-            scale = total_cost
-        status, x, _, scaled_bound = _run_highs(model, time_limit=time_limit,
-                                                mip_rel_gap=mip_rel_gap)
-        if status == 'infeasible':
-            raise SolverError('HiGHS found the model infeasible')
-        if x is not None:
-            chosen = x > 0.5
-        elif form == 'relevance':
-            chosen = np.ones(ids.size, dtype=bool)
-        chosen = _repair(cost, gain, parent, chosen, form, bound)
-        dual_bound = scaled_bound * scale
+        warm_start, fast_bound = None, None
+        if not full:
+            # The exact combinatorial solver first, on a share of the time; HiGHS goes on from
+            # its incumbent only when that runs out.
+            exact = TreeKnapsack(cost, gain, parent).solve(
+                form, bound, deadline=time.monotonic() + _EXACT_SHARE * time_limit)
+            if exact.optimal:
+                chosen, dual_bound = exact.chosen, exact.bound
+            else:
+                warm_start, fast_bound = exact.chosen, exact.bound
+        if dual_bound is None:
+            remaining = max(time_limit - (time.perf_counter() - start), _MIN_HIGHS_SECONDS)
+            status, chosen, dual_bound = _solve_highs(cost, gain, parent, form, bound,
+                                                      remaining, mip_rel_gap, warm_start)
+            if fast_bound is not None:
+                dual_bound = min(dual_bound, fast_bound) if form == 'rate' else \
+                    max(dual_bound, fast_bound)
     elif form == 'relevance' and bound > 0:
         chosen[:] = True
     expanded = np.zeros(tree.num_nodes, dtype=bool)
@@ -385,6 +395,36 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
         dual_bound = math.fsum(gain[chosen]) if form == 'rate' else math.fsum(cost[chosen])
     return _finish(tree, expanded, method=method, status=status, form=form,
                    dual_bound=dual_bound, seconds=time.perf_counter() - start)
+
+
+def _solve_highs(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
+                 bound: float, time_limit: float, mip_rel_gap: float,
+                 warm_start: np.ndarray | None) -> tuple[str, np.ndarray, float]:
+    """Solve the scaled tree MILP with HiGHS; return status, a checked tree and the bound."""
+    if form == 'rate':
+        scale = math.fsum(gain)
+        model = _precedence_model(parent, cost / bound, gain / scale, form, True)
+    else:
+        scale = math.fsum(cost)
+        model = _precedence_model(parent, gain / bound, cost / scale, form, True)
+    status, x, _, scaled_bound = _run_highs(model, time_limit=time_limit,
+                                            mip_rel_gap=mip_rel_gap, warm_start=warm_start)
+    if status == 'infeasible':
+        raise SolverError('HiGHS found the model infeasible')
+    if x is not None:
+        chosen = x > 0.5
+    elif warm_start is not None:
+        chosen = warm_start
+    else:
+        chosen = np.full(parent.size, form == 'relevance')
+    chosen = _repair(cost, gain, parent, chosen, form, bound)
+    if warm_start is not None:
+        # Keep the better of HiGHS's tree and the one it was started from.
+        value, start_value = (math.fsum(gain[chosen]), math.fsum(gain[warm_start])) \
+            if form == 'rate' else (-math.fsum(cost[chosen]), -math.fsum(cost[warm_start]))
+        if start_value > value:
+            chosen = warm_start
+    return status, chosen, scaled_bound * scale
 
 
 def _lagrangian_tree(tree: QuadTree, price: float) -> np.ndarray:

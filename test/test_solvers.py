@@ -19,7 +19,9 @@ import math
 
 from ib_abstraction_ros import solvers
 from ib_abstraction_ros.errors import InputError, SolverError
+from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
+from ib_abstraction_ros.scenarios import make_scenario
 import numpy as np
 import pytest
 
@@ -77,13 +79,14 @@ CASES = [((4, 4), 0), ((3, 2), 1), ((2, 4), 2), ((8, 8), 3), ((5, 7), 4), ((6, 3
          ((8, 5), 6)]
 
 
+@pytest.mark.parametrize('method', ['milp', 'milp-full'])
 @pytest.mark.parametrize('shape,seed', CASES)
 @pytest.mark.parametrize('fraction', [0.0, 0.05, 0.2, 0.45, 0.7, 1.001])
-def test_rate_form_matches_brute_force(shape, seed, fraction):
+def test_rate_form_matches_brute_force(shape, seed, fraction, method):
     tree, _, cost, gain = brute_force(shape, seed)
     budget = fraction * tree.H_X
     best = gain[cost <= budget].max()
-    result = solvers.solve(tree, D=budget, mip_rel_gap=0.0)
+    result = solvers.solve(tree, D=budget, method=method, mip_rel_gap=0.0)
     assert result.status == 'optimal'
     assert result.I_X <= budget
     assert math.isclose(result.I_Y, best, rel_tol=TOLERANCE, abs_tol=1e-15)
@@ -91,13 +94,14 @@ def test_rate_form_matches_brute_force(shape, seed, fraction):
     assert_minimal(result)
 
 
+@pytest.mark.parametrize('method', ['milp', 'milp-full'])
 @pytest.mark.parametrize('shape,seed', CASES)
 @pytest.mark.parametrize('fraction', [0.0, 0.1, 0.5, 0.9, 0.99, 1.0])
-def test_relevance_form_matches_brute_force(shape, seed, fraction):
+def test_relevance_form_matches_brute_force(shape, seed, fraction, method):
     tree, _, cost, gain = brute_force(shape, seed)
     floor = fraction * tree.I_XY
     best = cost[gain >= floor * (1 - 1e-12)].min()
-    result = solvers.solve(tree, D_hat=floor, mip_rel_gap=0.0)
+    result = solvers.solve(tree, D_hat=floor, method=method, mip_rel_gap=0.0)
     assert result.status == 'optimal'
     assert result.I_Y >= floor
     assert math.isclose(result.I_X, best, rel_tol=TOLERANCE, abs_tol=1e-15)
@@ -232,3 +236,23 @@ def test_qtree_for_a_budget_is_the_best_lagrangian_tree_within_it(shape, seed, f
     assert relevance.I_X <= min(c.I_X for c in candidates if c.I_Y >= floor) + 1e-12
     milp = solvers.solve(tree, D=rate.I_X, mip_rel_gap=0.0)
     assert milp.I_Y >= rate.I_Y - 1e-12
+
+
+@pytest.mark.parametrize('form', ['D', 'D_hat'])
+def test_exact_solver_agrees_with_highs_on_a_scenario(form):
+    tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('floorplan', 48, 1)))
+    for fraction in (0.3, 0.6, 0.9):
+        bound = fraction * (tree.H_X if form == 'D' else tree.I_XY)
+        fast = solvers.solve(tree, **{form: bound})
+        full = solvers.solve(tree, method='milp-full', mip_rel_gap=0.0, **{form: bound})
+        assert fast.status == full.status == 'optimal' and fast.gap == 0
+        assert math.isclose(fast.objective, full.objective, rel_tol=1e-9)
+
+
+def test_time_limit_returns_a_feasible_tree_with_its_gap():
+    tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('terrain', 256, 2)))
+    result = solvers.solve(tree, D_hat=0.9 * tree.I_XY, time_limit=1e-3)
+    assert result.I_Y >= 0.9 * tree.I_XY and tree.is_tree(result.expanded)
+    assert result.status in ('optimal', 'time_limit')
+    if result.status == 'time_limit':
+        assert result.dual_bound <= result.I_X and result.gap >= 0

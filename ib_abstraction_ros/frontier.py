@@ -1,0 +1,938 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+An exact solver for the tree knapsack of the informative core.
+
+The tree is given in preorder (``parent[i] < i``, ``parent[0] = -1``) with a cost c >= 0 and
+a gain g >= 0 per node. A solution is an ancestor-closed set z of nodes:
+
+- rate form: maximise g.z subject to c.z <= D, ties broken by the lower cost;
+- relevance form: minimise c.z subject to g.z >= D_hat, ties broken by the higher gain;
+
+and no chosen node has a chosen subtree of total gain exactly 0.
+
+The algorithm:
+
+1. Lagrangian tables. For a grid of multipliers lam_k, bottom-up
+   ``Q_t = g_t - lam c_t + sum_ch max(0, Q_ch)`` and top-down
+   ``Out_t = Out_p + Q_p - max(0, Q_t)``. For any set containing t, the (gain - lam cost) of
+   its part outside subtree(t) is at most ``Out_t``.
+2. Top scenarios. The Lagrangian gap comes almost entirely from a few big, low-ratio nodes at
+   the top of the quadtree. A DFS with bound pruning enumerates the ancestor-closed subsets
+   sigma of the top tree ``T0 = {level <= k0}``; each sigma fixes those nodes, and the forest
+   below has a tight Lagrangian bound.
+3. Per scenario, an exact bottom-up Pareto DP over subtree frontiers, level by level and
+   vectorised over all nodes of a level (ragged numpy arrays). Every frontier point, partial
+   sums included, is pruned with ``g + min_k [lam_k (D - c) + Out_k] < LB`` (rate) or the
+   analogous cost bound (relevance), plus the cost cap from forced ancestors.
+4. Incumbent and verification. A beam run on the best scenarios finds a feasible incumbent
+   (nearly always the optimum); the exact run with that incumbent as the threshold prunes only
+   points that cannot beat a feasible value, so its result is optimal.
+
+Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
+"""
+
+from dataclasses import dataclass
+import math
+import time
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ['KnapsackResult', 'TreeKnapsack']
+
+_CHUNK = 1 << 18
+_SUM_SLACK = 1e-12
+_TOP_NODES = 100
+_SCENARIO_LIMIT = 3000
+_BEAM = 4
+_BEAM_SCENARIOS = 2
+
+
+class _Timeout(Exception):
+    """The deadline of a solve has passed."""
+
+
+def _check_deadline(deadline):
+    """Raise _Timeout if the monotonic clock is past the deadline."""
+    if deadline is not None and time.monotonic() > deadline:
+        raise _Timeout
+
+
+@dataclass(frozen=True)
+class KnapsackResult:
+    """
+    The result of a tree-knapsack solve.
+
+    Attributes
+    ----------
+    chosen : numpy.ndarray
+        Boolean mask over the nodes: the chosen ancestor-closed set.
+    value : float
+        The objective of ``chosen``: its gain (rate form) or its cost (relevance form),
+        exactly rounded with ``math.fsum``.
+    bound : float
+        A proven bound on the optimum: an upper bound on the gain (rate form) or a lower
+        bound on the cost (relevance form), up to a rounding tolerance of about 1e-11 of the
+        total gain or cost. Equal to ``value`` when ``optimal``; otherwise the best scenario
+        (Lagrangian) bound found before the deadline, never on the wrong side of ``value``.
+    optimal : bool
+        Whether ``chosen`` is proven optimal; False when the deadline stopped the solve.
+
+    """
+
+    chosen: np.ndarray
+    value: float
+    bound: float
+    optimal: bool
+
+
+class _Tree:
+    """
+    The level structure of a preorder tree.
+
+    The nodes of one level, in index order, have non-decreasing parents, so the children of a
+    node are contiguous in the next level's list.
+    """
+
+    def __init__(self, cost, gain, parent):
+        self.cost = cost
+        self.gain = gain
+        self.parent = parent
+        n = self.n = parent.size
+        lev = np.zeros(n, np.int64)
+        a = parent.copy()
+        while True:
+            m = a >= 0
+            if not m.any():
+                break
+            lev[m] += 1
+            a[m] = parent[a[m]]
+        self.level = lev
+        self.nlev = int(lev.max()) + 1
+        self.levels = [np.flatnonzero(lev == L) for L in range(self.nlev)]
+        pos = np.empty(n, np.int64)
+        for nodes in self.levels:
+            pos[nodes] = np.arange(nodes.size)
+        self.pos = pos
+        anc = np.zeros(n)
+        for L in range(1, self.nlev):
+            nd = self.levels[L]
+            p = parent[nd]
+            anc[nd] = anc[p] + self.cost[p]
+        self.anccost = anc
+        self._cache = {}
+
+    def subtree_root_at(self, k):
+        """Return r with r[t] the ancestor of t at level k (level(t) >= k), else -1."""
+        key = ('r', k)
+        if key in self._cache:
+            return self._cache[key]
+        r = np.full(self.n, -1, np.int64)
+        if k < self.nlev:
+            r[self.levels[k]] = self.levels[k]
+            for L in range(k + 1, self.nlev):
+                nd = self.levels[L]
+                r[nd] = r[self.parent[nd]]
+        self._cache[key] = r
+        return r
+
+    def lagrangian(self, lams):
+        """Return the Q, max(Q, 0) and Out tables, shape (n, K), for the multipliers lams."""
+        lams = np.asarray(lams, np.float64)
+        key = ('lag', lams.tobytes())
+        if key in self._cache:
+            return self._cache[key]
+        res = self._lagrangian(lams)
+        if len(self._cache) > 16:
+            self._cache.clear()
+        self._cache[key] = res
+        return res
+
+    def _lagrangian(self, lams):
+        n, K = self.n, lams.size
+        Q = self.gain[:, None] - self.cost[:, None] * lams[None, :]
+        for L in range(self.nlev - 1, 0, -1):
+            nd = self.levels[L]
+            qp = np.maximum(Q[nd], 0.0)
+            p = self.parent[nd]
+            starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
+            Q[p[starts]] += np.add.reduceat(qp, starts, axis=0)
+        Qp = np.maximum(Q, 0.0)
+        Out = np.zeros((n, K))
+        for L in range(1, self.nlev):
+            nd = self.levels[L]
+            p = self.parent[nd]
+            Out[nd] = Out[p] + Q[p] - Qp[nd]
+        return Q, Qp, Out
+
+
+def _ragged_range(starts, lens):
+    """Return the concatenation of arange(s, s + n) over the pairs (s, n)."""
+    lens = np.asarray(lens, np.int64)
+    tot = int(lens.sum())
+    if tot == 0:
+        return np.zeros(0, np.int64)
+    cl = np.cumsum(lens)
+    seg = np.repeat(np.arange(lens.size), lens)
+    return np.arange(tot, dtype=np.int64) - (cl - lens)[seg] + np.asarray(starts, np.int64)[seg]
+
+
+def _ragged_product(off_a, len_a, off_b, len_b):
+    """Return seg, ia, ib: all pairs of flat indices per segment."""
+    sizes = len_a * len_b
+    tot = int(sizes.sum())
+    seg = np.repeat(np.arange(sizes.size), sizes)
+    k = np.arange(tot, dtype=np.int64) - (np.cumsum(sizes) - sizes)[seg]
+    lb = len_b[seg]
+    q = k // lb
+    ia = off_a[seg] + q
+    ib = off_b[seg] + (k - q * lb)
+    return seg, ia, ib
+
+
+def _seg_pareto(seg, c, g):
+    """
+    Return the indices of the strict Pareto staircase of each segment.
+
+    The indices are sorted by (segment, cost); cost and gain strictly increase within a
+    segment, and among equal (c, g) the first in input order wins.
+    """
+    if seg.size == 0:
+        return np.zeros(0, np.int64)
+    o = np.lexsort((-g, c, seg))
+    so = seg[o]
+    go = g[o]
+    # Exact segmented running maximum through integer ranks of g.
+    _, r = np.unique(go, return_inverse=True)
+    key = so.astype(np.int64) * (go.size + 1) + r.astype(np.int64)
+    cm = np.maximum.accumulate(key)
+    keep = np.empty(o.size, bool)
+    keep[0] = True
+    keep[1:] = key[1:] > cm[:-1]
+    return o[keep]
+
+
+class _Ctx:
+    """The objective, its Lagrangian tables and the bound tests."""
+
+    def __init__(self, tree, form, budget, lams, Qp, Out, deadline):
+        self.t = tree
+        self.form = form
+        self.B = float(budget)
+        self.lams = lams
+        self.Qp, self.Out = Qp, Out
+        self.deadline = deadline
+        self.thr = None           # lower bound on gain (rate) / upper bound on cost (rel)
+        self.beam = 0             # > 0: heuristic mode, also keep the best `beam` points per node
+        self.gscale = max(float(tree.gain.sum()), 1e-300)
+        self.cscale = max(float(tree.cost.sum()), 1e-300)
+        # Screens on plainly summed points allow for rounding; the chosen set is then checked
+        # with exactly rounded sums.
+        self.cap = self.B + _SUM_SLACK * self.cscale
+        self.floor = self.B - _SUM_SLACK * self.gscale
+        pos = lams > 0
+        self.ipos = np.flatnonzero(pos)
+        self.invl = 1.0 / lams[pos]
+        self.izero = np.flatnonzero(~pos)
+
+    def score(self, c, g, On, fcn, seg):
+        """
+        Bound the objective of any completion of the points.
+
+        Rate: an upper bound on the total gain, -inf if the cost is infeasible. Relevance: a
+        lower bound on the total cost, inf if the gain is infeasible. On and fcn are the
+        per-node outside Lagrangian values and forced outside cost; seg is the node row of
+        each point.
+        """
+        B = self.B
+        out = np.empty(c.size)
+        for s in range(0, c.size, _CHUNK):
+            _check_deadline(self.deadline)
+            e = min(s + _CHUNK, c.size)
+            cs, gs, Os, fs = c[s:e], g[s:e], On[seg[s:e]], fcn[seg[s:e]]
+            if self.form == 'rate':
+                v = gs + (self.lams[None, :] * (B - cs[:, None]) + Os).min(1)
+                v[cs + fs > self.cap] = -np.inf
+            else:
+                need = ((B - gs[:, None] - Os[:, self.ipos]) * self.invl[None, :]).max(1)
+                v = cs + np.maximum(need, fs)
+                if self.izero.size:
+                    v[gs + Os[:, self.izero[0]] < B - 1e-11 * self.gscale] = np.inf
+            out[s:e] = v
+        return out
+
+    def keep(self, c, g, On, fcn, seg):
+        """
+        Return the mask of the candidate points to keep.
+
+        c and g are the subtree-part totals of the points; On is the (m, K) outside Lagrangian
+        value per node, not-yet-merged children included; fcn is the forced outside cost per
+        node; seg is the node row of each point.
+        """
+        if self.form == 'rate' and self.thr is None:
+            return c + fcn[seg] <= self.cap
+        sc = self.score(c, g, On, fcn, seg)
+        rate = self.form == 'rate'
+        if self.thr is None:
+            k = sc < np.inf
+        elif rate:
+            k = sc >= self.thr - 1e-11 * self.gscale
+        else:
+            k = sc <= self.thr + 1e-11 * self.cscale
+        if self.beam and c.size:
+            el = np.flatnonzero(np.isfinite(sc) & ~k)
+            if el.size:
+                o = el[np.lexsort((-sc[el] if rate else sc[el], seg[el]))]
+                so = seg[o]
+                st = np.r_[0, np.flatnonzero(so[1:] != so[:-1]) + 1]
+                ln = np.diff(np.r_[st, so.size])
+                rank = np.arange(so.size) - np.repeat(st, ln)
+                k[o[rank < self.beam]] = True
+            if not rate:
+                # Relevance: also keep each node's max-gain point so a feasible root point
+                # survives.
+                el = np.flatnonzero(np.isfinite(sc))
+                if el.size:
+                    o = el[np.lexsort((-g[el], seg[el]))]
+                    so = seg[o]
+                    first = np.r_[True, so[1:] != so[:-1]]
+                    k[o[first]] = True
+        return k
+
+
+def _seg_sum(vals, seg, m):
+    """Return the sums of the rows of vals per sorted segment id, shape (m, ...)."""
+    out = np.zeros((m,) + vals.shape[1:])
+    if seg.size:
+        st = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+        out[seg[st]] = np.add.reduceat(vals, st, axis=0)
+    return out
+
+
+class _Scenario:
+    """The decisions a scenario fixes: which nodes of the top tree {level <= k0} are chosen."""
+
+    def __init__(self, ctx, k0, chosen_top):
+        T = ctx.t
+        self.k0 = k0
+        n = T.n
+        top = np.flatnonzero(T.level <= k0)
+        ch = np.zeros(n, bool)
+        ch[top[chosen_top]] = True
+        self.forced = ch
+        CS = float(T.cost[ch].sum())
+        r = T.subtree_root_at(k0 + 1)
+        act = ch.copy()
+        if k0 + 1 < T.nlev:
+            deep = T.level > k0
+            act[deep] = ch[T.parent[r[deep]]]
+        self.active = act
+        K = ctx.lams.size
+        lam = ctx.lams
+        # Q^sigma and the subtree cost on the chosen top nodes, bottom-up.
+        Qsig = {}
+        Csub = {}
+        for t in top[::-1]:
+            if ch[t]:
+                Qsig[t] = T.gain[t] - lam * T.cost[t]
+                Csub[t] = T.cost[t]
+        roots = T.levels[k0 + 1] if k0 + 1 < T.nlev else np.zeros(0, np.int64)
+        froots = roots[ch[T.parent[roots]]] if roots.size else roots
+        for a in froots:
+            p = T.parent[a]
+            Qsig[p] = Qsig[p] + ctx.Qp[a]
+        for t in top[::-1]:      # reverse preorder: children complete before their parent
+            if ch[t] and t != 0:
+                p = T.parent[t]
+                Qsig[p] = Qsig[p] + Qsig[t]
+                Csub[p] += Csub[t]
+        Osig = {0: np.zeros(K)} if ch[0] else {}
+        for t in top:
+            if ch[t] and t != 0:
+                p = T.parent[t]
+                Osig[t] = Osig[p] + Qsig[p] - Qsig[t]
+        self.topout = Osig
+        self.topval = Qsig
+        self.topfc = {t: CS - Csub[t] for t in Csub}
+        delta = np.zeros((n, K))
+        eps = np.zeros(n)
+        for a in froots:
+            p = T.parent[a]
+            delta[a] = Osig[p] + Qsig[p] - ctx.Qp[a] - ctx.Out[a]
+            eps[a] = CS - T.anccost[a]
+        self._r = r
+        self._delta = delta
+        self._eps = eps
+        self._ctx = ctx
+
+    def outside(self, nodes):
+        """Return the outside Lagrangian values of nodes of one level."""
+        ctx = self._ctx
+        if ctx.t.level[nodes[0]] <= self.k0:
+            return np.array([self.topout[t] for t in nodes])
+        return ctx.Out[nodes] + self._delta[self._r[nodes]]
+
+    def val(self, nodes):
+        """Return the Lagrangian subtree values of nodes of one level."""
+        ctx = self._ctx
+        if ctx.t.level[nodes[0]] <= self.k0:
+            return np.array([self.topval[t] for t in nodes])
+        return ctx.Qp[nodes]
+
+    def fc(self, nodes):
+        """Return the forced outside cost of nodes of one level."""
+        ctx = self._ctx
+        if ctx.t.level[nodes[0]] <= self.k0:
+            return np.array([self.topfc[t] for t in nodes])
+        return ctx.t.anccost[nodes] + self._eps[self._r[nodes]]
+
+
+def _dp(ctx, sc):
+    """
+    Run the exact pruned Pareto DP of a scenario.
+
+    Returns (C, G, store), the root frontier and the back-pointers, or None if nothing
+    survives.
+    """
+    T = ctx.t
+    cost, gain = T.cost, T.gain
+    active, forced = sc.active, sc.forced
+    store = [None] * T.nlev
+    below = None
+    for L in range(T.nlev - 1, -1, -1):
+        _check_deadline(ctx.deadline)
+        nodes = T.levels[L]
+        nodes = nodes[active[nodes]]
+        m = nodes.size
+        if m == 0:
+            if L == 0:
+                return None
+            below = None
+            store[L] = None
+            continue
+        ct, gt = cost[nodes], gain[nodes]
+        out_n = sc.outside(nodes)
+        fc = sc.fc(nodes)
+        fr = forced[nodes]
+        if below is not None:
+            cn = below['nodes']
+            amap = np.full(T.levels[L].size, -1, np.int64)
+            amap[T.pos[nodes]] = np.arange(m)
+            cpar = amap[T.pos[T.parent[cn]]]
+            nch = np.bincount(cpar, minlength=m)
+            cstart = np.cumsum(nch) - nch
+            cval = sc.val(cn)
+            Cc, Gc, coff, clen = below['C'], below['G'], below['off'], below['len']
+        else:
+            nch = np.zeros(m, np.int64)
+            cstart = np.zeros(m, np.int64)
+        maxr = int(nch.max())
+        rounds = []
+        acc_off = np.arange(m, dtype=np.int64)
+        acc_len = np.ones(m, np.int64)
+        accC = np.zeros(m)
+        accG = np.zeros(m)
+        if maxr:
+            rem = _seg_sum(cval, cpar, m)
+            for r in range(maxr):
+                _check_deadline(ctx.deadline)
+                P = np.flatnonzero(nch > r)
+                cidx = cstart[P] + r
+                rem[P] -= cval[cidx]
+                seg, ia, ib = _ragged_product(acc_off[P], acc_len[P], coff[cidx], clen[cidx])
+                c = accC[ia] + Cc[ib]
+                g = accG[ia] + Gc[ib]
+                par = P[seg]
+                k = ctx.keep(c + ct[par], g + gt[par], out_n + rem, fc, par)
+                sel = np.flatnonzero(k)
+                sel = sel[_seg_pareto(seg[sel], c[sel], g[sel])]
+                newlen = np.bincount(seg[sel], minlength=P.size)
+                acc_off = np.zeros(m, np.int64)
+                acc_off[P] = np.cumsum(newlen) - newlen
+                acc_len = np.zeros(m, np.int64)
+                acc_len[P] = newlen
+                accC, accG = c[sel], g[sel]
+                rounds.append({'prev': ia[sel], 'chi': ib[sel], 'off': acc_off,
+                               'len': acc_len, 'C': accC, 'G': accG})
+        # Candidate points: a node with j children uses round j - 1, a leaf (0, 0); the empty
+        # points of the free nodes come first.
+        pn = [np.flatnonzero(~fr)]
+        pc = [np.zeros(pn[0].size)]
+        pg = [np.zeros(pn[0].size)]
+        ps = [np.full(pn[0].size, -1, np.int64)]
+        ne = pn[0].size
+        leaf = np.flatnonzero(nch == 0)
+        pn.append(leaf)
+        pc.append(np.zeros(leaf.size))
+        pg.append(np.zeros(leaf.size))
+        ps.append(np.full(leaf.size, -1, np.int64))
+        for j in range(1, maxr + 1):
+            tj = np.flatnonzero(nch == j)
+            if tj.size == 0:
+                continue
+            rd = rounds[j - 1]
+            idx = _ragged_range(rd['off'][tj], rd['len'][tj])
+            pn.append(np.repeat(tj, rd['len'][tj]))
+            pc.append(rd['C'][idx])
+            pg.append(rd['G'][idx])
+            ps.append(idx)
+        pn = np.concatenate(pn)
+        pc = np.concatenate(pc)
+        pg = np.concatenate(pg)
+        ps = np.concatenate(ps)
+        emp = np.zeros(pn.size, bool)
+        emp[:ne] = True
+        it = ~emp
+        pc[it] += ct[pn[it]]
+        pg[it] += gt[pn[it]]
+        k = np.ones(pn.size, bool)
+        k[it] = ctx.keep(pc[it], pg[it], out_n, fc, pn[it]) & ((pg[it] > 0) | fr[pn[it]])
+        pn, pc, pg, ps, emp = pn[k], pc[k], pg[k], ps[k], emp[k]
+        o = np.argsort(pn, kind='stable')
+        pn, pc, pg, ps, emp = pn[o], pc[o], pg[o], ps[o], emp[o]
+        ln = np.bincount(pn, minlength=m).astype(np.int64)
+        if (ln == 0).any():
+            return None     # a forced node lost all its points: the scenario is dead
+        off = np.cumsum(ln) - ln
+        store[L] = {'nodes': nodes, 'rounds': [(rd['prev'], rd['chi']) for rd in rounds],
+                    'src': ps, 'empty': emp, 'nch': nch, 'cstart': cstart}
+        below = {'nodes': nodes, 'off': off, 'len': ln, 'C': pc, 'G': pg}
+    return below['C'], below['G'], store
+
+
+def _reconstruct(T, store, root_point):
+    """Return the chosen mask of a flat point index of the root frontier."""
+    chosen = np.zeros(T.n, bool)
+    sel_nodes = np.array([0], np.int64)
+    sel_pts = np.array([int(root_point)], np.int64)
+    for L in range(T.nlev):
+        st = store[L]
+        ne = ~st['empty'][sel_pts]
+        sel_nodes, sel_pts = sel_nodes[ne], sel_pts[ne]
+        if sel_nodes.size == 0:
+            break
+        chosen[st['nodes'][sel_nodes]] = True
+        nch = st['nch'][sel_nodes]
+        if L + 1 >= T.nlev or nch.max() == 0:
+            break
+        j = st['src'][sel_pts].copy()
+        cn, cp = [], []
+        for r in range(int(nch.max()), 0, -1):
+            mk = np.flatnonzero(nch >= r)
+            prev, chi = st['rounds'][r - 1]
+            jj = j[mk]
+            cn.append(st['cstart'][sel_nodes[mk]] + r - 1)
+            cp.append(chi[jj])
+            j[mk] = prev[jj]
+        sel_nodes = np.concatenate(cn)
+        sel_pts = np.concatenate(cp)
+    return chosen
+
+
+def _bound(ctx, C, G, V):
+    """Bound a partial scenario: upper bound on gain (rate), lower bound on cost (relevance)."""
+    lam = ctx.lams
+    if ctx.form == 'rate':
+        if C > ctx.B:
+            return -math.inf
+        return G + float(np.min(lam * (ctx.B - C) + V))
+    if ctx.izero.size and G + V[ctx.izero[0]] < ctx.B - 1e-11 * ctx.gscale:
+        return math.inf
+    need = float(np.max((ctx.B - G - V[ctx.ipos]) * ctx.invl))
+    return C + max(need, 0.0)
+
+
+def _enum_scenarios(ctx, k0, thr, limit=_SCENARIO_LIMIT, best_only=False):
+    """
+    Enumerate the scenarios whose bound can reach thr, by DFS over the top tree.
+
+    The scenarios are the ancestor-closed subsets of {level <= k0}. Returns the list of
+    (bound, mask, C, G), best first, or with best_only the pair (bound, mask) of the best
+    one, (None, None) if none. Raises OverflowError if the DFS grows beyond limit.
+    """
+    T = ctx.t
+    top = np.flatnonzero(T.level <= k0)
+    nt = top.size
+    idx = {int(t): i for i, t in enumerate(top)}
+    chl = [[] for _ in range(nt)]
+    for L in range(1, min(k0 + 2, T.nlev)):
+        nd = T.levels[L]
+        for s, p in zip(nd.tolist(), T.parent[nd].tolist()):
+            chl[idx[p]].append(s)
+    par_i = np.array([idx[int(T.parent[t])] if t != 0 else -1 for t in top])
+    Qp = ctx.Qp
+    rate = ctx.form == 'rate'
+    tol = 1e-11 * (ctx.gscale if rate else ctx.cscale)
+    out = []
+    chosen = np.zeros(nt, bool)
+    state = {'thr': thr, 'visits': 0}
+
+    def ok(b):
+        t_ = state['thr']
+        if t_ is None:
+            return b > -math.inf if rate else b < math.inf
+        return b >= t_ - tol if rate else b <= t_ + tol
+
+    def rec(j, C, G, V):
+        state['visits'] += 1
+        if len(out) > limit or state['visits'] > 2 * limit:
+            raise OverflowError
+        _check_deadline(ctx.deadline)
+        while j < nt and not (j == 0 or chosen[par_i[j]]):
+            j += 1
+        if j == nt:
+            b = _bound(ctx, C, G, V)
+            out.append((b, chosen.copy(), C, G))
+            if best_only and (state['thr'] is None
+                              or (b > state['thr'] if rate else b < state['thr'])):
+                state['thr'] = b
+            return
+        t = int(top[j])
+        V1 = V - Qp[t] + sum(Qp[s] for s in chl[j]) if chl[j] else V - Qp[t]
+        C1, G1 = C + T.cost[t], G + T.gain[t]
+        b1 = _bound(ctx, C1, G1, V1)
+        if ok(b1):
+            chosen[j] = True
+            rec(j + 1, C1, G1, V1)
+            chosen[j] = False
+        V0 = V - Qp[t]
+        b0 = _bound(ctx, C, G, V0)
+        if ok(b0):
+            rec(j + 1, C, G, V0)
+
+    rec(0, 0.0, 0.0, Qp[0].copy())
+    out.sort(key=lambda x: -x[0] if rate else x[0])
+    if best_only:
+        return (out[0][0], out[0][1]) if out else (None, None)
+    return out
+
+
+def _lagrangian_sets(T, Q):
+    """Return take[t, k], the Lagrangian optimum of each multiplier (top-down, Q > 0)."""
+    take = Q > 0
+    for L in range(1, T.nlev):
+        nd = T.levels[L]
+        take[nd] &= take[T.parent[nd]]
+    return take
+
+
+def _coarse_grid(T):
+    """Return the coarse multiplier grid of a tree."""
+    base = max(T.gain.sum(), 1e-300) / max(T.cost.sum(), 1e-300)
+    return np.concatenate([[0.0], base * 2.0 ** np.linspace(-24, 12, 37)])
+
+
+def _scen_value(T, Qp, k0, mask):
+    """Return (C, G, V) of a scenario, V the sum of Qp over its forest roots per multiplier."""
+    top = np.flatnonzero(T.level <= k0)
+    ch = np.zeros(T.n, bool)
+    ch[top[mask]] = True
+    V = np.zeros(Qp.shape[1])
+    if k0 + 1 < T.nlev:
+        roots = T.levels[k0 + 1]
+        fr = roots[ch[T.parent[roots]]]
+        V = Qp[fr].sum(0)
+    return float(T.cost[ch].sum()), float(T.gain[ch].sum()), V
+
+
+def _dual_vals(form, B, lams, C, G, V):
+    """Return the dual bound of a scenario per multiplier."""
+    if form == 'rate':
+        return G + lams * (B - C) + V          # minimised over lambda
+    with np.errstate(divide='ignore', invalid='ignore'):
+        r = C + (B - G - V) / lams             # maximised over lambda > 0
+    r[lams <= 0] = -np.inf
+    return r
+
+
+def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
+    """Zoom on the optimal multiplier of the scenario's dual, convex in lambda."""
+    lams = np.asarray(lams)
+    for _ in range(rounds):
+        _, Qp, _ = T.lagrangian(lams)
+        C, G, V = _scen_value(T, Qp, k0, mask)
+        d = _dual_vals(form, B, lams, C, G, V)
+        i = int(np.argmin(d) if form == 'rate' else np.argmax(d))
+        lo = lams[max(i - 1, 0)]
+        hi = lams[min(i + 1, lams.size - 1)]
+        if lo <= 0:
+            lo = hi * 1e-3
+        lams = np.geomspace(lo, hi, npts)
+    return float(lams[npts // 2])
+
+
+def _fine_grid(T, lstar, span=0.25, nf=41):
+    """Return the multiplier grid dense around lstar, plus a coarse ring."""
+    return np.unique(np.concatenate([_coarse_grid(T), lstar * 2.0 ** np.linspace(-span, span, nf),
+                                     lstar * 2.0 ** np.linspace(-3, 3, 13)]))
+
+
+def _prune_zero(T, chosen):
+    """Remove the chosen nodes whose chosen subtree has total gain exactly 0."""
+    has = chosen & (T.gain > 0)
+    for L in range(T.nlev - 1, 0, -1):
+        nd = T.levels[L]
+        h = nd[has[nd]]
+        has[T.parent[h]] = True
+    return chosen & has
+
+
+def _better(a, b, rate):
+    """Compare two (chosen, cost, gain) solutions with the tie rule of the form."""
+    if rate:
+        return a[2] > b[2] or (a[2] == b[2] and a[1] < b[1])
+    return a[1] < b[1] or (a[1] == b[1] and a[2] > b[2])
+
+
+def _as_vector(values, name, n):
+    """Return values as a float64 vector of length n, or raise InputError."""
+    try:
+        v = np.array(values, dtype=np.float64).reshape(-1) + 0.0
+    except (TypeError, ValueError) as error:
+        raise InputError(f'{name} must be an array of numbers: {error}') from None
+    if np.ndim(values) != 1 or v.size != n:
+        raise InputError(f'{name} must be a vector with one entry per node ({n})')
+    if not np.all(np.isfinite(v)):
+        raise InputError(f'{name} must be finite')
+    return v
+
+
+def _as_parent(parent):
+    """Return parent as an int64 preorder parent vector, or raise InputError."""
+    try:
+        raw = np.asarray(parent)
+        p = raw.astype(np.int64)
+    except (TypeError, ValueError) as error:
+        raise InputError(f'parent must be an array of integers: {error}') from None
+    if raw.ndim != 1 or p.size == 0:
+        raise InputError('parent must be a non-empty vector')
+    if not np.array_equal(p, raw):
+        raise InputError('parent must hold integers')
+    if p[0] != -1 or np.any(p[1:] < 0) or np.any(p[1:] >= np.arange(1, p.size)):
+        raise InputError('parent must describe a preorder tree: parent[0] = -1 and '
+                         '0 <= parent[i] < i')
+    return p
+
+
+class TreeKnapsack:
+    """
+    The exact tree-knapsack solver of one tree.
+
+    The object keeps the level structure and caches the Lagrangian tables, so solving several
+    budgets on the same tree costs less. After a solve, ``stats`` holds ``'k0'`` (the deepest
+    level of the enumerated top tree), ``'dp_runs'`` (the scenario DPs run) and, when it was
+    computed, ``'ub'`` (the best scenario bound on the fine multiplier grid).
+
+    Parameters
+    ----------
+    cost : array_like
+        Cost per node, finite and non-negative (rounding noise such as -1e-20 is accepted).
+    gain : array_like
+        Gain per node, finite and non-negative (rounding noise such as -1e-20 is accepted).
+    parent : array_like of int
+        Parent per node in preorder: ``parent[0] = -1`` and ``0 <= parent[i] < i``.
+
+    Raises
+    ------
+    InputError
+        If the arrays are malformed.
+
+    """
+
+    def __init__(self, cost, gain, parent):
+        p = _as_parent(parent)
+        self._tree = _Tree(_as_vector(cost, 'cost', p.size), _as_vector(gain, 'gain', p.size), p)
+        self.stats = {}
+        self._best = None
+        self._ub = None
+
+    def solve(self, form: str, bound: float, deadline: float | None = None) -> KnapsackResult:
+        """
+        Solve the rate or the relevance form of the tree knapsack.
+
+        Parameters
+        ----------
+        form : str
+            ``'rate'``: maximise the gain subject to cost <= bound; ``'relevance'``: minimise
+            the cost subject to gain >= bound.
+        bound : float
+            The budget D (rate) or the target D_hat (relevance), finite and non-negative.
+        deadline : float or None
+            A ``time.monotonic()`` instant. Once it has passed the solve stops and returns its
+            best feasible incumbent with ``optimal=False``.
+
+        Returns
+        -------
+        KnapsackResult
+            The chosen set, its value and a proven bound on the optimum.
+
+        Raises
+        ------
+        InputError
+            If the form or the bound is invalid, or D_hat exceeds the total gain.
+
+        """
+        if form not in ('rate', 'relevance'):
+            raise InputError(f"form must be 'rate' or 'relevance', not {form!r}")
+        try:
+            B = float(bound)
+        except (TypeError, ValueError):
+            raise InputError(f'bound must be a number, not {bound!r}') from None
+        if not math.isfinite(B) or B < 0:
+            raise InputError(f'bound must be finite and non-negative, not {bound!r}')
+        rate = form == 'rate'
+        if not rate and B > math.fsum(self._tree.gain):
+            raise InputError(f'D_hat = {B!r} exceeds the total gain '
+                             f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
+        self._best = None
+        self._ub = None
+        k = self._choose_k0()
+        try:
+            while True:
+                try:
+                    chosen, value = self._solve('rate' if rate else 'rel', B, k, deadline)
+                    return KnapsackResult(chosen=chosen, value=value, bound=value, optimal=True)
+                except OverflowError:      # too many top scenarios: enumerate fewer levels
+                    if k <= 0:
+                        raise
+                    k -= 1
+        except _Timeout:
+            chosen, cost, gain = self._best
+            value = gain if rate else cost
+            ub = self._ub
+            if ub is None or not math.isfinite(ub):
+                ub = math.inf if rate else value
+            bound_value = float(max(ub, value) if rate else min(ub, value))
+            return KnapsackResult(chosen=chosen, value=value, bound=bound_value, optimal=False)
+
+    def _ctx(self, form, B, lams, deadline):
+        Q, Qp, Out = self._tree.lagrangian(lams)
+        return _Ctx(self._tree, form, B, lams, Qp, Out, deadline), Q
+
+    def _finish(self, chosen):
+        T = self._tree
+        chosen = _prune_zero(T, chosen)
+        return chosen, math.fsum(T.cost[chosen]), math.fsum(T.gain[chosen])
+
+    def _note(self, sol, rate):
+        """Keep sol as the timeout incumbent if it beats the current one."""
+        if self._best is None or _better(sol, self._best, rate):
+            self._best = sol
+
+    def _note_bound(self, b, rate):
+        """Keep the tightest proven bound on the optimum."""
+        if b is not None and (self._ub is None or (b < self._ub if rate else b > self._ub)):
+            self._ub = b
+
+    def _choose_k0(self):
+        """Return the deepest level k0 with at most _TOP_NODES nodes at levels <= k0."""
+        cnt = np.cumsum([lv.size for lv in self._tree.levels])
+        k = int(np.searchsorted(cnt, _TOP_NODES, side='right')) - 1
+        return max(0, min(k, self._tree.nlev - 2))
+
+    def _solve(self, form, B, k0, deadline):
+        T = self._tree
+        rate = form == 'rate'
+        st = self.stats = {'dp_runs': 0, 'k0': k0}
+        ctx, Q = self._ctx(form, B, _coarse_grid(T), deadline)
+        # Feasible Lagrangian incumbent.
+        take = _lagrangian_sets(T, Q)
+        cs = T.cost @ take
+        gs = T.gain @ take
+        if rate:
+            f = np.flatnonzero(cs <= ctx.cap)
+            f = f[np.lexsort((cs[f], -gs[f]))]
+        else:
+            f = np.flatnonzero(gs >= ctx.floor)
+            f = f[np.lexsort((-gs[f], cs[f]))]
+        inc = None
+        for kb in f[:16]:                      # exact (fsum) feasibility check
+            sol = self._finish(take[:, kb])
+            if (rate and sol[1] <= B) or (not rate and sol[2] >= B):
+                inc = sol
+                break
+        if inc is None:
+            inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
+        self._note(inc, rate)
+        self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]), rate)
+        inc_val = inc[2] if rate else inc[1]
+        tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
+        # Best scenario on the coarse grid, then refine lambda and use the fine grid.
+        bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
+        if bestb is None or (rate and bestb <= inc_val + tolv) or (
+                not rate and bestb >= inc_val - tolv):
+            return inc[0], inc_val
+        self._note_bound(bestb, rate)
+        lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams)
+        ctx, Q = self._ctx(form, B, _fine_grid(T, lstar), deadline)
+        bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
+        if bestb is None:
+            return inc[0], inc_val
+        st['ub'] = float(bestb)
+        self._note_bound(bestb, rate)
+        if (rate and bestb <= inc_val + tolv) or (not rate and bestb >= inc_val - tolv):
+            return inc[0], inc_val
+        best = inc
+        # 1) Beam heuristic on the best scenarios: a (nearly always optimal) feasible incumbent.
+        ctx.beam = _BEAM
+        sol = self._run(ctx, k0, bestb, B, rate, max_scen=_BEAM_SCENARIOS)
+        ctx.beam = 0
+        if sol is not None and _better(sol, best, rate):
+            best = sol
+        # 2) Verification with the feasible incumbent as the threshold: always succeeds.
+        v = best[2] if rate else best[1]
+        sol = self._run(ctx, k0, v, B, rate)
+        if sol is not None and _better(sol, best, rate):
+            best = sol
+        return best[0], best[2] if rate else best[1]
+
+    def _run(self, ctx, k0, thr, B, rate, max_scen=None):
+        """Run the pruned DP over the scenarios whose bound reaches thr; return the best."""
+        T = self._tree
+        tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
+        scen = _enum_scenarios(ctx, k0, thr)
+        found = None
+        for b, mask, _, _ in scen[:max_scen]:
+            _check_deadline(ctx.deadline)
+            if (rate and b < thr - tolv) or (not rate and b > thr + tolv):
+                break
+            ctx.thr = thr
+            sc = _Scenario(ctx, k0, mask)
+            self.stats['dp_runs'] += 1
+            res = _dp(ctx, sc)
+            if res is None:
+                continue
+            C, G, store = res
+            if rate:
+                cand = np.flatnonzero(C <= ctx.cap)
+                cand = cand[np.lexsort((C[cand], -G[cand]))]
+            else:
+                cand = np.flatnonzero(G >= ctx.floor)
+                cand = cand[np.lexsort((-G[cand], C[cand]))]
+            for p in cand[:8]:
+                sol = self._finish(_reconstruct(T, store, p))
+                if (rate and sol[1] <= B) or (not rate and sol[2] >= B):
+                    break
+            else:
+                continue
+            if found is None or _better(sol, found, rate):
+                found = sol
+            self._note(found, rate)
+            v = found[2] if rate else found[1]
+            if not ctx.beam:
+                thr = max(thr, v) if rate else min(thr, v)
+        return found

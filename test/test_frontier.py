@@ -1,0 +1,247 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The exact tree-knapsack solver against brute-force enumeration of ancestor-closed sets."""
+
+import math
+import time
+
+from ib_abstraction_ros import frontier
+from ib_abstraction_ros.errors import InputError
+from ib_abstraction_ros.frontier import KnapsackResult, TreeKnapsack
+from ib_abstraction_ros.quadtree import QuadTree
+from ib_abstraction_ros.solvers import informative_core
+import numpy as np
+import pytest
+
+REL = 1e-12
+
+
+def random_tree(rng, n):
+    """Return the parent vector of a random preorder tree with at most 4 children per node."""
+    parent = [-1]
+    nch = [0]
+    stack = [0]
+    while len(parent) < n:
+        open_nodes = [v for v in stack if nch[v] < 4]
+        if rng.random() < 0.5:
+            v = open_nodes[rng.integers(len(open_nodes))]
+        else:
+            v = stack[-1] if nch[stack[-1]] < 4 else open_nodes[0]
+        # Preorder: the new node is a child of a node on the rightmost path.
+        while stack and stack[-1] != v:
+            stack.pop()
+        parent.append(v)
+        nch[v] += 1
+        nch.append(0)
+        stack.append(len(parent) - 1)
+    return np.array(parent)
+
+
+def closed_sets(parent):
+    """Return every ancestor-closed node set of a preorder tree as rows of a boolean matrix."""
+    n = len(parent)
+    children = [[] for _ in range(n)]
+    for i in range(1, n):
+        children[parent[i]].append(i)
+
+    def options(node):
+        rows = [np.zeros((1, n), dtype=bool)]
+        expanded = np.zeros((1, n), dtype=bool)
+        expanded[0, node] = True
+        for child in children[node]:
+            child_rows = options(child)
+            expanded = (expanded[:, None, :] | child_rows[None, :, :]).reshape(-1, n)
+        rows.append(expanded)
+        return np.concatenate(rows)
+
+    return options(0)
+
+
+def exact_best(cost, gain, sets, rows, form, bound):
+    """Return the best exactly rounded (primary, secondary) key over the given rows, or None."""
+    best = None
+    for i in rows:
+        c = math.fsum(cost[sets[i]])
+        g = math.fsum(gain[sets[i]])
+        if (c > bound) if form == 'rate' else (g < bound):
+            continue
+        key = (g, -c) if form == 'rate' else (-c, g)
+        if best is None or key > best:
+            best = key
+    return best
+
+
+def brute_force(cost, gain, sets, form, bound):
+    """Return the best (primary, secondary) key over the sets, or None if none is feasible."""
+    # Screen with fast sums; decide the feasibility boundary and the near-best sets with fsum.
+    c = sets @ cost
+    g = sets @ gain
+    slack = 1e-9 * max(1.0, abs(bound))
+    candidates = np.flatnonzero((c <= bound + slack) if form == 'rate' else (g >= bound - slack))
+    if candidates.size == 0:
+        return None
+    primary = g[candidates] if form == 'rate' else -c[candidates]
+    top = primary.max()
+    near = candidates[primary >= top - 1e-9 * max(1.0, abs(top))]
+    best = exact_best(cost, gain, sets, near, form, bound)
+    return best if best is not None else exact_best(cost, gain, sets, candidates, form, bound)
+
+
+def check(cost, gain, parent, sets, form, bound):
+    """Solve one instance and compare it with brute force."""
+    expected = brute_force(cost, gain, sets, form, bound)
+    assert expected is not None
+    result = TreeKnapsack(cost, gain, parent).solve(form, bound)
+    assert isinstance(result, KnapsackResult)
+    chosen = result.chosen
+    assert chosen.dtype == bool and chosen.shape == (len(parent),)
+    assert result.optimal
+    assert result.bound == result.value
+    c = math.fsum(cost[chosen])
+    g = math.fsum(gain[chosen])
+    assert result.value == (g if form == 'rate' else c)
+    key = (g, -c) if form == 'rate' else (-c, g)
+    for got, want in zip(key, expected):
+        assert abs(got - want) <= REL * max(1.0, abs(want))
+    assert all(not chosen[i] or chosen[parent[i]] for i in range(1, len(parent)))
+    assert (c <= bound) if form == 'rate' else (g >= bound)
+    # No chosen node has a chosen subtree of total gain exactly 0.
+    sub = gain * chosen
+    for i in range(len(parent) - 1, 0, -1):
+        sub[parent[i]] += sub[i]
+    assert not np.any(chosen & (sub == 0))
+
+
+def random_instance(rng, trial):
+    n = int(rng.integers(1, 13))
+    parent = random_tree(rng, n)
+    cost = rng.random(n) * (4.0 ** -np.minimum(np.arange(n) % 3, 2))
+    gain = rng.random(n) * rng.random(n)
+    if trial % 3 == 0:
+        gain[rng.random(n) < 0.3] = 0.0
+    if trial % 5 == 0:
+        cost[rng.random(n) < 0.2] = 0.0
+    if trial % 7 == 0:      # ties
+        cost = np.round(cost * 4) / 4
+        gain = np.round(gain * 4) / 4
+    return cost, gain, parent
+
+
+@pytest.mark.parametrize('chunk', range(6))
+def test_random_trees_match_brute_force(chunk):
+    rng = np.random.default_rng(1000 + chunk)
+    for trial in range(50):
+        cost, gain, parent = random_instance(rng, trial)
+        sets = closed_sets(parent)
+        for form in ('rate', 'relevance'):
+            total = cost.sum() if form == 'rate' else math.fsum(gain)
+            fractions = [0.0, 0.2, 0.5, 0.8, 1.0] + ([1.1] if form == 'rate' else [])
+            bound = total * fractions[rng.integers(len(fractions))]
+            check(cost, gain, parent, sets, form, bound)
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_quadtree_core_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    p = rng.random((8, 8))
+    p[rng.random((8, 8)) < 0.3] = 0.5
+    tree = QuadTree.from_grid(p, rng.random((8, 8)) if seed % 2 else None)
+    core = informative_core(tree)
+    assert core.parent.size > 1
+    sets = closed_sets(core.parent)
+    for form in ('rate', 'relevance'):
+        for fraction in (0.05, 0.3, 0.6, 0.95):
+            bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
+            check(core.cost, core.gain, core.parent, sets, form, bound)
+
+
+def check_timed_out(result, exact, core, form, bound):
+    """Check a timed-out result: feasible, exactly valued, bound on the right side."""
+    chosen = result.chosen
+    assert not result.optimal and exact.optimal
+    assert all(not chosen[i] or chosen[core.parent[i]] for i in range(1, chosen.size))
+    if form == 'rate':
+        assert math.fsum(core.cost[chosen]) <= bound
+        assert result.value == math.fsum(core.gain[chosen])
+        assert result.value <= exact.value <= result.bound * (1 + 1e-9)
+    else:
+        assert math.fsum(core.gain[chosen]) >= bound
+        assert result.value == math.fsum(core.cost[chosen])
+        assert result.bound * (1 - 1e-9) <= exact.value <= result.value
+
+
+def grid_core(seed, size=16):
+    rng = np.random.default_rng(seed)
+    return informative_core(QuadTree.from_grid(rng.random((size, size))))
+
+
+def test_deadline_passed_returns_feasible_incumbent():
+    core = grid_core(7)
+    solver = TreeKnapsack(core.cost, core.gain, core.parent)
+    past = time.monotonic() - 1.0
+    for form, bound in (('rate', 0.3 * core.cost.sum()),
+                        ('relevance', 0.5 * math.fsum(core.gain))):
+        result = solver.solve(form, bound, deadline=past)
+        check_timed_out(result, solver.solve(form, bound), core, form, bound)
+
+
+@pytest.mark.parametrize('checks', [1, 2, 5, 10, 20, 40, 80])
+def test_deadline_during_solve(monkeypatch, checks):
+    # A clock that passes the deadline after a given number of deadline checks.
+    core = grid_core(11)
+    solver = TreeKnapsack(core.cost, core.gain, core.parent)
+    for form, bound in (('rate', 0.3 * core.cost.sum()),
+                        ('relevance', 0.5 * math.fsum(core.gain))):
+        exact = solver.solve(form, bound)
+        calls = iter(range(10 ** 9))
+        monkeypatch.setattr(frontier.time, 'monotonic',
+                            lambda: 0.0 if next(calls) < checks else 2.0)
+        result = solver.solve(form, bound, deadline=1.0)
+        monkeypatch.undo()
+        if result.optimal:
+            assert result.value == exact.value and result.bound == result.value
+        else:
+            check_timed_out(result, exact, core, form, bound)
+
+
+def test_generous_deadline_is_optimal():
+    cost = np.array([1.0, 0.5, 0.5, 0.25])
+    gain = np.array([0.1, 0.4, 0.3, 0.2])
+    parent = np.array([-1, 0, 0, 1])
+    result = TreeKnapsack(cost, gain, parent).solve('rate', 1.6, deadline=time.monotonic() + 60)
+    assert result.optimal
+    assert result.value == math.fsum([0.1, 0.4])
+
+
+def test_bad_input():
+    cost = np.array([1.0, 0.5])
+    gain = np.array([0.1, 0.4])
+    solver = TreeKnapsack(cost, gain, [-1, 0])
+    with pytest.raises(InputError, match='exceeds the total gain'):
+        solver.solve('relevance', 0.6)
+    with pytest.raises(InputError):
+        solver.solve('rel', 0.1)
+    with pytest.raises(InputError):
+        solver.solve('rate', math.nan)
+    with pytest.raises(InputError):
+        solver.solve('rate', -1.0)
+    with pytest.raises(InputError):
+        TreeKnapsack(cost, gain, [0, 0])
+    with pytest.raises(InputError):
+        TreeKnapsack(cost, gain, [-1, 1])
+    with pytest.raises(InputError):
+        TreeKnapsack(cost[:1], gain, [-1, 0])
+    with pytest.raises(InputError):
+        TreeKnapsack([1.0, math.inf], gain, [-1, 0])
