@@ -96,6 +96,28 @@ def _in_child(name: str, maps: Path, form: str, fraction: float, method: str,
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _conversion_seconds(side: int) -> tuple[float, float]:
+    """Return the median seconds of OccupancyGrid -> numpy and back at side x side cells."""
+    from nav_msgs.msg import MapMetaData
+    from std_msgs.msg import Header
+
+    from .conversions import array_to_occupancy_grid, occupancy_grid_to_array
+
+    occupancy = make_scenario('floorplan', side, seed=0)
+    info = MapMetaData(resolution=0.05, width=side, height=side)
+    header = Header(frame_id='map')
+    to_msg, to_array = [], []
+    for _ in range(5):
+        start = time.perf_counter()
+        msg = array_to_occupancy_grid(occupancy, header, info)
+        middle = time.perf_counter()
+        back = occupancy_grid_to_array(msg)
+        to_array.append(time.perf_counter() - middle)
+        to_msg.append(middle - start)
+        assert np.array_equal(back, occupancy)
+    return statistics.median(to_array), statistics.median(to_msg)
+
+
 def _row(cells) -> str:
     widths = (16, 11, 9, 7, 11, 7, 7, 7, 8, 12, 9, 9, 11, 8)
     return ' '.join(str(cell).rjust(width) for cell, width in zip(cells, widths))
@@ -133,12 +155,16 @@ def main(argv=None) -> int:
     parser.add_argument('--fraction', type=float, help=argparse.SUPPRESS)
     parser.add_argument('--method', default='milp', help=argparse.SUPPRESS)
     parser.add_argument('--mip-rel-gap', type=float, default=1e-6, help=argparse.SUPPRESS)
-    parser.add_argument('--time-limit', type=float, default=60.0, help=argparse.SUPPRESS)
+    parser.add_argument('--time-limit', type=float, default=10.0,
+                        help='time limit of each solve, as the node\'s time_limit parameter')
     args = parser.parse_args(argv)
     if args.child:
         _child(args)
         return 0
     maps = Path(args.maps)
+    to_array, to_msg = _conversion_seconds(4096)
+    print(f'OccupancyGrid <-> numpy at 4096 x 4096: to numpy {1000 * to_array:.1f} ms, '
+          f'to message {1000 * to_msg:.1f} ms (target <= 100 ms each way)')
     print(_row(['instance', 'size', 'nodes', 'core', 'budget', 'gains', 'solve', 'total',
                 'gap0 s', 'objective', 'gap', 'status', 'full s', 'ratio']))
     for name in args.instances:
@@ -152,12 +178,13 @@ def main(argv=None) -> int:
         del tree
         totals = []
         for form, fraction in BUDGETS:
+            limit = args.time_limit
             if name == 'terrain-4096':
-                runs = [_in_child(name, maps, form, fraction, 'milp', 1e-6, 600.0)]
+                runs = [_in_child(name, maps, form, fraction, 'milp', 1e-6, limit)]
             else:
-                runs = [_solve_end_to_end(occupancy, form, fraction, 1e-6, 600.0)
+                runs = [_solve_end_to_end(occupancy, form, fraction, 1e-6, limit)
                         for _ in range(args.repeat)]
-            exact = _solve_end_to_end(occupancy, form, fraction, 0.0, 600.0)
+            exact = _solve_end_to_end(occupancy, form, fraction, 0.0, limit)
             median = {key: statistics.median(run[key] for run in runs)
                       for key in ('gains', 'solve', 'total')}
             totals.append(median['total'])
