@@ -156,7 +156,7 @@ def main(argv=None) -> int:
     parser.add_argument('--method', default='milp', help=argparse.SUPPRESS)
     parser.add_argument('--mip-rel-gap', type=float, default=1e-6, help=argparse.SUPPRESS)
     parser.add_argument('--time-limit', type=float, default=10.0,
-                        help='time limit of each solve, as the node\'s time_limit parameter')
+                        help='time limit of each solve, as the node parameter time_limit')
     args = parser.parse_args(argv)
     if args.child:
         _child(args)

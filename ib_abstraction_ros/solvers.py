@@ -57,6 +57,8 @@ METHODS = ('milp', 'milp-full', 'qtree', 'relaxation')
 _LOG_PRICE_RANGE = 40.0
 # The share of the time limit the exact combinatorial solver gets before HiGHS takes over.
 _EXACT_SHARE = 0.5
+# HiGHS keeps to its time limit on cores up to about this many nodes.
+_HIGHS_FALLBACK_NODES = 5000
 _MIN_HIGHS_SECONDS = 0.05
 # D_hat = I(X;Y) may come out of another summation order a few ulps above the tree's gain.
 _SUM_TOLERANCE = 1e-12
@@ -318,8 +320,10 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
 
     ``milp`` works on the informative core. An exact combinatorial solver
     (:class:`~ib_abstraction_ros.frontier.TreeKnapsack`: Lagrangian bounds, enumeration of the
-    top levels and a bounded Pareto DP) proves the optimum, and its bound is the optimum; when
-    it runs out of its share of the time, HiGHS solves the core MILP from its incumbent.
+    top levels and a bounded Pareto DP) proves the optimum, and its bound is the optimum. On a
+    core of up to 5,000 nodes it has half the time limit, and HiGHS solves the core MILP from
+    its incumbent if that runs out; on a larger core, where HiGHS's set-up alone overruns
+    the limit, it has all of it and returns its incumbent and bound on expiry.
     ``milp-full`` gives the paper's whole-tree model to HiGHS, for comparison.
 
     Parameters
@@ -372,14 +376,18 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     if ids.size and total_gain > 0 and bound > 0:
         warm_start, fast_bound = None, None
         if not full:
-            # The exact combinatorial solver first, on a share of the time; HiGHS goes on from
-            # its incumbent only when that runs out.
+            # The exact combinatorial solver first. On a small core it gets a share of the
+            # time and HiGHS goes on from its incumbent if that runs out; on a large one HiGHS
+            # would overrun the time limit in its set-up, so the solver gets all of it.
+            share = _EXACT_SHARE if ids.size <= _HIGHS_FALLBACK_NODES else 1.0
             exact = TreeKnapsack(cost, gain, parent).solve(
-                form, bound, deadline=time.monotonic() + _EXACT_SHARE * time_limit)
+                form, bound, deadline=time.monotonic() + share * time_limit)
             if exact.optimal:
                 chosen, dual_bound = exact.chosen, exact.bound
-            else:
+            elif share < 1.0:
                 warm_start, fast_bound = exact.chosen, exact.bound
+            else:
+                status, chosen, dual_bound = 'time_limit', exact.chosen, exact.bound
         if dual_bound is None:
             remaining = max(time_limit - (time.perf_counter() - start), _MIN_HIGHS_SECONDS)
             status, chosen, dual_bound = _solve_highs(cost, gain, parent, form, bound,
