@@ -53,7 +53,10 @@ __all__ = [
     'array_to_occupancy_grid',
     'diagnostics',
     'leaf_occupancy',
+    'leaves_to_markers',
+    'leaves_to_occupancy_grid',
     'occupancy_grid_to_array',
+    'paint_leaves',
 ]
 
 # RGBA of leaves whose cells are all unknown, and of the leaf outlines.
@@ -188,7 +191,57 @@ def leaf_occupancy(leaves: Leaves, occupancy: np.ndarray) -> np.ndarray:
     """
     occupancy = np.asarray(occupancy)
     _check_shape(leaves, occupancy)
-    return _leaf_occupancy(leaves, occupancy, leaves.index_grid())
+    return _leaf_occupancy(leaves, occupancy, _index_grid(leaves))
+
+
+def paint_leaves(leaves: Leaves, occupancy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return each leaf's occupancy value and the grid the leaves paint.
+
+    Parameters
+    ----------
+    leaves : Leaves
+        The leaves of an abstraction of ``occupancy``.
+    occupancy : numpy.ndarray
+        The source map, (H, W) values in -1..100.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        :func:`leaf_occupancy` per leaf, and the (H, W) ``int8`` grid in which each cell
+        holds its leaf's value: the data of :func:`leaves_to_occupancy_grid`.
+
+    Raises
+    ------
+    InputError
+        If the leaves belong to a map of another shape.
+
+    """
+    occupancy = np.asarray(occupancy)
+    _check_shape(leaves, occupancy)
+    index = _index_grid(leaves)
+    values = _leaf_occupancy(leaves, occupancy, index)
+    return values, values[index]
+
+
+def _index_grid(leaves: Leaves) -> np.ndarray:
+    """
+    Return ``leaves.index_grid()``, built coarse to fine over the map's cells only.
+
+    Level k holds the nodes that overlap the map; each level is the one above repeated
+    2 x 2, with the level's own leaves written in. A leaf's block holds no other leaf, so
+    every cell ends up with the index of its leaf.
+    """
+    height, width = leaves.shape
+    index = np.full((1, 1), -1, dtype=np.int32)
+    for level in range(leaves.depth + 1):
+        block = 1 << (leaves.depth - level)
+        rows, cols = -(-height // block), -(-width // block)
+        if level:
+            index = index.repeat(2, axis=0)[:rows].repeat(2, axis=1)[:, :cols]
+        selected = np.flatnonzero(leaves.level == level)
+        index[leaves.row[selected] // block, leaves.col[selected] // block] = selected
+    return index
 
 
 def _check_shape(leaves: Leaves, occupancy: np.ndarray) -> None:
@@ -200,7 +253,11 @@ def _check_shape(leaves: Leaves, occupancy: np.ndarray) -> None:
 
 def _leaf_occupancy(leaves: Leaves, occupancy: np.ndarray, index: np.ndarray) -> np.ndarray:
     """Return :func:`leaf_occupancy` given the leaf index of every cell."""
-    known = np.bincount(index[occupancy >= 0], minlength=len(leaves)) > 0
+    is_known = occupancy >= 0
+    # Every leaf holds a map cell: on a map without unknown cells, every leaf is known.
+    known = np.full(len(leaves), is_known.all())
+    if not known.all():
+        known[index[is_known]] = True
     values = np.full(len(leaves), -1, dtype=np.int8)
     values[known] = np.rint(100.0 * leaves.p_occupied[known])
     return values
@@ -230,12 +287,33 @@ def abstraction_to_occupancy_grid(abstraction: Abstraction,
         If the source map is invalid or of another shape than the abstraction.
 
     """
-    leaves = abstraction.leaves
-    occupancy = occupancy_grid_to_array(source_msg)
-    _check_shape(leaves, occupancy)
-    index = leaves.index_grid()
-    values = _leaf_occupancy(leaves, occupancy, index)
-    return array_to_occupancy_grid(values[index], source_msg.header, source_msg.info)
+    return leaves_to_occupancy_grid(abstraction.leaves, source_msg)
+
+
+def leaves_to_occupancy_grid(leaves: Leaves, source_msg: OccupancyGrid) -> OccupancyGrid:
+    """
+    Paint the leaves of an abstraction as an occupancy grid on its source map's grid.
+
+    Parameters
+    ----------
+    leaves : Leaves
+        The leaves of an abstraction of the map in ``source_msg``.
+    source_msg : nav_msgs.msg.OccupancyGrid
+        The map they abstract.
+
+    Returns
+    -------
+    nav_msgs.msg.OccupancyGrid
+        As :func:`abstraction_to_occupancy_grid`.
+
+    Raises
+    ------
+    InputError
+        If the source map is invalid or of another shape than the leaves.
+
+    """
+    _, painted = paint_leaves(leaves, occupancy_grid_to_array(source_msg))
+    return array_to_occupancy_grid(painted, source_msg.header, source_msg.info)
 
 
 def _palette() -> list[ColorRGBA]:
@@ -325,12 +403,49 @@ def abstraction_to_markers(abstraction: Abstraction, source_msg: OccupancyGrid,
         If the source map is invalid or of another shape than the abstraction.
 
     """
-    leaves = abstraction.leaves
-    occupancy = occupancy_grid_to_array(source_msg)
-    _check_shape(leaves, occupancy)
-    index = leaves.index_grid()
-    values = _leaf_occupancy(leaves, occupancy, index)
+    return leaves_to_markers(abstraction.leaves, source_msg, borders)
+
+
+def leaves_to_markers(leaves: Leaves, source_msg: OccupancyGrid, borders: bool = False,
+                      values: np.ndarray | None = None) -> MarkerArray:
+    """
+    Draw the leaves of an abstraction as RViz markers.
+
+    Parameters
+    ----------
+    leaves : Leaves
+        The leaves of an abstraction of the map in ``source_msg``.
+    source_msg : nav_msgs.msg.OccupancyGrid
+        The map they abstract; its header and origin place the markers.
+    borders : bool
+        Whether to add the leaf outlines.
+    values : numpy.ndarray, optional
+        The leaves' :func:`leaf_occupancy`, if already known (from :func:`paint_leaves`).
+
+    Returns
+    -------
+    visualization_msgs.msg.MarkerArray
+        As :func:`abstraction_to_markers`.
+
+    Raises
+    ------
+    InputError
+        If the source map is invalid or of another shape than the leaves.
+
+    """
     header, info = source_msg.header, source_msg.info
+    index = None
+    if values is None or borders:
+        occupancy = occupancy_grid_to_array(source_msg)
+        _check_shape(leaves, occupancy)
+        index = _index_grid(leaves)
+    if values is None:
+        values = _leaf_occupancy(leaves, occupancy, index)
+    elif len(values) != len(leaves) or tuple(leaves.shape) != (info.height, info.width):
+        raise InputError(f'{len(values)} leaf values for {len(leaves)} leaves of a map of '
+                         f'shape {tuple(leaves.shape)}, the map has shape '
+                         f'{(info.height, info.width)}')
+    values = np.asarray(values)
     resolution = float(info.resolution)
     markers = [Marker(header=copy.deepcopy(header), action=Marker.DELETEALL)]
     palette = _palette()

@@ -1,0 +1,1179 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Soak and stress test of ``abstraction_node``: attack a node process over DDS, print figures.
+
+``python -m ib_abstraction_ros.soak`` starts the node as a process of its own (``python -m
+ib_abstraction_ros.node``, on its own ROS domain id and namespace) and, from a client node,
+sends it in turn: a seeded corpus of malformed ``OccupancyGrid`` messages interleaved with
+good maps, each good map's abstraction checked cell by cell against the core library; a
+flood of malformed maps; bad parameters through the ``SetParameters`` services, as
+``ros2 param`` does; solver failures (a relevance floor above I(X;Y), a solver process
+killed by SIGSEGV); maps on short time limits; 1024 x 1024 maps at 10 Hz for 60 s; parameter
+calls during a long solve; and at last SIGINT during a solve. It samples the node's VmRSS
+from ``/proc`` throughout, prints a table of figures and exits 1 if any check failed.
+``--quick`` runs a small version of every phase in about a minute.
+"""
+
+import argparse
+import array
+from collections.abc import Callable
+from collections.abc import Iterator
+from dataclasses import dataclass
+from dataclasses import field
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+
+from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticStatus
+from nav_msgs.msg import MapMetaData
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Header
+
+from . import conversions
+from .maps import occupancy_to_probability
+from .node import MAP_QOS
+from .quadtree import QuadTree
+from .scenarios import make_scenario
+from .scenarios import SCENARIOS
+from .solvers import solve
+
+__all__ = [
+    'BAD_PARAMETERS',
+    'FAULTS',
+    'NodeProcess',
+    'SoakClient',
+    'SoakReport',
+    'bad_map',
+    'expected_grid',
+    'good_map',
+    'main',
+    'malformed_corpus',
+    'process_tree',
+    'rss_kib',
+    'run',
+    'same_grid',
+    'solver_processes',
+]
+
+# What the client keeps of the node's output.
+RESULT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The node's budget during the soak, in nats.
+SOAK_D = 3.0
+TIMEOUT = 30.0
+
+
+def _set_width(value: int) -> Callable[[OccupancyGrid, np.random.Generator], None]:
+    """Return a fault that sets info.width."""
+    def change(msg, rng):
+        msg.info.width = value
+    return change
+
+
+def _set_height(value: int) -> Callable[[OccupancyGrid, np.random.Generator], None]:
+    """Return a fault that sets info.height."""
+    def change(msg, rng):
+        msg.info.height = value
+    return change
+
+
+def _huge_dimensions(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Make the width or the height (or both) huge: 2^16 .. 2^32 - 1 cells."""
+    choice = int(rng.integers(3))
+    if choice != 1:
+        msg.info.width = int(rng.choice([1 << 16, 1 << 24, (1 << 31) + 7, (1 << 32) - 1]))
+    if choice != 0:
+        msg.info.height = int(rng.choice([1 << 16, 1 << 20, (1 << 31) - 1, (1 << 32) - 1]))
+
+
+def _length(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Drop or add data values, from one to a few thousand."""
+    data = np.frombuffer(msg.data, dtype=np.int8)
+    change = int(rng.integers(1, 4000))
+    if rng.random() < 0.5 and change < data.size:
+        data = data[:-change]
+    else:
+        data = np.concatenate([data, np.zeros(change, dtype=np.int8)])
+    msg.data = _int8(data)
+
+
+def _out_of_range(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Write values outside -1..100 (101..127 or -128..-2) into a few cells."""
+    data = np.frombuffer(msg.data, dtype=np.int8).copy()
+    if not data.size:
+        return
+    cells = rng.choice(data.size, size=min(data.size, int(rng.integers(1, 20))), replace=False)
+    high = rng.random(cells.size) < 0.5
+    data[cells] = np.where(high, rng.integers(101, 128, cells.size),
+                           rng.integers(-128, -1, cells.size))
+    msg.data = _int8(data)
+
+
+def _int8(data: np.ndarray) -> array.array:
+    """Return int8 values as the array an OccupancyGrid's data takes."""
+    values = array.array('b')
+    values.frombytes(np.ascontiguousarray(data, dtype=np.int8).tobytes())
+    return values
+
+
+def _resolution(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Make the resolution NaN, +-inf, zero or negative."""
+    msg.info.resolution = float(rng.choice([math.nan, math.inf, -math.inf, 0.0, -0.05, -1e30]))
+
+
+def _quaternion(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Make the origin orientation a non-unit (or non-finite) quaternion."""
+    orientation = msg.info.origin.orientation
+    choice = int(rng.integers(4))
+    if choice == 0:
+        orientation.x = orientation.y = orientation.z = orientation.w = 0.0
+    elif choice == 1:
+        scale = float(rng.choice([0.5, 0.9, 1.1, 2.0, 1e6]))
+        orientation.z, orientation.w = orientation.z * scale, orientation.w * scale
+    elif choice == 2:
+        orientation.w = float(rng.choice([math.nan, math.inf]))
+    else:
+        orientation.x, orientation.y = float(rng.uniform(0.1, 5)), float(rng.uniform(0.1, 5))
+
+
+def _empty_frame(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Empty the frame id."""
+    msg.header.frame_id = ''
+
+
+def _origin(msg: OccupancyGrid, rng: np.random.Generator) -> None:
+    """Make the origin position non-finite."""
+    msg.info.origin.position.x = float(rng.choice([math.nan, math.inf, -math.inf]))
+
+
+# Each fault and the words of the rejections it may cause.
+FAULTS = {
+    'zero width': (_set_width(0), ('cells (width x height)',)),
+    'zero height': (_set_height(0), ('cells (width x height)',)),
+    'huge dimensions': (_huge_dimensions, ('data values',)),
+    'data length': (_length, ('data values',)),
+    'out-of-range values': (_out_of_range, ('-1..100',)),
+    'bad resolution': (_resolution, ('resolution',)),
+    'non-unit quaternion': (_quaternion, ('unit quaternion', 'origin must be finite')),
+    'empty frame_id': (_empty_frame, ('frame_id',)),
+    'non-finite origin': (_origin, ('origin must be finite',)),
+}
+
+# Parameter values the node must refuse, leaving everything as it was.
+BAD_PARAMETERS = [
+    ('D', -1.0), ('D', -1e-300), ('D', math.nan), ('D', math.inf), ('D', -math.inf),
+    ('D', 'three'), ('D', 3), ('D', True), ('D', [1.0, 2.0]),
+    ('D_hat', -0.5), ('D_hat', math.nan), ('D_hat', math.inf),
+    ('budget_mode', 'both'), ('budget_mode', ''), ('budget_mode', 'RATE'), ('budget_mode', 1.0),
+    ('unknown_policy', 'zero'),
+    ('unknown_probability', 1.5), ('unknown_probability', -0.1),
+    ('unknown_probability', math.nan), ('unknown_probability', math.inf),
+    ('time_limit', 0.0), ('time_limit', -0.0), ('time_limit', -1.0), ('time_limit', math.nan),
+    ('time_limit', math.inf), ('time_limit', -math.inf),
+    ('mip_rel_gap', -1e-3), ('mip_rel_gap', math.nan), ('mip_rel_gap', math.inf),
+    ('mip_rel_gap', -math.inf),
+    ('max_cells', 0), ('max_cells', -5), ('max_cells', 1.5),
+    ('publish_borders', 'yes'),
+    ('default_map', 'terrain'), ('default_map_delay', 1.0),
+    ('no_such_parameter', 1.0),
+]
+
+
+def good_map(rng: np.random.Generator, sec: int, size: int | None = None) -> OccupancyGrid:
+    """
+    Return a valid random map: a scenario of random shape, frame, origin and resolution.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The randomness.
+    sec : int
+        The header stamp's seconds.
+    size : int, optional
+        A square side; random shapes of 4..48 cells by default.
+
+    Returns
+    -------
+    nav_msgs.msg.OccupancyGrid
+        The map.
+
+    """
+    shape = (size, size) if size else tuple(int(v) for v in rng.integers(4, 49, size=2))
+    occupancy = make_scenario(str(rng.choice(sorted(SCENARIOS))), shape,
+                              int(rng.integers(1000)))
+    if rng.random() < 0.3:
+        row, col = (int(rng.integers(s)) for s in shape)
+        occupancy[row:row + 6, col:col + 6] = -1
+    info = MapMetaData(width=shape[1], height=shape[0],
+                       resolution=float(rng.choice([0.01, 0.05, 0.25, 1.0])))
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    info.origin.position.x, info.origin.position.y = (float(v) for v in rng.normal(0, 10, 2))
+    info.origin.orientation.z, info.origin.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    header = Header(frame_id=str(rng.choice(['map', 'odom', 'world'])))
+    header.stamp.sec = sec
+    return conversions.array_to_occupancy_grid(occupancy, header, info)
+
+
+def bad_map(rng: np.random.Generator, sec: int) -> tuple[OccupancyGrid, list[str]]:
+    """
+    Return a malformed map: a good one with one to three random faults of :data:`FAULTS`.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The randomness.
+    sec : int
+        The header stamp's seconds.
+
+    Returns
+    -------
+    tuple
+        The map and the names of its faults.
+
+    """
+    msg = good_map(rng, sec)
+    names = [str(name) for name in rng.choice(sorted(FAULTS), size=int(rng.integers(1, 4)),
+                                              replace=False)]
+    for name in names:
+        FAULTS[name][0](msg, rng)
+    return msg, names
+
+
+def malformed_corpus(count: int, seed: int = 0,
+                     good_every: int = 10) -> Iterator[tuple[OccupancyGrid, list[str]]]:
+    """
+    Yield ``count`` malformed maps with a good map after every ``good_every`` of them.
+
+    Parameters
+    ----------
+    count : int
+        Malformed maps.
+    seed : int
+        Seed of the randomness: the same seed gives the same corpus.
+    good_every : int
+        Malformed maps between good ones.
+
+    Yields
+    ------
+    tuple
+        A map (stamp seconds 1, 2, ... in order) and its faults, empty for a good map.
+
+    """
+    rng = np.random.default_rng(seed)
+    sec = 0
+    for index in range(count):
+        sec += 1
+        yield bad_map(rng, sec)
+        if (index + 1) % good_every == 0:
+            sec += 1
+            yield good_map(rng, sec), []
+
+
+def expected_grid(msg: OccupancyGrid, D: float = SOAK_D, **options) -> OccupancyGrid:
+    """
+    Return the abstraction of a map as the core library computes it, painted as the node does.
+
+    Parameters
+    ----------
+    msg : nav_msgs.msg.OccupancyGrid
+        A valid map.
+    D : float
+        The rate budget, in nats.
+    **options
+        ``unknown_policy``, ``unknown_probability``, ``time_limit``, ``mip_rel_gap``.
+
+    Returns
+    -------
+    nav_msgs.msg.OccupancyGrid
+        What ``abstract_map`` must hold.
+
+    """
+    occupancy = conversions.occupancy_grid_to_array(msg)
+    tree = QuadTree.from_grid(*occupancy_to_probability(
+        occupancy, options.get('unknown_policy', 'probability'),
+        options.get('unknown_probability', 0.5)))
+    abstraction = solve(tree, D=D, method='milp', time_limit=options.get('time_limit', 60.0),
+                        mip_rel_gap=options.get('mip_rel_gap', 1e-6))
+    return conversions.abstraction_to_occupancy_grid(abstraction, msg)
+
+
+def _stat(pid: int) -> list[str] | None:
+    """Return the fields of /proc/<pid>/stat after the command name, or None."""
+    try:
+        text = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    return text.rsplit(')', 1)[1].split()
+
+
+def process_tree(pid: int) -> list[int]:
+    """
+    Return a process and its descendants, from ``/proc``.
+
+    Parameters
+    ----------
+    pid : int
+        The root process.
+
+    Returns
+    -------
+    list of int
+        ``pid`` first, then its descendants, parents before children.
+
+    """
+    children: dict[int, list[int]] = {}
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            fields_ = _stat(int(entry.name))
+            if fields_:
+                children.setdefault(int(fields_[1]), []).append(int(entry.name))
+    tree, index = [pid], 0
+    while index < len(tree):
+        tree.extend(sorted(children.get(tree[index], [])))
+        index += 1
+    return tree
+
+
+def rss_kib(pid: int) -> int | None:
+    """
+    Return a process's resident set size (VmRSS) in KiB, or None if it is gone.
+
+    Parameters
+    ----------
+    pid : int
+        The process.
+
+    Returns
+    -------
+    int or None
+        VmRSS from ``/proc/<pid>/status``.
+
+    """
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def solver_processes(pid: int) -> list[int]:
+    """
+    Return the solver processes of a node's process: the children of its fork server.
+
+    Parameters
+    ----------
+    pid : int
+        The process that runs the node.
+
+    Returns
+    -------
+    list of int
+        Their process ids.
+
+    """
+    parents = {child: (_stat(child) or ['', '-1'])[1] for child in process_tree(pid)}
+    servers = {str(child) for child, parent in parents.items() if parent == str(pid)
+               and 'multiprocessing.forkserver' in _cmdline(child)}
+    return [child for child, parent in parents.items() if parent in servers]
+
+
+def _cmdline(pid: int) -> str:
+    """Return a process's command line, '' if it is gone."""
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+def _fd_count(pid: int) -> int | None:
+    """Return how many file descriptors a process holds, or None."""
+    try:
+        return len(os.listdir(f'/proc/{pid}/fd'))
+    except OSError:
+        return None
+
+
+class NodeProcess:
+    """
+    ``abstraction_node`` as a process of its own, sampled for memory.
+
+    Parameters
+    ----------
+    namespace : str
+        The node's namespace; ``/diagnostics`` is remapped into it.
+    domain_id : int
+        Its ROS domain id.
+    parameters : dict
+        ``-p`` parameters.
+    command : list of str, optional
+        How to start it; ``python -m ib_abstraction_ros.node`` by default.
+    session : bool
+        Start it in a session (and process group) of its own, as a terminal would.
+
+    """
+
+    def __init__(self, namespace: str, domain_id: int, parameters: dict[str, object],
+                 command: list[str] | None = None, session: bool = False) -> None:
+        self.namespace = namespace
+        self._log = tempfile.TemporaryFile(mode='w+')
+        arguments = ['--ros-args', '-r', f'__ns:={namespace}',
+                     '-r', f'/diagnostics:={namespace}/diagnostics']
+        for name, value in parameters.items():
+            arguments += ['-p', f'{name}:={_yaml(value)}']
+        environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+                           ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                           PYTHONUNBUFFERED='1')
+        command = command or [sys.executable, '-m', 'ib_abstraction_ros.node']
+        self.process = subprocess.Popen(command + arguments, env=environment,
+                                        stdout=self._log, stderr=subprocess.STDOUT,
+                                        start_new_session=session)
+        self.pid = self.process.pid
+        self.samples: list[tuple[float, int, int]] = []
+        self._sampling = threading.Event()
+        self._sampler = threading.Thread(target=self._sample, daemon=True)
+        self._sampler.start()
+
+    def _sample(self) -> None:
+        """Record (time, node RSS, RSS of the node and its descendants) every 0.2 s."""
+        while not self._sampling.wait(0.2):
+            node = rss_kib(self.pid)
+            if node is None:
+                return
+            total = sum(rss_kib(pid) or 0 for pid in process_tree(self.pid))
+            self.samples.append((time.monotonic(), node, total))
+
+    def rss(self) -> int:
+        """Return the node's VmRSS now, in KiB (0 once it is gone)."""
+        return rss_kib(self.pid) or 0
+
+    def peak_since(self, start: float) -> tuple[int, int]:
+        """Return the largest node and process-tree RSS sampled since a time, in KiB."""
+        recent = [(node, total) for when, node, total in self.samples if when >= start]
+        if not recent:
+            return self.rss(), self.rss()
+        return max(node for node, _ in recent), max(total for _, total in recent)
+
+    def fds(self) -> int | None:
+        """Return how many file descriptors the node holds."""
+        return _fd_count(self.pid)
+
+    def solver_processes(self) -> list[int]:
+        """Return the node's solver processes."""
+        return solver_processes(self.pid)
+
+    def alive(self) -> bool:
+        """Return whether the node still runs."""
+        return self.process.poll() is None
+
+    def interrupt(self, timeout: float = 10.0, group: bool = False,
+                  times: int = 1) -> tuple[int | None, float, str]:
+        """
+        Send SIGINT, as Ctrl-C does, and wait for the node to exit.
+
+        Parameters
+        ----------
+        timeout : float
+            Seconds to wait before killing it.
+        group : bool
+            Signal its whole process group, as Ctrl-C in a terminal does (start it with
+            ``session``).
+        times : int
+            How many SIGINTs to send, 50 ms apart.
+
+        Returns
+        -------
+        tuple
+            The exit code (None if it had to be killed), the seconds it took and its output.
+
+        """
+        start = time.monotonic()
+        for index in range(times):
+            if index:
+                time.sleep(0.05)
+            if group:
+                try:
+                    os.killpg(self.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    break
+            elif self.alive():
+                self.process.send_signal(signal.SIGINT)
+        try:
+            code = self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            code = None
+        return code, time.monotonic() - start, self.output()
+
+    def output(self) -> str:
+        """Return what the node wrote to stdout and stderr so far."""
+        self._log.flush()
+        self._log.seek(0)
+        return self._log.read()
+
+    def close(self) -> None:
+        """Kill the node if it still runs and stop sampling."""
+        self._sampling.set()
+        if self.alive():
+            self.process.kill()
+            self.process.wait()
+        self._log.close()
+
+
+def _yaml(value: object) -> str:
+    """Write a parameter value as ``--ros-args -p`` wants it."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return f"'{value}'"
+    return repr(value)
+
+
+def _values(status: DiagnosticStatus) -> dict[str, str]:
+    """Return a status's values as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+class SoakClient:
+    """
+    The attacking client: a node that publishes maps and calls the node's parameter services.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+        An initialised context on the node's domain id.
+    namespace : str
+        The node's namespace.
+    node_name : str
+        The node's name.
+
+    """
+
+    def __init__(self, context: Context, namespace: str,
+                 node_name: str = 'ib_abstraction') -> None:
+        self.node = Node('soak_client', context=context, namespace=namespace)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.grids: list[tuple[float, OccupancyGrid]] = []
+        self.statuses: list[tuple[float, DiagnosticStatus]] = []
+        self.node.create_subscription(OccupancyGrid, 'abstract_map', self._on_grid, RESULT_QOS)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, qos)
+        self.publisher = self.node.create_publisher(OccupancyGrid, 'map', MAP_QOS)
+        self.parameters = AsyncParameterClient(self.node, f'{namespace}/{node_name}')
+
+    def _on_grid(self, msg: OccupancyGrid) -> None:
+        self.grids.append((time.monotonic(), msg))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        now = time.monotonic()
+        self.statuses.extend((now, status) for status in msg.status)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
+        """Spin until ``predicate()`` holds; return whether it does."""
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+        return predicate()
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for a while."""
+        self.spin_until(lambda: False, seconds)
+
+    def grid_for(self, sec: int) -> tuple[float, OccupancyGrid] | None:
+        """Return the first abstraction received of the map of stamp ``sec``."""
+        return next(((t, grid) for t, grid in self.grids if grid.header.stamp.sec == sec), None)
+
+    def status_for(self, sec: int, error: bool | None = None,
+                   after: float = -math.inf) -> tuple[float, DiagnosticStatus] | None:
+        """Return the first status about the map of stamp ``sec``, received after a time."""
+        stamp = f'{sec}.000000000'
+        for when, status in self.statuses:
+            if when < after or _values(status).get('map_stamp') != stamp:
+                continue
+            if error is None or error == (status.level == DiagnosticStatus.ERROR):
+                return when, status
+        return None
+
+    def errors_since(self, start: float) -> list[DiagnosticStatus]:
+        """Return the ERROR statuses received since a time."""
+        return [status for when, status in self.statuses
+                if when >= start and status.level == DiagnosticStatus.ERROR]
+
+    def call(self, future_of: Callable[[], object]) -> tuple[object, float]:
+        """Call a parameter service; return its response and the seconds it took."""
+        start = time.monotonic()
+        future = future_of()
+        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+        seconds = time.monotonic() - start
+        if not future.done():
+            raise TimeoutError('the parameter service did not answer')
+        return future.result(), seconds
+
+    def get(self, *names: str) -> tuple[list[object], float]:
+        """Get parameter values; return them and the seconds the call took."""
+        response, seconds = self.call(lambda: self.parameters.get_parameters(list(names)))
+        return [parameter_value_to_python(value) for value in response.values], seconds
+
+    def set_each(self, **values: object) -> tuple[list[object], float]:
+        """Set parameters one by one; return the results and the seconds the call took."""
+        parameters = [Parameter(name, value=value) for name, value in values.items()]
+        response, seconds = self.call(lambda: self.parameters.set_parameters(parameters))
+        return response.results, seconds
+
+    def set_atomically(self, **values: object) -> tuple[object, float]:
+        """Set parameters all or none; return the result and the seconds the call took."""
+        parameters = [Parameter(name, value=value) for name, value in values.items()]
+        response, seconds = self.call(
+            lambda: self.parameters.set_parameters_atomically(parameters))
+        return response.result, seconds
+
+    def close(self) -> None:
+        """Destroy the client node."""
+        self.node.destroy_node()
+        self.executor.shutdown()
+
+
+@dataclass
+class SoakReport:
+    """
+    The figures and checks of a soak run.
+
+    Attributes
+    ----------
+    figures : dict
+        Measured figures by name, in the order measured.
+    checks : list of tuple
+        (name, passed, detail) of every check.
+
+    """
+
+    figures: dict[str, object] = field(default_factory=dict)
+    checks: list[tuple[str, bool, str]] = field(default_factory=list)
+
+    def check(self, name: str, passed: bool, detail: str = '') -> bool:
+        """Record a check."""
+        self.checks.append((name, bool(passed), detail))
+        print(f'  [{"ok" if passed else "FAIL"}] {name}' + (f': {detail}' if detail else ''),
+              flush=True)
+        return bool(passed)
+
+    @property
+    def passed(self) -> bool:
+        """Whether every check passed."""
+        return all(passed for _, passed, _ in self.checks)
+
+
+def same_grid(grid: OccupancyGrid, expected: OccupancyGrid) -> bool:
+    """
+    Return whether a received abstraction is the expected one, as it is once sent.
+
+    Parameters
+    ----------
+    grid : nav_msgs.msg.OccupancyGrid
+        The abstraction received.
+    expected : nav_msgs.msg.OccupancyGrid
+        What it should be; it is serialised first, which rounds its float32 fields.
+
+    Returns
+    -------
+    bool
+        Whether every field is equal (serialised bytes are not comparable: CDR padding).
+
+    """
+    return grid == deserialize_message(serialize_message(expected), OccupancyGrid)
+
+
+def _corpus(client: SoakClient, node: NodeProcess, report: SoakReport, count: int,
+            seed: int) -> int:
+    """Send the malformed corpus in lock step; return the last stamp used."""
+    start, rss_before = time.monotonic(), node.rss()
+    bad = good = rejected = with_reason = correct = 0
+    failures: list[str] = []
+    sec = 0
+    for msg, faults in malformed_corpus(count, seed):
+        sec = msg.header.stamp.sec
+        client.publisher.publish(msg)
+        if faults:
+            bad += 1
+            found = client.spin_until(lambda: client.status_for(sec, error=True), 10.0)
+            if found:
+                rejected += 1
+                message = client.status_for(sec, error=True)[1].message
+                words = [word for name in faults for word in FAULTS[name][1]]
+                if message.startswith('map rejected: ') and any(w in message for w in words):
+                    with_reason += 1
+                elif len(failures) < 5:
+                    failures.append(f'{faults}: {message}')
+            elif len(failures) < 5:
+                failures.append(f'no rejection of {faults} (stamp {sec})')
+        else:
+            good += 1
+            if client.spin_until(lambda: client.grid_for(sec), TIMEOUT):
+                if same_grid(client.grid_for(sec)[1], expected_grid(msg)):
+                    correct += 1
+                elif len(failures) < 5:
+                    client.spin_until(lambda: client.status_for(sec), 5.0)
+                    found = client.status_for(sec)
+                    failures.append(f'the abstraction of good map {sec} differs from the '
+                                    f'core: {_values(found[1]) if found else "no status"}')
+            elif len(failures) < 5:
+                failures.append(f'no abstraction of good map {sec}')
+        if not node.alive():
+            break
+    peak, _ = node.peak_since(start)
+    report.figures.update({
+        'corpus: malformed maps sent': bad, 'corpus: good maps sent': good,
+        'corpus: rejections with a reason': with_reason,
+        'corpus: good abstractions equal to the core': correct,
+        'corpus: seconds': round(time.monotonic() - start, 1),
+        'corpus: RSS growth (MiB)': round((node.rss() - rss_before) / 1024, 1),
+        'corpus: RSS peak over start (MiB)': round((peak - rss_before) / 1024, 1),
+    })
+    report.check('the node survived the corpus', node.alive())
+    report.check('every malformed map was rejected with a reason', with_reason == bad == count,
+                 f'{with_reason} of {bad}' + (f'; {failures}' if failures else ''))
+    report.check('every good map got its correct abstraction', correct == good,
+                 f'{correct} of {good}')
+    return sec
+
+
+def _flood(client: SoakClient, node: NodeProcess, report: SoakReport, count: int,
+           seed: int, sec: int) -> int:
+    """Send malformed maps back to back, then a good map; return the last stamp."""
+    rng = np.random.default_rng(seed + 1)
+    start = time.monotonic()
+    for _ in range(count):
+        sec += 1
+        client.publisher.publish(bad_map(rng, sec)[0])
+        client.executor.spin_once(timeout_sec=0)
+    sec += 1
+    msg = good_map(rng, sec)
+    client.publisher.publish(msg)
+    served = client.spin_until(lambda: client.grid_for(sec), TIMEOUT)
+    client.spin_for(0.5)
+    seen = len(client.errors_since(start))
+    report.figures.update({'flood: malformed maps sent back to back': count,
+                           'flood: rejections received': seen})
+    report.check('after the flood the node serves a good map correctly',
+                 node.alive() and served
+                 and same_grid(client.grid_for(sec)[1], expected_grid(msg)))
+    return sec
+
+
+def _bad_parameters(client: SoakClient, node: NodeProcess, report: SoakReport) -> None:
+    """Set every bad parameter; nothing may change."""
+    names = ['D', 'D_hat', 'budget_mode', 'unknown_policy', 'unknown_probability',
+             'time_limit', 'mip_rel_gap', 'max_cells', 'publish_borders', 'default_map',
+             'default_map_delay']
+    before, _ = client.get(*names)
+    grids, statuses = len(client.grids), len(client.statuses)
+    refused, times = 0, []
+    for name, value in BAD_PARAMETERS:
+        (result,), seconds = client.set_each(**{name: value})
+        times.append(seconds)
+        if not result.successful and result.reason:
+            refused += 1
+        else:
+            print(f'    accepted {name} = {value!r}: {result.reason!r}')
+    atomic, _ = client.set_atomically(D=5.0, time_limit=-1.0)
+    after, _ = client.get(*names)
+    client.spin_for(0.5)
+    report.figures.update({'bad parameters refused': f'{refused} of {len(BAD_PARAMETERS)}',
+                           'bad parameters: slowest answer (ms)': round(1e3 * max(times), 1)})
+    report.check('every bad parameter is refused with a reason',
+                 refused == len(BAD_PARAMETERS))
+    report.check('a set of one good and one bad parameter is refused whole',
+                 not atomic.successful and bool(atomic.reason), atomic.reason)
+    report.check('after the bad parameters nothing changed',
+                 after == before and len(client.grids) == grids
+                 and len(client.statuses) == statuses and node.alive())
+
+
+def _solver_failures(client: SoakClient, node: NodeProcess, report: SoakReport, sec: int,
+                     long_map: OccupancyGrid) -> int:
+    """Set a floor above I(X;Y), then crash a solver process; return the last stamp."""
+    grids = len(client.grids)
+    start = time.monotonic()
+    result, _ = client.set_atomically(budget_mode='relevance', D_hat=1e3)
+    floor = client.spin_until(lambda: client.errors_since(start), TIMEOUT)
+    message = client.errors_since(start)[0].message if floor else ''
+    client.spin_for(0.3)
+    report.check('a floor above I(X;Y) is reported as such',
+                 result.successful and 'exceeds' in message and 'information' in message,
+                 message)
+    report.check('the last good abstraction stays (no new one)', len(client.grids) == grids)
+    client.set_atomically(budget_mode='rate', time_limit=30.0)
+    client.spin_until(lambda: len(client.grids) > grids, TIMEOUT)
+    sec += 1
+    _restamp(long_map, sec)
+    grids, start = len(client.grids), time.monotonic()
+    client.publisher.publish(long_map)
+    client.spin_until(lambda: node.solver_processes(), 10.0)
+    client.spin_for(0.5)
+    victims = node.solver_processes()
+    for pid in victims:
+        os.kill(pid, signal.SIGSEGV)
+    crashed = client.spin_until(lambda: client.status_for(sec, error=True), 10.0)
+    message = client.status_for(sec, error=True)[1].message if crashed else ''
+    client.spin_for(0.3)
+    report.check('a crashed solver process is reported and the node goes on',
+                 bool(victims) and 'ended without a result' in message and node.alive()
+                 and len(client.grids) == grids, f'{len(victims)} killed: {message}')
+    sec += 1
+    msg = good_map(np.random.default_rng(sec), sec)
+    client.publisher.publish(msg)
+    report.check('after a solver crash the next map is abstracted correctly',
+                 client.spin_until(lambda: client.grid_for(sec), TIMEOUT)
+                 and same_grid(client.grid_for(sec)[1], expected_grid(msg)))
+    return sec
+
+
+def _restamp(msg: OccupancyGrid, sec: int) -> None:
+    """Give a map a new stamp, and a new origin so that the node sees a new map."""
+    msg.header.stamp.sec = sec
+    msg.info.origin.position.x += 1.0
+
+
+def _settle(client: SoakClient, sec: int, **parameters: object) -> int:
+    """Make a small map the current one, then set parameters; return the last stamp."""
+    sec += 1
+    client.publisher.publish(good_map(np.random.default_rng(sec), sec, 16))
+    client.spin_until(lambda: client.grid_for(sec), TIMEOUT)
+    grids = len(client.grids)
+    result, _ = client.set_atomically(**parameters)
+    if result.successful:
+        client.spin_until(lambda: len(client.grids) > grids, TIMEOUT)
+    return sec
+
+
+def _time_limits(client: SoakClient, report: SoakReport, sec: int, long_map: OccupancyGrid,
+                 limits: list[float]) -> int:
+    """Publish the long map under short time limits; return the last stamp."""
+    overshoots = []
+    for limit in limits:
+        sec = _settle(client, sec, time_limit=limit) + 1
+        _restamp(long_map, sec)
+        start = time.monotonic()
+        client.publisher.publish(long_map)
+        if not client.spin_until(lambda: client.grid_for(sec), limit + TIMEOUT):
+            report.check(f'time_limit {limit} s: an abstraction', False)
+            continue
+        received = client.grid_for(sec)[0]
+        client.spin_until(lambda: client.status_for(sec), 5.0)
+        values = _values(client.status_for(sec)[1])
+        overshoot = received - start - limit
+        overshoots.append(overshoot)
+        feasible = float(values['I_X']) <= SOAK_D
+        report.check(f'time_limit {limit} s: published within T + 0.5 s, feasible, with '
+                     'status and gap',
+                     overshoot <= 0.5 and feasible and values['status'] in ('time_limit',
+                                                                            'optimal')
+                     and (values['status'] == 'optimal' or values['gap'] != ''),
+                     f'after {received - start:.3f} s, status {values["status"]}, gap '
+                     f'{values["gap"]}, I_X {values["I_X"]}, fallback {values["fallback"]}')
+    report.figures['time limit: largest overshoot over T (s)'] = (
+        round(max(overshoots), 3) if overshoots else None)
+    return sec
+
+
+def _load(client: SoakClient, node: NodeProcess, report: SoakReport, sec: int, size: int,
+          rate: float, seconds: float) -> int:
+    """Publish size x size maps at a rate while solves outlast the period; return the stamp."""
+    report.figures['load: time_limit (s)'] = client.get('time_limit')[0][0]
+    bases = [make_scenario('terrain', size, seed) for seed in range(4)]
+    info = MapMetaData(width=size, height=size, resolution=0.05)
+    info.origin.orientation.w = 1.0
+    grids, start = len(client.grids), time.monotonic()
+    rss_before, fds_before = node.rss(), node.fds()
+    period, sent, last_msg, sent_at = 1.0 / rate, 0, None, 0.0
+    answers, most_solvers, next_get = [], 0, start + 1.0
+    while time.monotonic() - start < seconds:
+        due = start + sent * period
+        if time.monotonic() >= due:
+            sec += 1
+            occupancy = np.roll(bases[sent % 4], sent, axis=1)
+            last_msg = conversions.array_to_occupancy_grid(occupancy, Header(frame_id='map'),
+                                                           info)
+            last_msg.header.stamp.sec = sec
+            sent_at = time.monotonic()
+            client.publisher.publish(last_msg)
+            sent += 1
+            most_solvers = max(most_solvers, len(node.solver_processes()))
+        if time.monotonic() >= next_get:
+            answers.append(client.get('D')[1])
+            next_get += 1.0
+        client.executor.spin_once(timeout_sec=max(0.0, min(due + period,
+                                                           next_get) - time.monotonic()))
+    last = sec
+    served = client.spin_until(lambda: client.grid_for(last), 4 * TIMEOUT)
+    latency = client.grid_for(last)[0] - sent_at if served else math.inf
+    client.spin_until(lambda: client.status_for(last), 5.0)
+    results = client.grids[grids:]
+    stamps = [grid.header.stamp.sec for _, grid in results]
+    solve_times = [float(_values(status)['solve_seconds']) for when, status in client.statuses
+                   if when >= start and status.level != DiagnosticStatus.ERROR
+                   and 'solve_seconds' in _values(status)]
+    last_solve = (float(_values(client.status_for(last)[1])['solve_seconds'])
+                  if client.status_for(last) else math.nan)
+    peak, peak_tree = node.peak_since(start)
+    report.figures.update({
+        'load: maps sent': f'{sent} of {size} x {size} at {rate:g} Hz for {seconds:g} s',
+        'load: abstractions published': len(results),
+        'load: median solve (s)': round(statistics.median(solve_times), 3) if solve_times
+        else None,
+        'load: latency of the last map (s)': round(latency, 3),
+        'load: solve time of the last map (s)': round(last_solve, 3),
+        'load: RSS growth of the node (MiB)': round((node.rss() - rss_before) / 1024, 1),
+        'load: RSS peak of the node over start (MiB)': round((peak - rss_before) / 1024, 1),
+        'load: RSS peak of node + solvers (MiB)': round(peak_tree / 1024, 1),
+        'load: most solver processes at once': most_solvers,
+        'load: file descriptors before / after': f'{fds_before} / {node.fds()}',
+        'load: parameter get, median / slowest (ms)':
+        f'{1e3 * statistics.median(answers):.1f} / {1e3 * max(answers):.1f}' if answers
+        else None,
+    })
+    report.check('load: solves outlast the publishing period',
+                 bool(solve_times) and statistics.median(solve_times) > period)
+    report.check('load: the newest map is solved next (results in order, last one served)',
+                 served and stamps == sorted(set(stamps)) and stamps[-1] == last)
+    report.check('load: latency of the last map <= its solve time + 0.1 s',
+                 latency <= last_solve + 0.1, f'{latency:.3f} s vs {last_solve:.3f} s')
+    values = _values(client.status_for(last)[1]) if client.status_for(last) else {}
+    if values.get('status') == 'optimal':
+        report.check("load: the last abstraction equals the core's",
+                     same_grid(client.grid_for(last)[1], expected_grid(last_msg)))
+    else:
+        report.check('load: the last abstraction is within the budget',
+                     served and float(values.get('I_X', math.inf)) <= SOAK_D,
+                     f'status {values.get("status")}, I_X {values.get("I_X")}')
+    report.check('load: bounded memory and solver processes',
+                 peak - rss_before < 50 * 1024 and most_solvers <= 2)
+    return sec
+
+
+def _responsiveness(client: SoakClient, node: NodeProcess, report: SoakReport, sec: int,
+                    long_map: OccupancyGrid, calls: int) -> int:
+    """Get and set parameters during a long solve; return the stamp of its map."""
+    sec = _settle(client, sec, time_limit=60.0) + 1
+    _restamp(long_map, sec)
+    client.publisher.publish(long_map)
+    client.spin_until(lambda: node.solver_processes(), 10.0)
+    client.spin_for(1.0)
+    times, borders = [], False
+    for index in range(calls):
+        times.append(client.get('D', 'time_limit')[1])
+        if index % 4 == 3:
+            borders = not borders
+            results, seconds = client.set_each(publish_borders=borders)
+            times.append(seconds)
+        client.spin_for(0.05)
+    solving = client.grid_for(sec) is None and bool(node.solver_processes())
+    report.figures.update({'responsiveness: parameter calls during a long solve': len(times),
+                           'responsiveness: slowest answer (ms)': round(1e3 * max(times), 1),
+                           'responsiveness: median answer (ms)':
+                           round(1e3 * statistics.median(times), 1)})
+    report.check('parameter get/set answers in under 100 ms during a long solve',
+                 max(times) < 0.1 and solving, f'still solving: {solving}')
+    return sec
+
+
+def _shutdown(node: NodeProcess, report: SoakReport) -> None:
+    """Interrupt the node during its solve and time the exit."""
+    tree = process_tree(node.pid)
+    solving = bool(node.solver_processes())
+    code, seconds, output = node.interrupt()
+    deadline = time.monotonic() + 2.0
+    while any(rss_kib(pid) is not None for pid in tree[1:]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    left = [pid for pid in tree[1:] if rss_kib(pid) is not None]
+    report.figures['shutdown: SIGINT to exit (s)'] = round(seconds, 3)
+    report.check('SIGINT during a solve exits 0 within 2 s, no traceback, no process left',
+                 solving and code == 0 and seconds < 2.0 and 'Traceback' not in output
+                 and not left, f'exit code {code}, {len(left)} left, solving: {solving}')
+
+
+def _long_map(candidates: list[tuple[str, int, float]], seconds: float) -> OccupancyGrid:
+    """Return the first candidate map whose MILP needs more than ``seconds``."""
+    for name, size, D in candidates:
+        occupancy = make_scenario(name, size)
+        tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+        abstraction = solve(tree, D=D, method='milp', time_limit=seconds)
+        print(f'  {name} {size} x {size}, D = {D}: {abstraction.status} in '
+              f'{abstraction.seconds:.2f} s', flush=True)
+        if abstraction.status != 'optimal':
+            break
+    info = MapMetaData(width=size, height=size, resolution=0.05)
+    info.origin.orientation.w = 1.0
+    return conversions.array_to_occupancy_grid(occupancy, Header(frame_id='map'), info)
+
+
+def run(domain_id: int, seed: int = 0, quick: bool = False,
+        command: list[str] | None = None, load_time_limit: float = 10.0) -> SoakReport:
+    """
+    Run every phase against a node process and return the report.
+
+    Parameters
+    ----------
+    domain_id : int
+        The ROS domain id of the node and the client.
+    seed : int
+        Seed of the malformed corpus.
+    quick : bool
+        Run a small version of every phase.
+    command : list of str, optional
+        How to start the node.
+    load_time_limit : float
+        The node's ``time_limit`` during the load, in seconds.
+
+    Returns
+    -------
+    SoakReport
+        Figures and checks.
+
+    """
+    report = SoakReport()
+    print('Calibrating a long solve:', flush=True)
+    long_map = _long_map([('floorplan', 512 if quick else 1024, SOAK_D),
+                          ('terrain', 2048, SOAK_D), ('floorplan', 2048, SOAK_D)], 3.0)
+    report.figures['long solve map'] = f'{long_map.info.width} x {long_map.info.height}'
+    namespace = '/soak_' + uuid.uuid4().hex[:10]
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = NodeProcess(namespace, domain_id, {'D': SOAK_D, 'default_map': ''}, command)
+    client = SoakClient(context, namespace)
+    try:
+        if not client.parameters.wait_for_services(timeout_sec=TIMEOUT):
+            report.check('the node starts', False, node.output())
+            return report
+        print('Warm-up', flush=True)
+        warm = good_map(np.random.default_rng(seed), 10**6)
+        client.publisher.publish(warm)
+        report.check('warm-up map abstracted',
+                     client.spin_until(lambda: client.grid_for(10**6), TIMEOUT))
+        baseline = node.rss()
+        report.figures['RSS after warm-up (MiB)'] = round(baseline / 1024, 1)
+        print('Malformed corpus', flush=True)
+        sec = _corpus(client, node, report, 200 if quick else 1000, seed)
+        print('Flood', flush=True)
+        sec = _flood(client, node, report, 100 if quick else 500, seed, sec)
+        print('Bad parameters', flush=True)
+        _bad_parameters(client, node, report)
+        print('Solver failures', flush=True)
+        sec = _solver_failures(client, node, report, sec, long_map)
+        print('Time limits', flush=True)
+        sec = _time_limits(client, report, sec, long_map, [1.0] if quick else [0.5, 1.0, 2.0])
+        sec = _settle(client, sec, time_limit=load_time_limit)
+        print('Load', flush=True)
+        sec = _load(client, node, report, sec, 512 if quick else 1024, 10.0,
+                    10.0 if quick else 60.0)
+        peak, _ = node.peak_since(0.0)
+        report.figures.update({
+            'RSS at the end (MiB)': round(node.rss() / 1024, 1),
+            'RSS growth over the run (MiB)': round((node.rss() - baseline) / 1024, 1),
+            'RSS peak over warm-up (MiB)': round((peak - baseline) / 1024, 1)})
+        report.check('RSS growth over the run under 50 MB', node.rss() - baseline < 48_828)
+        print('Responsiveness', flush=True)
+        sec = _responsiveness(client, node, report, sec, long_map, 12 if quick else 40)
+        print('Shutdown', flush=True)
+        _shutdown(node, report)
+    finally:
+        client.close()
+        node.close()
+        rclpy.try_shutdown(context=context)
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    """
+    Run the soak from the command line and print its figures.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments, ``sys.argv[1:]`` by default.
+
+    Returns
+    -------
+    int
+        0 if every check passed, 1 otherwise.
+
+    """
+    parser = argparse.ArgumentParser(prog='python -m ib_abstraction_ros.soak',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--domain-id', type=int,
+                        default=int(os.environ.get('ROS_DOMAIN_ID', 64) or 64),
+                        help='ROS domain id of the node and the client (default: '
+                        '$ROS_DOMAIN_ID or 64)')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the malformed corpus')
+    parser.add_argument('--quick', action='store_true',
+                        help='a small version of every phase, about a minute')
+    parser.add_argument('--load-time-limit', type=float, default=10.0,
+                        help="the node's time_limit during the load, in seconds (default 10)")
+    parser.add_argument('--json', type=Path, help='also write the figures to this file')
+    parser.add_argument('--command', nargs='+',
+                        help='start the node with this command instead of python -m '
+                        'ib_abstraction_ros.node, e.g. abstraction_node')
+    args = parser.parse_args(argv)
+    start = time.monotonic()
+    report = run(args.domain_id, args.seed, args.quick, args.command, args.load_time_limit)
+    report.figures['soak duration (s)'] = round(time.monotonic() - start, 1)
+    width = max(len(name) for name in report.figures)
+    print('\nFigures')
+    for name, value in report.figures.items():
+        print(f'  {name:<{width}}  {value}')
+    failed = [name for name, passed, _ in report.checks if not passed]
+    print(f'\n{len(report.checks) - len(failed)} of {len(report.checks)} checks passed'
+          + ''.join(f'\n  FAILED: {name}' for name in failed))
+    if args.json:
+        args.json.write_text(json.dumps({
+            'figures': report.figures,
+            'checks': [{'name': name, 'passed': passed, 'detail': detail}
+                       for name, passed, detail in report.checks]}, indent=2))
+    return 0 if report.passed else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
