@@ -256,3 +256,16 @@ def test_time_limit_returns_a_feasible_tree_with_its_gap():
     assert result.status in ('optimal', 'time_limit')
     if result.status == 'time_limit':
         assert result.dual_bound <= result.I_X and result.gap >= 0
+
+
+def test_time_limit_keeps_at_least_the_coarsening_within_the_budget():
+    tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('floorplan', 256, 3)))
+    levels = tree.coordinates(np.arange(tree.num_nodes))[0]
+    budget = 0.4 * tree.H_X
+    cuts = [k for k in range(tree.depth + 1) if tree.dIx[levels < k].sum() <= budget]
+    coarse = tree.dIy[levels < max(cuts)].sum()
+    result = solvers.solve(tree, D=budget, time_limit=1e-6)
+    assert result.I_X <= budget and tree.is_tree(result.expanded)
+    assert result.I_Y >= coarse - 1e-12
+    if result.status == 'time_limit':
+        assert result.dual_bound >= result.I_Y - 1e-12
