@@ -297,9 +297,12 @@ def _run_highs(model: tuple, *, time_limit: float, mip_rel_gap: float,
 def _repair(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, chosen: np.ndarray,
             form: str, bound: float) -> np.ndarray:
     """Make a rounded solution a tree, and within its budget when tolerances let it slip."""
-    chosen = chosen.copy()
-    for node in range(1, parent.size):
-        chosen[node] &= chosen[parent[node]]
+    # Drop nodes below an unchosen parent, one tree level per pass.
+    is_root, up = parent < 0, np.maximum(parent, 0)
+    closed = chosen & (is_root | chosen[up])
+    while not np.array_equal(closed, chosen):
+        chosen, closed = closed, closed & (is_root | closed[up])
+    chosen = closed.copy()
     if form == 'rate':
         while math.fsum(cost[chosen]) > bound:
             has_child = np.zeros(parent.size, dtype=bool)

@@ -269,3 +269,14 @@ def test_time_limit_keeps_at_least_the_coarsening_within_the_budget():
     assert result.I_Y >= coarse - 1e-12
     if result.status == 'time_limit':
         assert result.dual_bound >= result.I_Y - 1e-12
+
+
+def test_repair_closes_under_ancestors_and_meets_the_budget():
+    parent = np.array([-1, 0, 1, 2, 0, 4])
+    cost = np.array([1.0, 1.0, 1.0, 1.0, 2.0, 2.0])
+    gain = np.array([0.1, 0.2, 0.3, 0.4, 0.1, 0.1])
+    chosen = np.array([True, False, True, True, True, True])
+    repaired = solvers._repair(cost, gain, parent, chosen, 'rate', 3.0)
+    assert repaired.tolist() == [True, False, False, False, True, False]
+    floor = solvers._repair(cost, gain, parent, np.zeros(6, dtype=bool), 'relevance', 0.5)
+    assert gain[floor].sum() >= 0.5 and floor[0]
