@@ -228,13 +228,20 @@ _STATUS = {
 }
 
 
-def _precedence_model(parent: np.ndarray, budget: np.ndarray, objective: np.ndarray,
-                      form: str, integral: bool) -> tuple:
+def _precedence_model(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
+                      bound: float, integral: bool) -> tuple[tuple, float]:
     """
-    Return the arguments of ``Highs.passModel`` for the scaled tree model.
+    Return the arguments of ``Highs.passModel`` for the scaled tree model, and its scale.
 
-    Row 0 is the budget row scaled by its bound; rows 1.. are z_child - z_parent <= 0.
+    Row 0 is the budget row divided by its bound; rows 1.. are z_child - z_parent <= 0. The
+    objective is divided by its total, the returned scale, which turns it back into nats.
     """
+    if form == 'rate':
+        scale = math.fsum(gain)
+        budget, objective = cost / bound, gain / scale
+    else:
+        scale = math.fsum(cost)
+        budget, objective = gain / bound, cost / scale
     n = parent.size
     children = np.flatnonzero(parent >= 0)
     num_rows = 1 + children.size
@@ -259,7 +266,7 @@ def _precedence_model(parent: np.ndarray, budget: np.ndarray, objective: np.ndar
     integrality = np.full(n, 1 if integral else 0, dtype=np.int32)
     return (n, num_rows, index.size, highspy.MatrixFormat.kRowwise, sense, 0.0,
             objective, np.zeros(n), np.ones(n), row_lower, row_upper,
-            starts.astype(np.int32), index, value, integrality)
+            starts.astype(np.int32), index, value, integrality), scale
 
 
 def _run_highs(model: tuple, *, time_limit: float, mip_rel_gap: float,
@@ -457,12 +464,7 @@ def _solve_highs(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
                  bound: float, time_limit: float, mip_rel_gap: float,
                  warm_start: np.ndarray | None) -> tuple[str, np.ndarray, float]:
     """Solve the scaled tree MILP with HiGHS; return status, a checked tree and the bound."""
-    if form == 'rate':
-        scale = math.fsum(gain)
-        model = _precedence_model(parent, cost / bound, gain / scale, form, True)
-    else:
-        scale = math.fsum(cost)
-        model = _precedence_model(parent, gain / bound, cost / scale, form, True)
+    model, scale = _precedence_model(cost, gain, parent, form, bound, True)
     status, x, _, scaled_bound = _run_highs(model, time_limit=time_limit,
                                             mip_rel_gap=mip_rel_gap, warm_start=warm_start)
     if status == 'infeasible':
@@ -622,15 +624,7 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     status, lp_bound = 'optimal', 0.0
     if core.ids.size and total_gain > 0 and bound > 0:
-        if form == 'rate':
-            model = _precedence_model(core.parent, core.cost / bound, core.gain / total_gain,
-                                      form, False)
-            scale = total_gain
-        else:
-            total_cost = math.fsum(core.cost)
-            model = _precedence_model(core.parent, core.gain / bound, core.cost / total_cost,
-                                      form, False)
-            scale = total_cost
+        model, scale = _precedence_model(core.cost, core.gain, core.parent, form, bound, False)
         status, x, objective, _ = _run_highs(model, time_limit=time_limit, mip_rel_gap=0.0)
         if x is None:
             raise SolverError(f'HiGHS did not solve the relaxation: {status}')
