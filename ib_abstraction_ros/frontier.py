@@ -55,6 +55,9 @@ from .errors import InputError
 __all__ = ['KnapsackResult', 'TreeKnapsack']
 
 _CHUNK = 1 << 18
+# Pairs made at once in a merge, and the product size from which rows are screened first.
+_PAIR_CHUNK = 1 << 22
+_SCREEN_PAIRS = 1 << 16
 _SUM_SLACK = 1e-12
 _TOP_NODES = 100
 _SCENARIO_LIMIT = 3000
@@ -191,17 +194,16 @@ def _ragged_range(starts, lens):
     return np.arange(tot, dtype=np.int64) - (cl - lens)[seg] + np.asarray(starts, np.int64)[seg]
 
 
-def _ragged_product(off_a, len_a, off_b, len_b):
-    """Return seg, ia, ib: all pairs of flat indices per segment."""
-    sizes = len_a * len_b
-    tot = int(sizes.sum())
-    seg = np.repeat(np.arange(sizes.size), sizes)
-    k = np.arange(tot, dtype=np.int64) - (np.cumsum(sizes) - sizes)[seg]
-    lb = len_b[seg]
-    q = k // lb
-    ia = off_a[seg] + q
-    ib = off_b[seg] + (k - q * lb)
-    return seg, ia, ib
+def _dense_ranks(values):
+    """Return the dense ranks of values (equal values share a rank) and how many there are."""
+    order = np.argsort(values)
+    ordered = values[order]
+    step = np.empty(values.size, bool)
+    step[0] = True
+    step[1:] = ordered[1:] != ordered[:-1]
+    ranks = np.empty(values.size, np.int64)
+    ranks[order] = np.cumsum(step) - 1
+    return ranks, int(ranks[order[-1]]) + 1
 
 
 def _seg_pareto(seg, c, g):
@@ -209,20 +211,24 @@ def _seg_pareto(seg, c, g):
     Return the indices of the strict Pareto staircase of each segment.
 
     The indices are sorted by (segment, cost); cost and gain strictly increase within a
-    segment, and among equal (c, g) the first in input order wins.
+    segment, and among equal (c, g) the first in input order wins. Costs and gains are
+    replaced by their dense ranks, so one integer sort orders the points exactly.
     """
     if seg.size == 0:
         return np.zeros(0, np.int64)
-    o = np.lexsort((-g, c, seg))
-    so = seg[o]
-    go = g[o]
-    # Exact segmented running maximum through integer ranks of g.
-    _, r = np.unique(go, return_inverse=True)
-    key = so.astype(np.int64) * (go.size + 1) + r.astype(np.int64)
-    cm = np.maximum.accumulate(key)
+    c_rank, nc = _dense_ranks(c)
+    g_rank, ng = _dense_ranks(g)
+    nseg = int(seg.max()) + 1
+    if nseg * nc * ng < 2 ** 62:
+        o = np.argsort((seg * nc + c_rank) * ng + (ng - 1 - g_rank), kind='stable')
+    else:
+        o = np.lexsort((-g_rank, c_rank, seg))
+    # A point is on the staircase if its gain beats every earlier point of its segment.
+    key = seg[o] * ng + g_rank[o]
+    best = np.maximum.accumulate(key)
     keep = np.empty(o.size, bool)
     keep[0] = True
-    keep[1:] = key[1:] > cm[:-1]
+    keep[1:] = key[1:] > best[:-1]
     return o[keep]
 
 
@@ -248,6 +254,7 @@ class _Ctx:
         self.ipos = np.flatnonzero(pos)
         self.invl = 1.0 / lams[pos]
         self.izero = np.flatnonzero(~pos)
+        self.kscreen = int(np.argmax(lams)) if pos.any() else 0
 
     def score(self, c, g, On, fcn, seg):
         """
@@ -312,6 +319,90 @@ class _Ctx:
                     first = np.r_[True, so[1:] != so[:-1]]
                     k[o[first]] = True
         return k
+
+
+def _screen_counts(ctx, P, a_seg, a_pts, accC, accG, b_seg, b_pts, Cc, Gc, blen, ct, gt, On):
+    """
+    Return, per acc point, how many points of its child block pass the screen, and the block.
+
+    The screen is the bound of one multiplier lam, linear in the pair: a pair (a, b) can pass
+    the bounds only if h_a + h_b >= T with h = g - lam c, so once each child block is sorted by
+    h (descending), the passing points of a row are a prefix. The slack keeps the screen a
+    superset of what the full bounds keep, whatever the rounding.
+    """
+    k = ctx.kscreen
+    lam = ctx.lams[k]
+    ha = accG[a_pts] - lam * accC[a_pts]
+    hb = Gc[b_pts] - lam * Cc[b_pts]
+    order = np.lexsort((-hb, b_seg))
+    b_pts, hb = b_pts[order], hb[order]
+    own = gt[P] - lam * ct[P] + On[P, k]
+    slack = 1e-10 * (ctx.gscale + lam * ctx.cscale)
+    if ctx.form == 'rate':
+        floor = ctx.thr - lam * ctx.B - own - slack
+    else:
+        floor = ctx.B - lam * ctx.thr - own - slack
+    # Count, per query h_a, the block points with h_b >= floor - h_a: one merged sort.
+    na, nb = a_pts.size, b_pts.size
+    value = np.concatenate([-hb, ha - floor[a_seg]])
+    kind = np.r_[np.zeros(nb, np.int8), np.ones(na, np.int8)]
+    owner = np.concatenate([b_seg, a_seg])
+    o = np.lexsort((kind, value, owner))
+    data_before = np.cumsum(kind[o] == 0)
+    counts = np.empty(na, np.int64)
+    queries = o >= nb
+    bstart = np.cumsum(blen) - blen
+    counts[o[queries] - nb] = data_before[queries] - bstart[a_seg[o[queries] - nb]]
+    return counts, b_pts
+
+
+def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, fc):
+    """
+    Merge one child into the accumulated frontiers of the nodes P: the kept pairs.
+
+    Returns seg, ia, ib, c, g: the segment (index into P), the acc point and the child point of
+    every kept pair, and its cost and gain without the node itself, sorted by (segment, cost).
+    A pair is kept if it is on its segment's Pareto staircase and passes the bounds. Pairs are
+    made in chunks of acc rows, so memory stays bounded and the deadline is checked between
+    them; with a threshold the rows are first cut to the prefixes the screen lets through.
+    """
+    nseg = P.size
+    a_seg = np.repeat(np.arange(nseg), a_len)
+    a_pts = _ragged_range(a_off, a_len)
+    b_seg = np.repeat(np.arange(nseg), b_len)
+    b_pts = _ragged_range(b_off, b_len)
+    counts = b_len[a_seg]
+    if ctx.thr is not None and not ctx.beam and int(counts.sum()) > _SCREEN_PAIRS:
+        counts, b_pts = _screen_counts(ctx, P, a_seg, a_pts, accC, accG, b_seg, b_pts, Cc, Gc,
+                                       b_len, ct, gt, On)
+    bstart = np.cumsum(b_len) - b_len
+    ends = np.cumsum(counts)
+    cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
+                                           _PAIR_CHUNK), side='right')
+    parts = []
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, a_pts.size]):
+        _check_deadline(ctx.deadline)
+        if hi <= lo:
+            continue
+        rows = np.repeat(np.arange(lo, hi), counts[lo:hi])
+        seg = a_seg[rows]
+        ia = a_pts[rows]
+        ib = b_pts[_ragged_range(bstart[a_seg[lo:hi]], counts[lo:hi])]
+        c = accC[ia] + Cc[ib]
+        g = accG[ia] + Gc[ib]
+        # Dominance within a node first: it is exact and cheaper than the bounds.
+        sel = _seg_pareto(seg, c, g)
+        par = P[seg[sel]]
+        sel = sel[ctx.keep(c[sel] + ct[par], g[sel] + gt[par], On, fc, par)]
+        parts.append((seg[sel], ia[sel], ib[sel], c[sel], g[sel]))
+    if not parts:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, empty, np.zeros(0), np.zeros(0)
+    seg, ia, ib, c, g = (np.concatenate(column) for column in zip(*parts))
+    if len(parts) > 1:
+        sel = _seg_pareto(seg, c, g)
+        seg, ia, ib, c, g = seg[sel], ia[sel], ib[sel], c[sel], g[sel]
+    return seg, ia, ib, c, g
 
 
 def _seg_sum(vals, seg, m):
@@ -453,20 +544,16 @@ def _dp(ctx, sc):
                 P = np.flatnonzero(nch > r)
                 cidx = cstart[P] + r
                 rem[P] -= cval[cidx]
-                seg, ia, ib = _ragged_product(acc_off[P], acc_len[P], coff[cidx], clen[cidx])
-                c = accC[ia] + Cc[ib]
-                g = accG[ia] + Gc[ib]
-                par = P[seg]
-                k = ctx.keep(c + ct[par], g + gt[par], out_n + rem, fc, par)
-                sel = np.flatnonzero(k)
-                sel = sel[_seg_pareto(seg[sel], c[sel], g[sel])]
-                newlen = np.bincount(seg[sel], minlength=P.size)
+                seg, ia, ib, c, g = _merge(ctx, P, acc_off[P], acc_len[P], accC, accG,
+                                           coff[cidx], clen[cidx], Cc, Gc, ct, gt,
+                                           out_n + rem, fc)
+                newlen = np.bincount(seg, minlength=P.size)
                 acc_off = np.zeros(m, np.int64)
                 acc_off[P] = np.cumsum(newlen) - newlen
                 acc_len = np.zeros(m, np.int64)
                 acc_len[P] = newlen
-                accC, accG = c[sel], g[sel]
-                rounds.append({'prev': ia[sel], 'chi': ib[sel], 'off': acc_off,
+                accC, accG = c, g
+                rounds.append({'prev': ia, 'chi': ib, 'off': acc_off,
                                'len': acc_len, 'C': accC, 'G': accG})
         # Candidate points: a node with j children uses round j - 1, a leaf (0, 0); the empty
         # points of the free nodes come first.
@@ -879,6 +966,7 @@ class TreeKnapsack:
         self._note_bound(bestb, rate)
         lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams)
         ctx, Q = self._ctx(form, B, _fine_grid(T, lstar), deadline)
+        ctx.kscreen = int(np.argmin(np.abs(np.log(np.maximum(ctx.lams, 1e-300) / lstar))))
         bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
         if bestb is None:
             return inc[0], inc_val

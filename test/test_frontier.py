@@ -167,6 +167,34 @@ def test_quadtree_core_matches_brute_force(seed):
             check(core.cost, core.gain, core.parent, sets, form, bound)
 
 
+@pytest.mark.parametrize('seed', range(3))
+def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
+    # Every merge screened by the one-multiplier prefix and made a few pairs at a time.
+    monkeypatch.setattr(frontier, '_SCREEN_PAIRS', 0)
+    monkeypatch.setattr(frontier, '_PAIR_CHUNK', 3)
+    rng = np.random.default_rng(2000 + seed)
+    for trial in range(40):
+        cost, gain, parent = random_instance(rng, trial)
+        sets = closed_sets(parent)
+        for form in ('rate', 'relevance'):
+            total = cost.sum() if form == 'rate' else math.fsum(gain)
+            check(cost, gain, parent, sets, form, total * rng.choice([0.2, 0.5, 0.8]))
+
+
+@pytest.mark.parametrize('form, fraction', [('rate', 0.2), ('rate', 0.5), ('relevance', 0.5),
+                                            ('relevance', 0.9)])
+def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
+    core = grid_core(5, size=32)
+    bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
+    plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+    monkeypatch.setattr(frontier, '_SCREEN_PAIRS', 0)
+    monkeypatch.setattr(frontier, '_PAIR_CHUNK', 64)
+    screened = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+    assert plain.optimal and screened.optimal
+    assert screened.value == plain.value
+    assert np.array_equal(screened.chosen, plain.chosen)
+
+
 def check_timed_out(result, exact, core, form, bound):
     """Check a timed-out result: feasible, exactly valued, bound on the right side."""
     chosen = result.chosen
