@@ -71,12 +71,26 @@ def _solve_end_to_end(occupancy: np.ndarray, form: str, fraction: float, mip_rel
             'nodes': tree.num_nodes, 'leaves': len(result.leaves)}
 
 
+def _peak_rss_mb() -> float:
+    """
+    Return this process's peak resident memory in MB.
+
+    VmHWM is counted from the process's own start; ``ru_maxrss`` would also count the
+    benchmark process it was forked from.
+    """
+    with open('/proc/self/status') as status:
+        for line in status:
+            if line.startswith('VmHWM:'):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _child(args: argparse.Namespace) -> None:
     """Run one solve in this process and print its figures and peak memory as JSON."""
     occupancy = _instance(args.child, Path(args.maps))
     row = _solve_end_to_end(occupancy, args.form, args.fraction, args.mip_rel_gap,
                             args.time_limit, args.method)
-    row['peak_rss_mb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    row['peak_rss_mb'] = _peak_rss_mb()
     print(json.dumps(row))
 
 

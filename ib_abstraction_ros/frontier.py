@@ -58,11 +58,15 @@ _CHUNK = 1 << 18
 # Pairs made at once in a merge, and the product size from which rows are screened first.
 _PAIR_CHUNK = 1 << 22
 _SCREEN_PAIRS = 1 << 16
+# Pairs of Lagrangian tables a tree keeps.
+_TABLES_KEPT = 2
 _SUM_SLACK = 1e-12
 _TOP_NODES = 100
 _SCENARIO_LIMIT = 3000
 _BEAM = 4
 _BEAM_SCENARIOS = 2
+# Where, from the bound towards the incumbent, the first verification thresholds lie.
+_THRESHOLD_SHARES = (1 / 256, 1 / 32, 1 / 4)
 
 
 class _Timeout(Exception):
@@ -138,6 +142,7 @@ class _Tree:
             anc[nd] = anc[p] + self.cost[p]
         self.anccost = anc
         self._cache = {}
+        self._tables = {}
 
     def subtree_root_at(self, k):
         """Return r with r[t] the ancestor of t at level k (level(t) >= k), else -1."""
@@ -154,16 +159,18 @@ class _Tree:
         return r
 
     def lagrangian(self, lams):
-        """Return the Q, max(Q, 0) and Out tables, shape (n, K), for the multipliers lams."""
+        """
+        Return the max(Q, 0) and Out tables, shape (n, K), for the multipliers lams.
+
+        The last :data:`_TABLES_KEPT` pairs of tables are kept: they are n x K each.
+        """
         lams = np.asarray(lams, np.float64)
-        key = ('lag', lams.tobytes())
-        if key in self._cache:
-            return self._cache[key]
-        res = self._lagrangian(lams)
-        if len(self._cache) > 16:
-            self._cache.clear()
-        self._cache[key] = res
-        return res
+        key = lams.tobytes()
+        if key not in self._tables:
+            if len(self._tables) >= _TABLES_KEPT:
+                del self._tables[next(iter(self._tables))]
+            self._tables[key] = self._lagrangian(lams)
+        return self._tables[key]
 
     def _lagrangian(self, lams):
         n, K = self.n, lams.size
@@ -174,13 +181,12 @@ class _Tree:
             p = self.parent[nd]
             starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
             Q[p[starts]] += np.add.reduceat(qp, starts, axis=0)
-        Qp = np.maximum(Q, 0.0)
         Out = np.zeros((n, K))
         for L in range(1, self.nlev):
             nd = self.levels[L]
             p = self.parent[nd]
-            Out[nd] = Out[p] + Q[p] - Qp[nd]
-        return Q, Qp, Out
+            Out[nd] = Out[p] + Q[p] - np.maximum(Q[nd], 0.0)
+        return np.maximum(Q, 0.0, out=Q), Out
 
 
 def _ragged_range(starts, lens):
@@ -459,13 +465,17 @@ class _Scenario:
         self.topout = Osig
         self.topval = Qsig
         self.topfc = {t: CS - Csub[t] for t in Csub}
-        delta = np.zeros((n, K))
+        # The outside correction of each forest root, a row per root.
+        slot = np.full(n, -1, np.int64)
+        slot[froots] = np.arange(froots.size)
+        delta = np.zeros((froots.size, K))
         eps = np.zeros(n)
-        for a in froots:
+        for i, a in enumerate(froots):
             p = T.parent[a]
-            delta[a] = Osig[p] + Qsig[p] - ctx.Qp[a] - ctx.Out[a]
+            delta[i] = Osig[p] + Qsig[p] - ctx.Qp[a] - ctx.Out[a]
             eps[a] = CS - T.anccost[a]
         self._r = r
+        self._slot = slot
         self._delta = delta
         self._eps = eps
         self._ctx = ctx
@@ -475,7 +485,7 @@ class _Scenario:
         ctx = self._ctx
         if ctx.t.level[nodes[0]] <= self.k0:
             return np.array([self.topout[t] for t in nodes])
-        return ctx.Out[nodes] + self._delta[self._r[nodes]]
+        return ctx.Out[nodes] + self._delta[self._slot[self._r[nodes]]]
 
     def val(self, nodes):
         """Return the Lagrangian subtree values of nodes of one level."""
@@ -708,9 +718,9 @@ def _enum_scenarios(ctx, k0, thr, limit=_SCENARIO_LIMIT, best_only=False):
     return out
 
 
-def _lagrangian_sets(T, Q):
+def _lagrangian_sets(T, Qp):
     """Return take[t, k], the Lagrangian optimum of each multiplier (top-down, Q > 0)."""
-    take = Q > 0
+    take = Qp > 0
     for L in range(1, T.nlev):
         nd = T.levels[L]
         take[nd] &= take[T.parent[nd]]
@@ -750,7 +760,7 @@ def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
     """Zoom on the optimal multiplier of the scenario's dual, convex in lambda."""
     lams = np.asarray(lams)
     for _ in range(rounds):
-        _, Qp, _ = T.lagrangian(lams)
+        Qp, _ = T.lagrangian(lams)
         C, G, V = _scen_value(T, Qp, k0, mask)
         d = _dual_vals(form, B, lams, C, G, V)
         i = int(np.argmin(d) if form == 'rate' else np.argmax(d))
@@ -762,10 +772,10 @@ def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
     return float(lams[npts // 2])
 
 
-def _fine_grid(T, lstar, span=0.25, nf=41):
-    """Return the multiplier grid dense around lstar, plus a coarse ring."""
-    return np.unique(np.concatenate([_coarse_grid(T), lstar * 2.0 ** np.linspace(-span, span, nf),
-                                     lstar * 2.0 ** np.linspace(-3, 3, 13)]))
+def _fine_grid(T, lstar, span=0.25, nf=21):
+    """Return the multiplier grid dense around lstar, a ring and every 4th coarse multiplier."""
+    return np.unique(np.concatenate([_coarse_grid(T)[::4], lstar * 2.0 ** np.linspace(-3, 3, 13),
+                                     lstar * 2.0 ** np.linspace(-span, span, nf)]))
 
 
 def _prune_zero(T, chosen):
@@ -907,8 +917,8 @@ class TreeKnapsack:
             return KnapsackResult(chosen=chosen, value=value, bound=bound_value, optimal=False)
 
     def _ctx(self, form, B, lams, deadline):
-        Q, Qp, Out = self._tree.lagrangian(lams)
-        return _Ctx(self._tree, form, B, lams, Qp, Out, deadline), Q
+        Qp, Out = self._tree.lagrangian(lams)
+        return _Ctx(self._tree, form, B, lams, Qp, Out, deadline)
 
     def _finish(self, chosen):
         T = self._tree
@@ -935,9 +945,9 @@ class TreeKnapsack:
         T = self._tree
         rate = form == 'rate'
         st = self.stats = {'dp_runs': 0, 'k0': k0}
-        ctx, Q = self._ctx(form, B, _coarse_grid(T), deadline)
+        ctx = self._ctx(form, B, _coarse_grid(T), deadline)
         # Feasible Lagrangian incumbent.
-        take = _lagrangian_sets(T, Q)
+        take = _lagrangian_sets(T, ctx.Qp)
         cs = T.cost @ take
         gs = T.gain @ take
         if rate:
@@ -965,7 +975,8 @@ class TreeKnapsack:
             return inc[0], inc_val
         self._note_bound(bestb, rate)
         lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams)
-        ctx, Q = self._ctx(form, B, _fine_grid(T, lstar), deadline)
+        ctx = take = None        # the coarse tables go before the fine ones are made
+        ctx = self._ctx(form, B, _fine_grid(T, lstar), deadline)
         ctx.kscreen = int(np.argmin(np.abs(np.log(np.maximum(ctx.lams, 1e-300) / lstar))))
         bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
         if bestb is None:
@@ -981,8 +992,22 @@ class TreeKnapsack:
         ctx.beam = 0
         if sol is not None and _better(sol, best, rate):
             best = sol
-        # 2) Verification with the feasible incumbent as the threshold: always succeeds.
+        # 2) Verification. A run at a threshold t between the bound and the incumbent finds the
+        # optimum if it reaches t, and proves that it does not otherwise; a threshold near the
+        # bound prunes far more, so thresholds closing in on the incumbent are tried first.
         v = best[2] if rate else best[1]
+        for share in _THRESHOLD_SHARES:
+            gap = bestb - v if rate else v - bestb
+            if gap <= tolv:
+                break
+            thr = bestb - share * gap if rate else bestb + share * gap
+            sol = self._run(ctx, k0, thr, B, rate)
+            if sol is not None:
+                best = sol if _better(sol, best, rate) else best
+                return best[0], best[2] if rate else best[1]
+            bestb = thr
+            self._note_bound(bestb, rate)
+        # The incumbent as the threshold: always succeeds.
         sol = self._run(ctx, k0, v, B, rate)
         if sol is not None and _better(sol, best, rate):
             best = sol
