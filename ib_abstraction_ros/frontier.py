@@ -65,8 +65,9 @@ _TOP_NODES = 100
 _SCENARIO_LIMIT = 3000
 _BEAM = 4
 _BEAM_SCENARIOS = 2
-# Where, from the bound towards the incumbent, the first verification thresholds lie.
-_THRESHOLD_SHARES = (1 / 256, 1 / 32, 1 / 4)
+# Where, as shares of the gap from the bound to the incumbent, the first verification
+# thresholds lie.
+_THRESHOLD_SHARES = tuple(2.0 ** (-k / 2) for k in range(12, 0, -1))
 
 
 class _Timeout(Exception):
@@ -996,17 +997,14 @@ class TreeKnapsack:
         # optimum if it reaches t, and proves that it does not otherwise; a threshold near the
         # bound prunes far more, so thresholds closing in on the incumbent are tried first.
         v = best[2] if rate else best[1]
-        for share in _THRESHOLD_SHARES:
-            gap = bestb - v if rate else v - bestb
-            if gap <= tolv:
-                break
+        gap = bestb - v if rate else v - bestb
+        for share in _THRESHOLD_SHARES if gap > tolv else ():
             thr = bestb - share * gap if rate else bestb + share * gap
             sol = self._run(ctx, k0, thr, B, rate)
             if sol is not None:
                 best = sol if _better(sol, best, rate) else best
                 return best[0], best[2] if rate else best[1]
-            bestb = thr
-            self._note_bound(bestb, rate)
+            self._note_bound(thr, rate)
         # The incumbent as the threshold: always succeeds.
         sol = self._run(ctx, k0, v, B, rate)
         if sol is not None and _better(sol, best, rate):
