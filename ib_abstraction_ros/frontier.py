@@ -63,6 +63,9 @@ _TABLES_KEPT = 2
 _SUM_SLACK = 1e-12
 _TOP_NODES = 100
 _SCENARIO_LIMIT = 3000
+# Relevance bounds divide by the multipliers: rounding of about this relative size in the
+# Lagrangian values is magnified by 1 / lam.
+_ROUNDING = 1e-14
 _BEAM = 4
 _BEAM_SCENARIOS = 2
 # Where, as shares of the gap from the bound to the incumbent, the first verification
@@ -257,11 +260,16 @@ class _Ctx:
         # with exactly rounded sums.
         self.cap = self.B + _SUM_SLACK * self.cscale
         self.floor = self.B - _SUM_SLACK * self.gscale
-        pos = lams > 0
+        pos = lams > 1.0 / np.finfo(np.float64).max     # 1 / lam is finite
         self.ipos = np.flatnonzero(pos)
         self.invl = 1.0 / lams[pos]
         self.izero = np.flatnonzero(~pos)
         self.kscreen = int(np.argmax(lams)) if pos.any() else 0
+        # The rounding a bound may carry, and the slack of the pruning tests.
+        rate = form == 'rate'
+        self.rounding = 0.0 if rate or not pos.any() else \
+            _ROUNDING * self.gscale * float(self.invl.max())
+        self.tol = 1e-11 * (self.gscale if rate else self.cscale) + self.rounding
 
     def score(self, c, g, On, fcn, seg):
         """
@@ -304,9 +312,9 @@ class _Ctx:
         if self.thr is None:
             k = sc < np.inf
         elif rate:
-            k = sc >= self.thr - 1e-11 * self.gscale
+            k = sc >= self.thr - self.tol
         else:
-            k = sc <= self.thr + 1e-11 * self.cscale
+            k = sc <= self.thr + self.tol
         if self.beam and c.size:
             el = np.flatnonzero(np.isfinite(sc) & ~k)
             if el.size:
@@ -674,7 +682,7 @@ def _enum_scenarios(ctx, k0, thr, limit=_SCENARIO_LIMIT, best_only=False):
     par_i = np.array([idx[int(T.parent[t])] if t != 0 else -1 for t in top])
     Qp = ctx.Qp
     rate = ctx.form == 'rate'
-    tol = 1e-11 * (ctx.gscale if rate else ctx.cscale)
+    tol = ctx.tol
     out = []
     chosen = np.zeros(nt, bool)
     state = {'thr': thr, 'visits': 0}
@@ -693,7 +701,8 @@ def _enum_scenarios(ctx, k0, thr, limit=_SCENARIO_LIMIT, best_only=False):
         while j < nt and not (j == 0 or chosen[par_i[j]]):
             j += 1
         if j == nt:
-            b = _bound(ctx, C, G, V)
+            # Bounds as proofs: a relevance bound less the rounding it may carry.
+            b = _bound(ctx, C, G, V) - ctx.rounding
             out.append((b, chosen.copy(), C, G))
             if best_only and (state['thr'] is None
                               or (b > state['thr'] if rate else b < state['thr'])):
@@ -966,7 +975,7 @@ class TreeKnapsack:
         if inc is None:
             inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
         self._note(inc, rate)
-        self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]), rate)
+        self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
         inc_val = inc[2] if rate else inc[1]
         tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
         # Best scenario on the coarse grid, then refine lambda and use the fine grid.
@@ -978,7 +987,8 @@ class TreeKnapsack:
         lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams)
         ctx = take = None        # the coarse tables go before the fine ones are made
         ctx = self._ctx(form, B, _fine_grid(T, lstar), deadline)
-        ctx.kscreen = int(np.argmin(np.abs(np.log(np.maximum(ctx.lams, 1e-300) / lstar))))
+        if ctx.ipos.size:
+            ctx.kscreen = int(ctx.ipos[np.argmin(np.abs(ctx.lams[ctx.ipos] - lstar))])
         bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
         if bestb is None:
             return inc[0], inc_val
@@ -998,24 +1008,33 @@ class TreeKnapsack:
         # bound prunes far more, so thresholds closing in on the incumbent are tried first.
         v = best[2] if rate else best[1]
         gap = bestb - v if rate else v - bestb
+        # The scenarios of every threshold are the best of those that reach the incumbent.
+        try:
+            pool = _enum_scenarios(ctx, k0, v)
+        except OverflowError:
+            pool = None
         for share in _THRESHOLD_SHARES if gap > tolv else ():
             thr = bestb - share * gap if rate else bestb + share * gap
-            sol = self._run(ctx, k0, thr, B, rate)
+            sol = self._run(ctx, k0, thr, B, rate, pool=pool)
             if sol is not None:
                 best = sol if _better(sol, best, rate) else best
                 return best[0], best[2] if rate else best[1]
             self._note_bound(thr, rate)
         # The incumbent as the threshold: always succeeds.
-        sol = self._run(ctx, k0, v, B, rate)
+        sol = self._run(ctx, k0, v, B, rate, pool=pool)
         if sol is not None and _better(sol, best, rate):
             best = sol
         return best[0], best[2] if rate else best[1]
 
-    def _run(self, ctx, k0, thr, B, rate, max_scen=None):
-        """Run the pruned DP over the scenarios whose bound reaches thr; return the best."""
+    def _run(self, ctx, k0, thr, B, rate, max_scen=None, pool=None):
+        """
+        Run the pruned DP over the scenarios whose bound reaches thr; return the best.
+
+        pool, if given, is an enumeration at a threshold no tighter than thr.
+        """
         T = self._tree
-        tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
-        scen = _enum_scenarios(ctx, k0, thr)
+        tolv = ctx.tol
+        scen = _enum_scenarios(ctx, k0, thr) if pool is None else pool
         found = None
         for b, mask, _, _ in scen[:max_scen]:
             _check_deadline(ctx.deadline)
