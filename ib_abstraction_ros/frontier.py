@@ -54,9 +54,9 @@ from .errors import InputError
 
 __all__ = ['KnapsackResult', 'TreeKnapsack']
 
-_CHUNK = 1 << 18
+_CHUNK = 1 << 16
 # Pairs made at once in a merge, and the product size from which rows are screened first.
-_PAIR_CHUNK = 1 << 22
+_PAIR_CHUNK = 1 << 20
 _SCREEN_PAIRS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps.
 _TABLES_KEPT = 2
@@ -178,7 +178,8 @@ class _Tree:
 
     def _lagrangian(self, lams):
         n, K = self.n, lams.size
-        Q = self.gain[:, None] - self.cost[:, None] * lams[None, :]
+        Q = np.multiply(self.cost[:, None], -lams[None, :])
+        Q += self.gain[:, None]
         for L in range(self.nlev - 1, 0, -1):
             nd = self.levels[L]
             qp = np.maximum(Q[nd], 0.0)
