@@ -58,8 +58,8 @@ _CHUNK = 1 << 16
 # Pairs made at once in a merge, and the product size from which rows are screened first.
 _PAIR_CHUNK = 1 << 20
 _SCREEN_PAIRS = 1 << 16
-# Pairs of Lagrangian tables a tree keeps.
-_TABLES_KEPT = 2
+# Pairs of Lagrangian tables a tree keeps: they are n x K each.
+_TABLES_KEPT = 1
 _SUM_SLACK = 1e-12
 _TOP_NODES = 100
 _SCENARIO_LIMIT = 3000
