@@ -61,7 +61,9 @@ _SCREEN_PAIRS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
 _SUM_SLACK = 1e-12
-_TOP_NODES = 100
+# The least and most nodes of the enumerated top tree, and the tree nodes per top node.
+_TOP_NODES = (40, 100)
+_CORE_PER_TOP = 100
 _SCENARIO_LIMIT = 3000
 # Relevance bounds divide by the multipliers: rounding of about this relative size in the
 # Lagrangian values is magnified by 1 / lam.
@@ -947,9 +949,16 @@ class TreeKnapsack:
             self._ub = b
 
     def _choose_k0(self):
-        """Return the deepest level k0 with at most _TOP_NODES nodes at levels <= k0."""
+        """
+        Return the deepest level k0 with at most so many nodes at levels <= k0.
+
+        Enumerating a larger top tree costs more and tightens the bounds of a larger DP: the
+        top may have one node per _CORE_PER_TOP nodes of the tree, within _TOP_NODES.
+        """
+        lo, hi = _TOP_NODES
+        top = min(max(self._tree.n // _CORE_PER_TOP, lo), hi)
         cnt = np.cumsum([lv.size for lv in self._tree.levels])
-        k = int(np.searchsorted(cnt, _TOP_NODES, side='right')) - 1
+        k = int(np.searchsorted(cnt, top, side='right')) - 1
         return max(0, min(k, self._tree.nlev - 2))
 
     def _solve(self, form, B, k0, deadline):
