@@ -791,6 +791,37 @@ def _fine_grid(T, lstar, span=0.25, nf=21):
                                      lstar * 2.0 ** np.linspace(-span, span, nf)]))
 
 
+def _greedy(T, chosen, B, rate):
+    """
+    Improve a feasible set greedily, a round of nodes at a time.
+
+    Rate: add, best gain per cost first, the unchosen children of chosen nodes that still fit
+    in the budget. Relevance: drop, most cost per gain first, the chosen nodes without chosen
+    children that the gain floor can spare.
+    """
+    chosen = chosen.copy()
+    has_parent = T.parent >= 0
+    parent = np.maximum(T.parent, 0)
+    for _ in range(2 * T.nlev):
+        if rate:
+            spare = B - math.fsum(T.cost[chosen])
+            open_ = np.flatnonzero(~chosen & (~has_parent | chosen[parent]) & (T.gain > 0)
+                                   & (T.cost <= spare))
+            order = open_[np.argsort(-T.gain[open_] / np.maximum(T.cost[open_], 1e-300))]
+            pick = order[np.cumsum(T.cost[order]) <= spare]
+        else:
+            spare = math.fsum(T.gain[chosen]) - B
+            inner = np.zeros(T.n, bool)
+            inner[T.parent[chosen & has_parent]] = True
+            ends = np.flatnonzero(chosen & ~inner & (T.gain <= spare))
+            order = ends[np.argsort(-T.cost[ends] / np.maximum(T.gain[ends], 1e-300))]
+            pick = order[np.cumsum(T.gain[order]) <= spare]
+        if pick.size == 0:
+            break
+        chosen[pick] = rate
+    return chosen
+
+
 def _prune_zero(T, chosen):
     """Remove the chosen nodes whose chosen subtree has total gain exactly 0."""
     has = chosen & (T.gain > 0)
@@ -984,6 +1015,9 @@ class TreeKnapsack:
                 break
         if inc is None:
             inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
+        filled = self._finish(_greedy(T, inc[0], B, rate))
+        if (filled[1] <= B if rate else filled[2] >= B) and _better(filled, inc, rate):
+            inc = filled
         self._note(inc, rate)
         self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
         inc_val = inc[2] if rate else inc[1]
