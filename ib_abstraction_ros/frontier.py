@@ -37,9 +37,14 @@ The algorithm:
    vectorised over all nodes of a level (ragged numpy arrays). Every frontier point, partial
    sums included, is pruned with ``g + min_k [lam_k (D - c) + Out_k] < LB`` (rate) or the
    analogous cost bound (relevance), plus the cost cap from forced ancestors.
-4. Incumbent and verification. A beam run on the best scenarios finds a feasible incumbent
-   (nearly always the optimum); the exact run with that incumbent as the threshold prunes only
-   points that cannot beat a feasible value, so its result is optimal.
+   Pairs of points are made in bounded chunks, each row first cut to the prefix that the
+   bound of one multiplier, linear in the pair, lets through; dominated points go first.
+4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
+   trimmed (relevance), and a beam run on the best scenarios give a feasible incumbent. An
+   exact run at a threshold t prunes every point whose bound misses t, so it finds the optimum
+   if the optimum reaches t and proves that it does not otherwise. Runs at thresholds from
+   just inside the bound out towards the incumbent (a threshold near the bound prunes far
+   more) end with the first that finds a set, at the latest the incumbent itself.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 """
