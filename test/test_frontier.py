@@ -195,6 +195,25 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
     assert np.array_equal(screened.chosen, plain.chosen)
 
 
+@pytest.mark.parametrize('form', ['rate', 'relevance'])
+def test_greedy_keeps_a_feasible_closed_set_and_never_worsens_it(form):
+    rng = np.random.default_rng(17)
+    for trial in range(60):
+        cost, gain, parent = random_instance(rng, trial)
+        tree = frontier._Tree(cost, gain, parent)
+        rate = form == 'rate'
+        bound = (cost.sum() if rate else math.fsum(gain)) * rng.choice([0.2, 0.5, 0.8])
+        start = np.zeros(parent.size, bool) if rate else np.ones(parent.size, bool)
+        chosen = frontier._greedy(tree, start, bound, rate)
+        assert all(not chosen[i] or chosen[parent[i]] for i in range(1, parent.size))
+        if rate:
+            assert math.fsum(cost[chosen]) <= bound
+            assert math.fsum(gain[chosen]) >= math.fsum(gain[start])
+        else:
+            assert math.fsum(gain[chosen]) >= bound
+            assert math.fsum(cost[chosen]) <= math.fsum(cost[start])
+
+
 def check_timed_out(result, exact, core, form, bound):
     """Check a timed-out result: feasible, exactly valued, bound on the right side."""
     chosen = result.chosen
