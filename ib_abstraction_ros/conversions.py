@@ -19,7 +19,8 @@ This module is the one adapter between messages and numpy, in the manner of
 ``sensor_msgs_py.point_cloud2``: it builds and reads messages but creates no node. Grids
 follow ``nav_msgs/OccupancyGrid``: row-major ``int8`` data in -1..100 (-1 unknown), row
 index = y, cell (0, 0) at the map origin. A leaf of an abstraction paints
-``round(100 p(y=1|t))``, or -1 when every map cell under it is unknown.
+``round(100 p(y=1|t))``, or -1 when every map cell under it is unknown. A tradeoff curve
+travels as a ``std_msgs/Float64MultiArray`` of :data:`TRADEOFF_LAYOUT`.
 """
 
 import array
@@ -37,16 +38,21 @@ from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from std_msgs.msg import ColorRGBA
+from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
+from std_msgs.msg import MultiArrayDimension
+from std_msgs.msg import MultiArrayLayout
 from visualization_msgs.msg import Marker
 from visualization_msgs.msg import MarkerArray
 
 from .errors import InputError
+from .fleet import TRADEOFF_COLUMNS
 from .quadtree import Leaves
 from .solvers import Abstraction
 
 __all__ = [
     'BORDER_COLOR',
+    'TRADEOFF_LAYOUT',
     'UNKNOWN_COLOR',
     'abstraction_to_markers',
     'abstraction_to_occupancy_grid',
@@ -55,8 +61,10 @@ __all__ = [
     'leaf_occupancy',
     'leaves_to_markers',
     'leaves_to_occupancy_grid',
+    'multiarray_to_tradeoff',
     'occupancy_grid_to_array',
     'paint_leaves',
+    'tradeoff_to_multiarray',
 ]
 
 # RGBA of leaves whose cells are all unknown, and of the leaf outlines.
@@ -69,6 +77,10 @@ _LINE_WIDTH = 0.25
 
 # Tolerance on the norm of the map origin's orientation quaternion (RViz uses the same).
 _QUATERNION_TOLERANCE = 1e-3
+
+# The labels of the two dimensions of a tradeoff curve's Float64MultiArray: one row per
+# point, one column per quantity (I_X and I_Y in nats, the number of leaves on the map).
+TRADEOFF_LAYOUT = ('point', ','.join(TRADEOFF_COLUMNS))
 
 
 def occupancy_grid_to_array(msg: OccupancyGrid) -> np.ndarray:
@@ -508,3 +520,80 @@ def diagnostics(name: str, level: bytes, message: str, values: Mapping[str, obje
     if stamp is not None:
         array_msg.header.stamp = stamp
     return array_msg
+
+
+def tradeoff_to_multiarray(points: np.ndarray) -> Float64MultiArray:
+    """
+    Build the message of a tradeoff curve.
+
+    The layout is row-major with two dimensions: ``dim[0]`` is labelled ``point``, of size
+    n and stride 3 n, ``dim[1]`` is labelled ``I_X,I_Y,leaves``, of size and stride 3, and
+    ``data_offset`` is 0. Point i is ``data[3 i:3 i + 3]``: I(T;X) and I(T;Y) in nats and
+    the number of leaves on the map, as from
+    :func:`~ib_abstraction_ros.fleet.tradeoff_curve`.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        (n, 3) float array.
+
+    Returns
+    -------
+    std_msgs.msg.Float64MultiArray
+        The curve.
+
+    Raises
+    ------
+    InputError
+        If the array is not (n, 3) or holds a value that is not finite.
+
+    """
+    points = np.asarray(points, dtype=np.float64)
+    columns = len(TRADEOFF_COLUMNS)
+    if points.ndim != 2 or points.shape[1] != columns:
+        raise InputError(f'a tradeoff curve is an (n, {columns}) array, got shape '
+                         f'{points.shape}')
+    if not np.isfinite(points).all():
+        raise InputError('a tradeoff curve must hold finite values only')
+    count = points.shape[0]
+    layout = MultiArrayLayout(dim=[
+        MultiArrayDimension(label=TRADEOFF_LAYOUT[0], size=count, stride=count * columns),
+        MultiArrayDimension(label=TRADEOFF_LAYOUT[1], size=columns, stride=columns)],
+        data_offset=0)
+    data = array.array('d')
+    data.frombytes(points.tobytes())
+    return Float64MultiArray(layout=layout, data=data)
+
+
+def multiarray_to_tradeoff(msg: Float64MultiArray) -> np.ndarray:
+    """
+    Read a tradeoff curve from its message.
+
+    Parameters
+    ----------
+    msg : std_msgs.msg.Float64MultiArray
+        A message of :func:`tradeoff_to_multiarray`'s layout.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, 3) ``float64``: I_X, I_Y and leaves per point.
+
+    Raises
+    ------
+    InputError
+        If the layout is not the curve's or the data does not fill it.
+
+    """
+    dims = msg.layout.dim
+    labels = tuple(dim.label for dim in dims)
+    if labels != TRADEOFF_LAYOUT:
+        raise InputError(f'a tradeoff curve has dimensions {TRADEOFF_LAYOUT}, got {labels}')
+    count, columns = int(dims[0].size), int(dims[1].size)
+    if columns != len(TRADEOFF_COLUMNS) or len(msg.data) != msg.layout.data_offset + \
+            count * columns:
+        raise InputError(f'the tradeoff curve of {count} x {columns} values has '
+                         f'{len(msg.data)} data values and offset {msg.layout.data_offset}')
+    data = np.frombuffer(msg.data, dtype=np.float64) if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data, dtype=np.float64)
+    return data[msg.layout.data_offset:].reshape(count, columns).copy()
