@@ -17,8 +17,18 @@ The ``abstraction_node``: information-bottleneck abstractions of occupancy grid 
 
 It subscribes ``map`` (``nav_msgs/OccupancyGrid``, the nav2 map QoS: reliable,
 transient local) and publishes, transient local, ``abstract_map`` (the abstraction painted
-on the map's grid), ``abstract_map_markers`` (RViz markers of the leaves) and
-``/diagnostics`` (one status per solve or error).
+on the map's grid), ``abstract_map_markers`` (RViz markers of the leaves),
+``information_plane`` (the map's tradeoff curve, a ``std_msgs/Float64MultiArray``) and
+``/diagnostics`` (one status per solve or error). The ``get_abstract_map`` service
+(``nav_msgs/srv/GetMap``) returns the abstraction last published on ``abstract_map``.
+
+For a fleet, the ``budgets`` parameter gives several budgets at once: each is solved on the
+one tree of the map, whose gains are computed once, and published on
+``abstract_map/<name>`` and ``abstract_map_markers/<name>``; ``abstract_map`` carries the
+first. With ``prior`` focus, the relevant information is weighted by a Gaussian around the
+last pose on ``focus_pose`` (``geometry_msgs/PoseStamped`` in the map's frame), so that the
+leaves are fine near the robot and coarse far from it; the map is solved again when the
+robot has moved more than ``focus_resolve_distance``.
 
 A map is checked as it arrives: a malformed one is reported and dropped, and one identical
 to the last (data, geometry and frame) is ignored. A new map is solved, and the current map
@@ -44,6 +54,7 @@ import multiprocessing
 from multiprocessing import forkserver
 from multiprocessing.connection import Connection
 import os
+import re
 import signal
 import struct
 import sys
@@ -53,8 +64,10 @@ from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
+from nav_msgs.srv import GetMap
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -72,12 +85,17 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions
 from .errors import AbstractionError
 from .errors import InputError
+from .fleet import focus_tree
+from .fleet import focus_weights
+from .fleet import grid_point
+from .fleet import tradeoff_curve
 from .maps import occupancy_to_probability
 from .maps import UNKNOWN_POLICIES
 from .quadtree import Leaves
@@ -96,11 +114,15 @@ __all__ = [
     'DEFAULT_MAP_RESOLUTION',
     'DEFAULT_MAP_SIZE',
     'DIAGNOSTICS_QOS',
+    'FOCUS_QOS',
     'MAP_QOS',
+    'PLANE_POINTS',
+    'PRIORS',
     'main',
 ]
 
 BUDGET_MODES = ('rate', 'relevance')
+PRIORS = ('uniform', 'focus')
 
 # The QoS of nav2's map_server: a late subscriber still gets the last map.
 MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -110,6 +132,13 @@ MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Poses: only the latest matters; best effort and volatile match every publisher.
+FOCUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+# The most points of a map's tradeoff curve on information_plane.
+PLANE_POINTS = 128
 
 # The built-in map served when no map publisher appears.
 DEFAULT_MAP_SIZE = 128
@@ -140,6 +169,12 @@ _FEASIBILITY_TOLERANCE = 1e-9
 _REAP_TIMEOUT = 1.0
 # Longest frame id quoted in diagnostics, in characters.
 _MAX_FRAME_TEXT = 64
+# The share of time_limit the tradeoff curve may take, from the start of the solve.
+_PLANE_SHARE = 0.1
+# The same focus pose rejection is reported at most this often, in seconds.
+_FOCUS_REPORT_PERIOD = 1.0
+# A budget name: one ROS name token, without the double underscore ROS reserves.
+_BUDGET_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 # Solver processes are forked from a fork server that has this module loaded.
 _PROCESSES = multiprocessing.get_context('forkserver')
@@ -182,6 +217,37 @@ def _at_least_one(name: str, value: int) -> str | None:
     return None
 
 
+def _budget_values(name: str, value) -> str | None:
+    """Return why a list of budgets holds a value that is not a finite number >= 0, or None."""
+    for index, budget in enumerate(value or ()):
+        if not math.isfinite(budget) or budget < 0.0:
+            return (f'{name}[{index}] must be a finite number of nats >= 0, got {budget!r}')
+    return None
+
+
+def _budget_tokens(name: str, value) -> str | None:
+    """Return why a list of budget names is not of distinct ROS name tokens, or None."""
+    seen = set()
+    for index, token in enumerate(value or ()):
+        if not _BUDGET_NAME.fullmatch(token) or '__' in token:
+            return (f'{name}[{index}] must be a ROS topic name token: a letter or _, then '
+                    f'letters, digits and single underscores, got {token!r}')
+        if token in seen:
+            return f'{name} must be distinct, but {token!r} appears twice'
+        seen.add(token)
+    return None
+
+
+def _budget_lists(budgets, names) -> str | None:
+    """Return why budget_names does not fit budgets, or None."""
+    budgets, names = tuple(budgets or ()), tuple(names or ())
+    if names and len(names) != len(budgets):
+        return (f'budget_names must name every budget: {len(budgets)} budget(s) but '
+                f'{len(names)} name(s) {list(names)}; set both at once, or leave budget_names '
+                'empty for b0, b1, ...')
+    return None
+
+
 def _scenario_or_empty(name: str, value: str) -> str | None:
     """Return why a value is neither '' nor a scenario name, or None."""
     if value and value not in SCENARIOS:
@@ -200,6 +266,7 @@ class _Spec:
     check: Callable[[str, object], str | None] | None = None
     unit_range: bool = False
     read_only: bool = False
+    array: Parameter.Type | None = None
 
 
 _PARAMETERS = {
@@ -229,6 +296,25 @@ _PARAMETERS = {
                        _at_least_one),
     'publish_borders': _Spec(False, 'Add the leaf outlines (namespace borders) to '
                              'abstract_map_markers.', ''),
+    'budgets': _Spec((), 'Budgets in nats, one abstraction each on abstract_map/<name> and '
+                     'abstract_map_markers/<name>, all solved on the one tree of the map: rate '
+                     'budgets D (budget_mode rate) or relevance floors D_hat (relevance). '
+                     'abstract_map carries the first. Empty: the single budget D or D_hat.',
+                     'each finite, >= 0', _budget_values, array=Parameter.Type.DOUBLE_ARRAY),
+    'budget_names': _Spec((), 'The names of the budgets in the topics abstract_map/<name>; '
+                          'empty for b0, b1, ...', 'empty, or one distinct ROS name token per '
+                          'budget', _budget_tokens, array=Parameter.Type.STRING_ARRAY),
+    'prior': _Spec('uniform', "'uniform' weighs the occupancy of every cell alike; 'focus' "
+                   'weighs it by exp(-d^2 / (2 focus_sigma^2)) + focus_floor, d the distance '
+                   'in metres to the last focus_pose, while the rate stays that of the map.',
+                   'one of: ' + ', '.join(PRIORS), _one_of(*PRIORS)),
+    'focus_sigma': _Spec(5.0, 'Radius of the focus in metres (prior focus).', 'finite, > 0',
+                         _finite_positive),
+    'focus_floor': _Spec(0.01, 'Weight of a cell far from the focus, relative to the peak of '
+                         '1 (prior focus).', 'finite, >= 0', _finite_at_least_zero),
+    'focus_resolve_distance': _Spec(1.0, 'Metres the focus_pose must move from the focus of '
+                                    'the last solve to have the map solved again (prior '
+                                    'focus).', 'finite, >= 0', _finite_at_least_zero),
     'default_map': _Spec('floorplan', f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
                          f'{DEFAULT_MAP_SIZE} x {DEFAULT_MAP_SIZE} cells of '
                          f'{DEFAULT_MAP_RESOLUTION} m in frame {DEFAULT_MAP_FRAME}) abstracted '
@@ -242,8 +328,19 @@ _PARAMETERS = {
 
 
 @dataclass(frozen=True)
+class _Focus:
+    """Where the focus of a solve is: in the map's frame and in the grid's own axes."""
+
+    x: float
+    y: float
+    u: float
+    v: float
+    resolution: float
+
+
+@dataclass(frozen=True)
 class _Settings:
-    """The parameters a solve depends on, as one snapshot."""
+    """The parameters a solve depends on, as one snapshot, and the focus it uses."""
 
     D: float
     budget_mode: str
@@ -254,9 +351,31 @@ class _Settings:
     mip_rel_gap: float
     max_cells: int
     publish_borders: bool
+    budgets: tuple[float, ...] = ()
+    budget_names: tuple[str, ...] = ()
+    prior: str = 'uniform'
+    focus_sigma: float = 5.0
+    focus_floor: float = 0.01
+    focus: _Focus | None = None
 
 
-_SETTINGS = frozenset(field.name for field in fields(_Settings))
+# The parameters in the settings; the focus comes from focus_pose.
+_SETTINGS = frozenset(field.name for field in fields(_Settings) if field.name in _PARAMETERS)
+
+
+def _budget_settings(settings: _Settings) -> list[_Settings]:
+    """Return the settings of each budget: D (rate) or D_hat (relevance) set to it."""
+    if not settings.budgets:
+        return [settings]
+    key = 'D' if settings.budget_mode == 'rate' else 'D_hat'
+    return [dataclasses.replace(settings, **{key: budget}) for budget in settings.budgets]
+
+
+def _budget_names(settings: _Settings) -> list[str]:
+    """Return the name of each budget: budget_names, b0, b1, ..., or '' for the single one."""
+    if not settings.budgets:
+        return ['']
+    return list(settings.budget_names) or [f'b{index}' for index in range(len(settings.budgets))]
 
 
 @dataclass(frozen=True)
@@ -276,6 +395,8 @@ class _Outcome:
     gap: float | None = None
     milp_seconds: float = math.nan
     fallback: bool = False
+    budget: int = 0
+    plane: np.ndarray | None = None
 
 
 def _gap(bound: float | None, objective: float) -> float | None:
@@ -417,29 +538,62 @@ def _solve_map(connection: Connection, occupancy: np.ndarray, settings: _Setting
                     lambda final, outcome: _send(connection, final, outcome))
 
 
+def _map_tree(occupancy: np.ndarray, settings: _Settings) -> QuadTree:
+    """Return the full tree of a map under the settings' unknown policy and prior."""
+    p_occupied, prior = occupancy_to_probability(occupancy, settings.unknown_policy,
+                                                 settings.unknown_probability)
+    focus = settings.focus
+    if settings.prior != 'focus' or focus is None:
+        return QuadTree.from_grid(p_occupied, prior)
+    weights = focus_weights(occupancy.shape, focus.resolution, (focus.u, focus.v),
+                            settings.focus_sigma, settings.focus_floor)
+    return focus_tree(p_occupied, prior, weights)
+
+
+def _plane(tree: QuadTree, deadline: float) -> np.ndarray | None:
+    """Return the tree's tradeoff curve, or None if it cannot be had."""
+    try:
+        return tradeoff_curve(tree, PLANE_POINTS, deadline)
+    except Exception:  # the curve is a bonus: the abstractions must not depend on it
+        return None
+
+
 def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
                     send: Callable[[bool, _Outcome], None]) -> None:
     """
     Abstract one map: send a fallback tree (``final`` False), then the MILP's outcome.
 
-    The MILP gets what is left of ``settings.time_limit``, counted from ``started``
+    With ``settings.budgets`` every budget is solved on the one tree of the map: first a
+    fallback tree for each, then the MILPs in turn, each with an equal share of what is left
+    of the time limit; each outcome's ``budget`` is its index. The map's tradeoff curve,
+    computed once in at most a tenth of the time limit, rides on every outcome as ``plane``.
+    The MILPs get what is left of ``settings.time_limit``, counted from ``started``
     (``time.monotonic()`` in the node when the solve was started), less a reserve.
     """
+    budgets = _budget_settings(settings)
+    finished = 0
     try:
-        tree = QuadTree.from_grid(*occupancy_to_probability(
-            occupancy, settings.unknown_policy, settings.unknown_probability))
-        try:
-            send(False, _painted(_fallback_tree(tree, settings), occupancy))
-        except Exception:  # no fallback (no tree meets the budget): the MILP's outcome says why
-            pass
-        time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
-        outcome = _painted(_milp_tree(tree, settings, max(time_limit, _MIN_TIME_LIMIT)),
-                           occupancy)
+        tree = _map_tree(occupancy, settings)
+        plane = _plane(tree, started + _PLANE_SHARE * settings.time_limit)
+        for index, budget in enumerate(budgets):
+            try:
+                fallback = _painted(_fallback_tree(tree, budget), occupancy)
+            except Exception:  # no tree meets the budget: the MILP's outcome says why
+                continue
+            send(False, dataclasses.replace(fallback, budget=index, plane=plane))
+        for index, budget in enumerate(budgets):
+            time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
+            outcome = _painted(_milp_tree(tree, budget, max(time_limit / (len(budgets) - index),
+                                                            _MIN_TIME_LIMIT)), occupancy)
+            send(True, dataclasses.replace(outcome, budget=index, plane=plane))
+            finished += 1
+        return
     except AbstractionError as error:
-        outcome = _Outcome(error=str(error))
+        failure = _Outcome(error=str(error))
     except Exception as error:  # e.g. MemoryError: reported like any failed solve
-        outcome = _Outcome(error=f'unexpected {type(error).__name__}: {error}')
-    send(True, outcome)
+        failure = _Outcome(error=f'unexpected {type(error).__name__}: {error}')
+    for index in range(finished, len(budgets)):
+        send(True, dataclasses.replace(failure, budget=index))
 
 
 def _start_fork_server() -> None:
@@ -453,14 +607,16 @@ def _start_fork_server() -> None:
 
 
 class _Solve:
-    """One map's solve, running in a solver process of its own."""
+    """One map's solve, of one budget or several, running in a solver process of its own."""
 
     def __init__(self, msg: OccupancyGrid, occupancy: np.ndarray, settings: _Settings) -> None:
         self.msg, self.settings = msg, settings
+        self.budgets = _budget_settings(settings)
         self.started = time.monotonic()
         self.seconds = math.nan
-        self.outcome: _Outcome | None = None
-        self._fallback: _Outcome | None = None
+        self.outcomes: list[_Outcome | None] = [None] * len(self.budgets)
+        self.plane: np.ndarray | None = None
+        self._fallbacks: list[_Outcome | None] = [None] * len(self.budgets)
         # Duplex (a socket pair): the solver process sees the node's end close.
         self._receiver, sender = _PROCESSES.Pipe(duplex=True)
         self._process = _PROCESSES.Process(
@@ -474,32 +630,51 @@ class _Solve:
         finally:
             sender.close()
 
+    @property
+    def done(self) -> bool:
+        """Whether every budget has its outcome."""
+        return all(outcome is not None for outcome in self.outcomes)
+
     def poll(self, now: float) -> None:
-        """Take the outcome if it has come; past the deadline, settle for the fallback."""
-        while self.outcome is None and self._receiver.poll():
+        """Take the outcomes that have come; past the deadline, settle for the fallbacks."""
+        while not self.done and self._receiver.poll():
             try:
                 final, outcome = self._receiver.recv()
             except (EOFError, OSError):
                 self._process.join(_REAP_TIMEOUT)
-                self._finish(now, _Outcome(error='the solver process ended without a result '
-                                           f'(exit code {self._process.exitcode})'))
+                self._settle(now, lambda index: _Outcome(
+                    error='the solver process ended without a result (exit code '
+                          f'{self._process.exitcode})'))
                 return
+            if self.plane is None:
+                self.plane = outcome.plane
+            index = outcome.budget
             if final:
-                self._finish(now, _preferred(outcome, self._fallback, self.settings))
+                self.outcomes[index] = _preferred(outcome, self._fallbacks[index],
+                                                  self.budgets[index])
             else:
-                self._fallback = outcome
-        overrun = now - self.started - self.settings.time_limit
-        if self.outcome is not None:
+                self._fallbacks[index] = outcome
+        if self.done:
+            self._settle(now, None)
             return
-        if overrun > _DEADLINE_SLACK and self._fallback is not None:
-            self._finish(now, self._fallback)
-        elif overrun > _OVERRUN_GRACE:
-            self._finish(now, _Outcome(error=f'the solve found no tree within time_limit = '
-                                       f'{self.settings.time_limit} s and was stopped'))
+        overrun = now - self.started - self.settings.time_limit
+        if overrun > _DEADLINE_SLACK:
+            for index, fallback in enumerate(self._fallbacks):
+                if self.outcomes[index] is None and fallback is not None:
+                    self.outcomes[index] = fallback
+            if self.done:
+                self._settle(now, None)
+            elif overrun > _OVERRUN_GRACE:
+                self._settle(now, lambda index: _Outcome(
+                    error=f'the solve found no tree within time_limit = '
+                          f'{self.settings.time_limit} s and was stopped'))
 
-    def _finish(self, now: float, outcome: _Outcome) -> None:
-        """Keep the outcome and stop the process."""
-        self.outcome, self.seconds = outcome, now - self.started
+    def _settle(self, now: float, missing: Callable[[int], _Outcome] | None) -> None:
+        """Give the budgets without an outcome ``missing(index)`` and stop the process."""
+        for index, outcome in enumerate(self.outcomes):
+            if outcome is None:
+                self.outcomes[index] = missing(index)
+        self.seconds = now - self.started
         self.stop()
 
     def stop(self) -> None:
@@ -531,6 +706,13 @@ def _digest(msg: OccupancyGrid) -> bytes:
                               orientation.z, orientation.w))
     digest.update(memoryview(msg.data))
     return digest.digest()
+
+
+def _frame_text(frame: str) -> str:
+    """Return a frame id for a message, cut at 64 characters."""
+    if len(frame) > _MAX_FRAME_TEXT:
+        return f'{frame[:_MAX_FRAME_TEXT]}... ({len(frame)} characters)'
+    return frame
 
 
 def _stamp(header: Header) -> str:
@@ -580,9 +762,22 @@ class AbstractionNode(Node):
         self._condition = threading.Condition()
         self._pending: tuple[OccupancyGrid, np.ndarray] | None = None
         self._resolve = False
+        self._refocus = False
         self._stopping = False
         self._latest_digest: bytes | None = None
         self._map_received = False
+        # The frame of the last map taken, the last focus pose taken and the focus of the
+        # last solve asked for, poses as (frame, x, y); set on the executor under the
+        # condition, the focus read by the worker.
+        self._map_frame: str | None = None
+        self._latest_pose: tuple[str, float, float] | None = None
+        self._focus: tuple[str, float, float] | None = None
+        self._focus_reports: dict[str, float] = {}
+        # The publishers of the budgets by name, replaced when the budgets change, and the
+        # grid last published on abstract_map, which get_abstract_map returns.
+        self._outputs_lock = threading.Lock()
+        self._outputs: dict[str, tuple[Publisher, Publisher]] = {}
+        self._served: OccupancyGrid | None = None
 
         self.add_on_set_parameters_callback(self._check_parameters)
         for name, spec in _PARAMETERS.items():
@@ -592,17 +787,29 @@ class AbstractionNode(Node):
             if spec.unit_range:
                 descriptor.floating_point_range = [
                     FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)]
-            self.declare_parameter(name, spec.default, descriptor)
+            if spec.array is None:
+                self.declare_parameter(name, spec.default, descriptor)
+            elif self.declare_parameter(name, spec.array, descriptor).type_ == \
+                    Parameter.Type.NOT_SET:
+                # An empty list has no type of its own: declare the type, then set the list.
+                self.set_parameters([Parameter(name, spec.array, list(spec.default))])
         self._settings = self._read_settings()
         self.add_post_set_parameters_callback(self._parameters_set)
 
         self._grid_publisher = self.create_publisher(OccupancyGrid, 'abstract_map', MAP_QOS)
         self._marker_publisher = self.create_publisher(MarkerArray, 'abstract_map_markers',
                                                        MAP_QOS)
+        self._plane_publisher = self.create_publisher(Float64MultiArray, 'information_plane',
+                                                      MAP_QOS)
         self._diagnostic_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                            DIAGNOSTICS_QOS)
+        self._update_outputs(self._settings)
         self._map_subscription = self.create_subscription(OccupancyGrid, 'map', self._on_map,
                                                           MAP_QOS)
+        self._pose_subscription = self.create_subscription(PoseStamped, 'focus_pose',
+                                                           self._on_pose, FOCUS_QOS)
+        self._map_service = self.create_service(GetMap, 'get_abstract_map',
+                                                self._get_abstract_map)
         self._default_timer = None
         if self.get_parameter('default_map').value:
             self._default_timer = self.create_timer(
@@ -611,10 +818,17 @@ class AbstractionNode(Node):
         self._worker = threading.Thread(target=self._work, name='ib_abstraction_solver',
                                         daemon=True)
         self._worker.start()
+        outputs = [self._grid_publisher.topic_name, self._marker_publisher.topic_name]
+        with self._outputs_lock:
+            for grid, markers in self._outputs.values():
+                outputs += [grid.topic_name, markers.topic_name]
+        focus = (f', focus on {self._pose_subscription.topic_name}'
+                 if self._settings.prior == 'focus' else '')
         self.get_logger().info(
             f'Abstracting maps on {self._map_subscription.topic_name} into '
-            f'{self._grid_publisher.topic_name} and {self._marker_publisher.topic_name} '
-            f'({self._budget_text(self._settings)}, time limit {self._settings.time_limit} s)')
+            f'{", ".join(outputs)} and {self._plane_publisher.topic_name} '
+            f'({self._budget_text(self._settings)}{focus}, time limit '
+            f'{self._settings.time_limit} s)')
 
     def destroy_node(self) -> None:
         """Stop the running solves and the worker, and destroy the node."""
@@ -636,25 +850,60 @@ class AbstractionNode(Node):
             except (TypeError, ValueError) as error:
                 reason = f'{parameter.name} has an unusable value {parameter.value!r}: {error}'
             if reason:
-                self.get_logger().warning(f'Rejected a parameter: {reason}')
-                return SetParametersResult(successful=False, reason=reason)
+                break
+        else:
+            # budgets and budget_names must fit together, with the values they will have.
+            values = {parameter.name: parameter.value for parameter in parameters}
+            budgets, names = (values[name] if name in values else self._value_of(name)
+                              for name in ('budgets', 'budget_names'))
+            reason = _budget_lists(budgets, names)
+        if reason:
+            self.get_logger().warning(f'Rejected a parameter: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
+
+    def _value_of(self, name: str) -> object:
+        """Return a parameter's value, None while it is not declared."""
+        return self.get_parameter(name).value if self.has_parameter(name) else None
 
     def _read_settings(self) -> _Settings:
         """Return the current values of the solve parameters."""
-        return _Settings(**{name: self.get_parameter(name).value for name in _SETTINGS})
+        values = {}
+        for name in _SETTINGS:
+            value = self.get_parameter(name).value
+            values[name] = tuple(value or ()) if _PARAMETERS[name].array else value
+        return _Settings(**values)
 
     def _parameters_set(self, parameters: list[Parameter]) -> None:
         """Take the new values and have the current map solved again, if they differ."""
         settings = self._read_settings()
+        self._update_outputs(settings)
         with self._condition:
             if settings == self._settings:
                 return
+            if settings.prior == 'focus' and self._settings.prior != 'focus':
+                self._focus = self._latest_pose
             self._settings = settings
             self._resolve = True
             self._condition.notify()
 
-    # Maps (executor thread).
+    def _update_outputs(self, settings: _Settings) -> None:
+        """Have one grid and one marker publisher per budget, and no others."""
+        names = _budget_names(settings) if settings.budgets else []
+        with self._outputs_lock:
+            if list(self._outputs) == names:
+                return
+            old, outputs = dict(self._outputs), {}
+            for name in names:
+                outputs[name] = old.pop(name, None) or (
+                    self.create_publisher(OccupancyGrid, f'abstract_map/{name}', MAP_QOS),
+                    self.create_publisher(MarkerArray, f'abstract_map_markers/{name}', MAP_QOS))
+            self._outputs = outputs
+            for publishers in old.values():
+                for publisher in publishers:
+                    self.destroy_publisher(publisher)
+
+    # Maps, poses and requests (executor thread).
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         """Check a map and hand it to the worker; a newer map replaces one still waiting."""
@@ -676,9 +925,73 @@ class AbstractionNode(Node):
             self.get_logger().debug('The map is unchanged; not solving it again')
             return
         self._latest_digest = digest
+        frame, dropped = msg.header.frame_id, None
         with self._condition:
+            self._map_frame = frame
+            if self._latest_pose is not None and self._latest_pose[0] != frame:
+                dropped, self._latest_pose = self._latest_pose, None
+            if self._focus is not None and self._focus[0] != frame:
+                dropped, self._focus = dropped or self._focus, None
             self._pending = (msg, occupancy)
             self._condition.notify()
+        if dropped is not None:
+            self._report_focus(f"focus pose dropped: it is in frame '{_frame_text(dropped[0])}', "
+                               f"the new map in '{_frame_text(frame)}'; the map is solved with "
+                               'the uniform prior until a focus_pose comes in its frame',
+                               dropped[0])
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        """Take a focus pose; a move beyond focus_resolve_distance has the map solved again."""
+        try:
+            self._take_pose(msg)
+        except Exception as error:  # a subscription callback must not end the node
+            self._report_error(f'unexpected {type(error).__name__} on a focus pose: {error}',
+                               None)
+
+    def _take_pose(self, msg: PoseStamped) -> None:
+        """Check a focus pose and keep it; ask for a solve if the focus moved far enough."""
+        frame, position = msg.header.frame_id, msg.pose.position
+        x, y, z = float(position.x), float(position.y), float(position.z)
+        with self._condition:
+            map_frame = self._map_frame
+        if not all(math.isfinite(value) for value in (x, y, z)):
+            self._report_focus(f'focus pose rejected: its position ({x}, {y}, {z}) is not '
+                               'finite', frame, msg)
+            return
+        if not frame:
+            self._report_focus('focus pose rejected: its header.frame_id is empty; give it '
+                               "in the map's frame", frame, msg)
+            return
+        if map_frame is not None and frame != map_frame:
+            self._report_focus(f"focus pose rejected: its frame '{_frame_text(frame)}' is not "
+                               f"the map's frame '{_frame_text(map_frame)}', and the node "
+                               'transforms no poses (no TF): publish focus_pose in '
+                               f"'{_frame_text(map_frame)}'", frame, msg)
+            return
+        distance = self.get_parameter('focus_resolve_distance').value
+        with self._condition:
+            self._latest_pose = (frame, x, y)
+            if self._settings.prior != 'focus':
+                return
+            focus = self._focus
+            if focus is not None and focus[0] == frame and \
+                    math.hypot(x - focus[1], y - focus[2]) <= distance:
+                return
+            self._focus = self._latest_pose
+            self._refocus = True
+            self._condition.notify()
+
+    def _get_abstract_map(self, request: GetMap.Request,
+                          response: GetMap.Response) -> GetMap.Response:
+        """Return the abstraction last published on abstract_map; an empty map before one."""
+        served = self._served
+        if served is None:
+            self.get_logger().warning(
+                f'{self._map_service.srv_name}: no abstraction has been published yet; '
+                'returning an empty map')
+            return response
+        response.map = served
+        return response
 
     def _serve_default_map(self) -> None:
         """Abstract the built-in map if no map publisher has appeared."""
@@ -716,25 +1029,28 @@ class AbstractionNode(Node):
             while True:
                 with self._condition:
                     self._condition.wait_for(
-                        lambda: self._stopping or self._pending is not None or self._resolve,
+                        lambda: (self._stopping or self._pending is not None or self._resolve
+                                 or self._refocus),
                         timeout=_POLL_PERIOD if solves else None)
                     if self._stopping:
                         return
                     pending, self._pending = self._pending, None
                     resolve, self._resolve = self._resolve, False
-                    settings = self._settings
+                    refocus, self._refocus = self._refocus, False
+                    settings, focus = self._settings, self._focus
                 try:
                     if resolve:
                         self._stop_all(solves)
                     current = pending or current
-                    if (pending or resolve) and current is not None:
-                        self._start(solves, *current, settings)
+                    # A focus that moved is solved like a new map: the older solve finishes.
+                    if (pending or resolve or refocus) and current is not None:
+                        self._start(solves, *current, settings, focus)
                     self._collect(solves)
                 except Exception as error:  # the worker must outlive a bug, too
                     self._report_error(f'unexpected {type(error).__name__}: {error}',
                                        current[0] if current else None, settings)
         finally:
-            running = [solve_.describe() for solve_ in solves if solve_.outcome is None]
+            running = [solve_.describe() for solve_ in solves if not solve_.done]
             self._stop_all(solves)
             if running:
                 # After Ctrl-C the context is shut down: log without /rosout.
@@ -743,7 +1059,7 @@ class AbstractionNode(Node):
                 logger.info(f'Stopping: abandoned the solve of {", ".join(running)}')
 
     def _start(self, solves: list[_Solve], msg: OccupancyGrid, occupancy: np.ndarray,
-               settings: _Settings) -> None:
+               settings: _Settings, focus: tuple[str, float, float] | None) -> None:
         """Start solving a map, in place of the newer running solve if two run."""
         height, width = occupancy.shape
         side = 1 << padded_depth((height, width))
@@ -752,6 +1068,15 @@ class AbstractionNode(Node):
                                f'{side} x {side} quadtree of {side * side} cells, over '
                                f'max_cells = {settings.max_cells}', msg, settings)
             return
+        if settings.prior == 'focus' and focus is not None \
+                and focus[0] == msg.header.frame_id:
+            origin = msg.info.origin
+            u, v = grid_point(focus[1:], (origin.position.x, origin.position.y,
+                                          origin.position.z),
+                              (origin.orientation.x, origin.orientation.y,
+                               origin.orientation.z, origin.orientation.w))
+            settings = dataclasses.replace(settings, focus=_Focus(
+                x=focus[1], y=focus[2], u=u, v=v, resolution=float(msg.info.resolution)))
         if len(solves) >= _MAX_SOLVES:
             solves.pop().stop()
         try:
@@ -765,7 +1090,7 @@ class AbstractionNode(Node):
         now = time.monotonic()
         for solve_ in solves:
             solve_.poll(now)
-        while solves and solves[0].outcome is not None:
+        while solves and solves[0].done:
             self._publish(solves.pop(0))
 
     @staticmethod
@@ -775,90 +1100,164 @@ class AbstractionNode(Node):
             solves.pop().stop()
 
     def _publish(self, solve_: _Solve) -> None:
-        """Publish a finished solve's abstraction, or report why there is none."""
-        outcome, msg, settings = solve_.outcome, solve_.msg, solve_.settings
-        reason = outcome.error or _infeasibility(outcome, settings)
-        if reason:
-            self._report_error(f'map not abstracted: {reason}', msg, settings)
-            return
-        grid = conversions.array_to_occupancy_grid(outcome.painted, msg.header, msg.info)
-        share = outcome.I_Y / outcome.I_XY if outcome.I_XY > 0 else 1.0
-        leaves = len(outcome.leaves)
-        values = self._map_values(msg, settings)
-        values.update({
-            'I_X': outcome.I_X, 'I_Y': outcome.I_Y, 'I_XY': outcome.I_XY, 'H_X': outcome.H_X,
-            'I_Y_share': share, 'leaves': leaves, 'status': outcome.status, 'gap': outcome.gap,
-            'solve_seconds': solve_.seconds, 'milp_seconds': outcome.milp_seconds,
-            'fallback': outcome.fallback,
-        })
-        summary = (f'{msg.info.width} x {msg.info.height} map: {leaves} leaves, I_X '
-                   f'{outcome.I_X:.4g} nats, I_Y {outcome.I_Y:.4g} nats = {100 * share:.1f} % '
-                   f'of I(X;Y) {outcome.I_XY:.4g}, {outcome.status} in {solve_.seconds:.2f} s')
-        if outcome.fallback:
-            summary += ' (the greedy fallback tree: the MILP stopped at its time limit)'
-        optimal = outcome.status == 'optimal'
-        level = DiagnosticStatus.OK if optimal else DiagnosticStatus.WARN
-        # The grid first: markers of many leaves take a while to build and to publish.
-        if not self._emit([(self._grid_publisher, grid),
-                           (self._diagnostic_publisher,
-                            self._diagnostics(level, summary, values))]):
-            return
-        # rclpy's logger wants one severity per call site.
-        if optimal:
-            self.get_logger().info(f'Abstracted the {summary}')
-        else:
-            self.get_logger().warning(f'Abstracted the {summary}')
-        self._emit([(self._marker_publisher, conversions.leaves_to_markers(
-            outcome.leaves, msg, settings.publish_borders, outcome.values))])
+        """Publish a finished solve's abstractions and curve, or report why there are none."""
+        msg = solve_.msg
+        published = []
+        for index, (name, settings, outcome) in enumerate(
+                zip(_budget_names(solve_.settings), solve_.budgets, solve_.outcomes)):
+            reason = outcome.error or _infeasibility(outcome, settings)
+            if reason:
+                self._report_error(f'map not abstracted: {reason}', msg, settings, name)
+                continue
+            grid = conversions.array_to_occupancy_grid(outcome.painted, msg.header, msg.info)
+            share = outcome.I_Y / outcome.I_XY if outcome.I_XY > 0 else 1.0
+            leaves = len(outcome.leaves)
+            values = self._map_values(msg, settings, name)
+            values.update({
+                'I_X': outcome.I_X, 'I_Y': outcome.I_Y, 'I_XY': outcome.I_XY,
+                'H_X': outcome.H_X, 'I_Y_share': share, 'leaves': leaves,
+                'status': outcome.status, 'gap': outcome.gap, 'solve_seconds': solve_.seconds,
+                'milp_seconds': outcome.milp_seconds, 'fallback': outcome.fallback,
+            })
+            summary = (f'{msg.info.width} x {msg.info.height} map: {leaves} leaves, I_X '
+                       f'{outcome.I_X:.4g} nats, I_Y {outcome.I_Y:.4g} nats = '
+                       f'{100 * share:.1f} % of I(X;Y) {outcome.I_XY:.4g}, {outcome.status} '
+                       f'in {solve_.seconds:.2f} s')
+            if name:
+                summary = f'{summary} (budget {name})'
+            if outcome.fallback:
+                summary += ' (the greedy fallback tree: the MILP stopped at its time limit)'
+            if settings.prior == 'focus':
+                summary += (f' (focus at ({settings.focus.x:.6g}, {settings.focus.y:.6g}))'
+                            if settings.focus else ' (no focus_pose yet: the uniform prior)')
+            optimal = outcome.status == 'optimal'
+            level = DiagnosticStatus.OK if optimal else DiagnosticStatus.WARN
+            # The grids first: markers of many leaves take a while to build and to publish.
+            targets = [('grid', name)] + ([('grid', '')] if name and index == 0 else [])
+            if not self._emit([(target, grid) for target in targets] + [
+                    (self._diagnostic_publisher,
+                     self._diagnostics(level, summary, values, name))]):
+                return
+            if index == 0:
+                self._served = grid
+            # rclpy's logger wants one severity per call site.
+            if optimal:
+                self.get_logger().info(f'Abstracted the {summary}')
+            else:
+                self.get_logger().warning(f'Abstracted the {summary}')
+            published.append((index, name, settings, outcome))
+        for index, name, settings, outcome in published:
+            markers = conversions.leaves_to_markers(outcome.leaves, msg,
+                                                    settings.publish_borders, outcome.values)
+            targets = [('markers', name)] + ([('markers', '')] if name and index == 0 else [])
+            if not self._emit([(target, markers) for target in targets]):
+                return
+        if solve_.plane is not None:
+            self._emit([(self._plane_publisher,
+                         conversions.tradeoff_to_multiarray(solve_.plane))])
 
     def _report_error(self, reason: str, msg: OccupancyGrid | None,
-                      settings: _Settings | None = None) -> None:
+                      settings: _Settings | None = None, budget: str = '') -> None:
         """Log an error and publish it as an ERROR status."""
         with self._condition:
             settings = settings or self._settings
-        values = self._map_values(msg, settings) if msg is not None else {}
+        values = self._map_values(msg, settings, budget) if msg is not None else {}
         if self._emit([(self._diagnostic_publisher,
-                        self._diagnostics(DiagnosticStatus.ERROR, reason, values))]):
-            self.get_logger().error(reason)
+                        self._diagnostics(DiagnosticStatus.ERROR, reason, values, budget))]):
+            self.get_logger().error(f'{reason} (budget {budget})' if budget else reason)
 
-    def _emit(self, messages: list[tuple[Publisher, object]]) -> bool:
-        """Publish messages unless the node is stopping or shut down; return whether it did."""
-        # Not under the lock: a large message may take a while, and maps must not wait.
+    def _report_focus(self, reason: str, frame: str, msg: PoseStamped | None = None) -> None:
+        """Log and publish a focus pose problem as an ERROR status, at most once a second."""
+        now = time.monotonic()
+        if now - self._focus_reports.get(reason, -math.inf) < _FOCUS_REPORT_PERIOD:
+            return
+        if len(self._focus_reports) > 100:
+            self._focus_reports.clear()
+        self._focus_reports[reason] = now
+        values = {'pose_frame': _frame_text(frame), 'map_frame':
+                  _frame_text(self._map_frame or '')}
+        if msg is not None:
+            values['pose_stamp'] = _stamp(msg.header)
+        array_msg = conversions.diagnostics(f'{self.get_name()}: focus pose',
+                                            DiagnosticStatus.ERROR, reason, values,
+                                            stamp=self.get_clock().now().to_msg())
+        if self._emit([(self._diagnostic_publisher, array_msg)]):
+            self.get_logger().warning(reason)
+
+    def _emit(self, messages: list[tuple[Publisher | tuple[str, str], object]]) -> bool:
+        """
+        Publish messages unless the node is stopping or shut down; return whether it did.
+
+        A target is a publisher, or ``(kind, budget)`` for the grid or markers publisher of
+        a budget (``''`` for abstract_map and abstract_map_markers); a budget whose
+        publishers the parameters have removed meanwhile is skipped.
+        """
+        # Not under the condition: a large message may take a while, and maps must not wait.
         if self._stopping or not self.context.ok():
             return False
         try:
-            for publisher, message in messages:
-                publisher.publish(message)
+            with self._outputs_lock:
+                for target, message in messages:
+                    publisher = self._publisher_of(target)
+                    if publisher is not None:
+                        publisher.publish(message)
         except Exception:  # the context was shut down meanwhile, by Ctrl-C
             if self.context.ok() and not self._stopping:
                 raise
             return False
         return True
 
+    def _publisher_of(self, target: Publisher | tuple[str, str]) -> Publisher | None:
+        """Return the publisher of a target of :meth:`_emit`, None if it is gone."""
+        if not isinstance(target, tuple):
+            return target
+        kind, budget = target
+        if not budget:
+            return self._grid_publisher if kind == 'grid' else self._marker_publisher
+        publishers = self._outputs.get(budget)
+        if publishers is None:
+            return None
+        return publishers[0] if kind == 'grid' else publishers[1]
+
     # Reporting helpers.
 
-    def _map_values(self, msg: OccupancyGrid, settings: _Settings) -> dict[str, object]:
-        """Return the diagnostic values that describe a map and the budget."""
-        frame = msg.header.frame_id
-        if len(frame) > _MAX_FRAME_TEXT:
-            frame = f'{frame[:_MAX_FRAME_TEXT]}... ({len(frame)} characters)'
-        return {
-            'map_stamp': _stamp(msg.header), 'map_frame': frame,
+    def _map_values(self, msg: OccupancyGrid, settings: _Settings,
+                    budget: str = '') -> dict[str, object]:
+        """Return the diagnostic values that describe a map, the budget and the prior."""
+        values = {
+            'map_stamp': _stamp(msg.header), 'map_frame': _frame_text(msg.header.frame_id),
             'map_width': msg.info.width, 'map_height': msg.info.height,
             'budget_mode': settings.budget_mode, 'D': settings.D, 'D_hat': settings.D_hat,
             'unknown_policy': settings.unknown_policy, 'time_limit': settings.time_limit,
+            'prior': settings.prior,
         }
+        if budget:
+            values['budget'] = budget
+        if settings.prior == 'focus':
+            focus = settings.focus
+            values.update({'focus_x': focus.x if focus else None,
+                           'focus_y': focus.y if focus else None,
+                           'focus_sigma': settings.focus_sigma,
+                           'focus_floor': settings.focus_floor})
+        return values
 
-    def _diagnostics(self, level: bytes, message: str,
-                     values: dict[str, object]) -> DiagnosticArray:
-        """Return a diagnostic array with the node's one status."""
-        return conversions.diagnostics(f'{self.get_name()}: map abstraction', level, message,
-                                       values, stamp=self.get_clock().now().to_msg())
+    def _diagnostics(self, level: bytes, message: str, values: dict[str, object],
+                     budget: str = '') -> DiagnosticArray:
+        """Return a diagnostic array with the node's one status (of a budget, if named)."""
+        name = f'{self.get_name()}: map abstraction' + (f' {budget}' if budget else '')
+        return conversions.diagnostics(name, level, message, values,
+                                       stamp=self.get_clock().now().to_msg())
 
     @staticmethod
     def _budget_text(settings: _Settings) -> str:
         """Describe the budget, e.g. 'rate budget D = 3 nats'."""
-        if settings.budget_mode == 'rate':
+        rate = settings.budget_mode == 'rate'
+        if settings.budgets:
+            key = 'D' if rate else 'D_hat'
+            each = ', '.join(f'{name} {key} = {budget:g}' for name, budget in
+                             zip(_budget_names(settings), settings.budgets))
+            return f'{"rate budgets" if rate else "relevance floors"} {each} nats'
+        if rate:
             return f'rate budget D = {settings.D:g} nats'
         return f'relevance floor D_hat = {settings.D_hat:g} nats'
 
