@@ -187,18 +187,32 @@ class _Tree:
         n, K = self.n, lams.size
         Q = np.multiply(self.cost[:, None], -lams[None, :])
         Q += self.gain[:, None]
+        # A level is done in chunks of whole sibling groups, so temporaries stay small.
         for L in range(self.nlev - 1, 0, -1):
-            nd = self.levels[L]
-            qp = np.maximum(Q[nd], 0.0)
-            p = self.parent[nd]
-            starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
-            Q[p[starts]] += np.add.reduceat(qp, starts, axis=0)
+            for nd in self._level_chunks(L):
+                p = self.parent[nd]
+                starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
+                Q[p[starts]] += np.add.reduceat(np.maximum(Q[nd], 0.0), starts, axis=0)
         Out = np.zeros((n, K))
         for L in range(1, self.nlev):
-            nd = self.levels[L]
-            p = self.parent[nd]
-            Out[nd] = Out[p] + Q[p] - np.maximum(Q[nd], 0.0)
+            for nd in self._level_chunks(L):
+                p = self.parent[nd]
+                part = Out[p]
+                part += Q[p]
+                part -= np.maximum(Q[nd], 0.0)
+                Out[nd] = part
         return np.maximum(Q, 0.0, out=Q), Out
+
+    def _level_chunks(self, L):
+        """Yield the nodes of level L in chunks of about _CHUNK that split no sibling group."""
+        nd = self.levels[L]
+        p = self.parent[nd]
+        starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
+        cuts = starts[np.minimum(np.searchsorted(starts, np.arange(_CHUNK, nd.size, _CHUNK)),
+                                 starts.size - 1)]
+        bounds = np.unique(np.r_[0, cuts, nd.size])
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            yield nd[lo:hi]
 
 
 def _ragged_range(starts, lens):
@@ -565,15 +579,17 @@ def _dp(ctx, sc):
         accC = np.zeros(m)
         accG = np.zeros(m)
         if maxr:
-            rem = _seg_sum(cval, cpar, m)
+            # The outside of a partial point: the node's outside and its unmerged children.
+            outside = _seg_sum(cval, cpar, m)
+            outside += out_n
             for r in range(maxr):
                 _check_deadline(ctx.deadline)
                 P = np.flatnonzero(nch > r)
                 cidx = cstart[P] + r
-                rem[P] -= cval[cidx]
+                outside[P] -= cval[cidx]
                 seg, ia, ib, c, g = _merge(ctx, P, acc_off[P], acc_len[P], accC, accG,
                                            coff[cidx], clen[cidx], Cc, Gc, ct, gt,
-                                           out_n + rem, fc)
+                                           outside, fc)
                 newlen = np.bincount(seg, minlength=P.size)
                 acc_off = np.zeros(m, np.int64)
                 acc_off[P] = np.cumsum(newlen) - newlen
@@ -791,8 +807,8 @@ def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
 
 
 def _fine_grid(T, lstar, span=0.25, nf=21):
-    """Return the multiplier grid dense around lstar, a ring and every 4th coarse multiplier."""
-    return np.unique(np.concatenate([_coarse_grid(T)[::4], lstar * 2.0 ** np.linspace(-3, 3, 13),
+    """Return the multipliers: dense around lstar, every half octave within 4, and every 2."""
+    return np.unique(np.concatenate([_coarse_grid(T)[::2], lstar * 2.0 ** np.linspace(-4, 4, 17),
                                      lstar * 2.0 ** np.linspace(-span, span, nf)]))
 
 

@@ -169,9 +169,11 @@ def test_quadtree_core_matches_brute_force(seed):
 
 @pytest.mark.parametrize('seed', range(3))
 def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
-    # Every merge screened by the one-multiplier prefix and made a few pairs at a time.
+    # Every merge screened by the one-multiplier prefix and made a few pairs at a time, and
+    # the Lagrangian tables and the bounds done a few nodes at a time.
     monkeypatch.setattr(frontier, '_SCREEN_PAIRS', 0)
     monkeypatch.setattr(frontier, '_PAIR_CHUNK', 3)
+    monkeypatch.setattr(frontier, '_CHUNK', 2)
     rng = np.random.default_rng(2000 + seed)
     for trial in range(40):
         cost, gain, parent = random_instance(rng, trial)
@@ -189,6 +191,7 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
     monkeypatch.setattr(frontier, '_SCREEN_PAIRS', 0)
     monkeypatch.setattr(frontier, '_PAIR_CHUNK', 64)
+    monkeypatch.setattr(frontier, '_CHUNK', 5)
     screened = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
     assert plain.optimal and screened.optimal
     assert screened.value == plain.value
