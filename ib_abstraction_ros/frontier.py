@@ -65,6 +65,8 @@ _PAIR_CHUNK = 1 << 20
 _SCREEN_PAIRS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
+# Trees larger than this get fewer far multipliers.
+_WIDE_NODES = 250_000
 _SUM_SLACK = 1e-12
 # The least and most nodes of the enumerated top tree, and the tree nodes per top node.
 _TOP_NODES = (40, 100)
@@ -807,8 +809,15 @@ def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
 
 
 def _fine_grid(T, lstar, span=0.25, nf=21):
-    """Return the multipliers: dense around lstar, every half octave within 4, and every 2."""
-    return np.unique(np.concatenate([_coarse_grid(T)[::2], lstar * 2.0 ** np.linspace(-4, 4, 17),
+    """
+    Return the multipliers: dense around lstar, every half octave within 4, and every 2.
+
+    On a tree of over _WIDE_NODES nodes the far ones are every 4 octaves, to keep the
+    tables' memory down.
+    """
+    stride = 2 if T.n <= _WIDE_NODES else 4
+    return np.unique(np.concatenate([_coarse_grid(T)[::stride],
+                                     lstar * 2.0 ** np.linspace(-4, 4, 17),
                                      lstar * 2.0 ** np.linspace(-span, span, nf)]))
 
 
