@@ -59,6 +59,7 @@ from .errors import InputError
 
 __all__ = ['KnapsackResult', 'TreeKnapsack']
 
+# Rows of a bound or a Lagrangian table computed at once.
 _CHUNK = 1 << 16
 # Pairs made at once in a merge, and the product size from which rows are screened first.
 _PAIR_CHUNK = 1 << 20
