@@ -23,7 +23,6 @@ is set.
 import math
 import os
 import time
-import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -33,7 +32,6 @@ from ib_abstraction_ros import fleet
 from ib_abstraction_ros import node as node_module
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.maps import occupancy_to_probability
-from ib_abstraction_ros.node import AbstractionNode
 from ib_abstraction_ros.node import MAP_QOS
 from ib_abstraction_ros.node import PLANE_POINTS
 from ib_abstraction_ros.quadtree import QuadTree
@@ -44,24 +42,16 @@ from nav_msgs.msg import OccupancyGrid
 from nav_msgs.srv import GetMap
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.parameter import parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy
-from rclpy.qos import QoSProfile
-from rclpy.qos import ReliabilityPolicy
+from ros_harness import NodeHarness
+from ros_harness import RESULT_QOS
+from ros_harness import ros_context
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 DOMAIN_ID = int(os.environ.get('ROS_DOMAIN_ID') or 1 + 2 * (os.getpid() % 50))
-RESULT_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TIMEOUT = 10.0
 RESOLUTION = 0.25
 ORIGIN = (-3.0, 1.25, 0.4)  # x, y and yaw of the grid origin: a rotated map
@@ -163,15 +153,11 @@ def check_against(grid, markers, diagnostics, source, abstraction, tree):
     assert int(values['leaves']) == len(leaves) and values['status'] == 'optimal'
 
 
-class Harness:
+class Harness(NodeHarness):
     """A tester node that publishes maps and poses and records what the node publishes."""
 
     def __init__(self, context):
-        self.context = context
-        self.executor = SingleThreadedExecutor(context=context)
-        self.namespace = '/ib_fleet_' + uuid.uuid4().hex[:12]
-        self.tester = Node('tester', context=context, namespace=self.namespace)
-        self.executor.add_node(self.tester)
+        super().__init__(context, 'ib_fleet')
         self.received = {}
         self.diagnostics = self.listen(DiagnosticArray, 'diagnostics')
         self.grids = self.listen(OccupancyGrid, 'abstract_map')
@@ -180,27 +166,12 @@ class Harness:
         self.map_publisher = self.tester.create_publisher(OccupancyGrid, 'map', MAP_QOS)
         self.pose_publisher = self.tester.create_publisher(PoseStamped, 'focus_pose', 10)
         self.map_client = self.tester.create_client(GetMap, 'get_abstract_map')
-        self.node = None
-        self.client = None
 
     def listen(self, kind, topic):
         """Record the messages of a topic of the node under test; return their list."""
         messages = self.received.setdefault(topic, [])
         self.tester.create_subscription(kind, topic, messages.append, RESULT_QOS)
         return messages
-
-    def start(self, **parameters):
-        """Create the node under test with parameter overrides; no built-in map."""
-        overrides = {'default_map': '', **parameters}
-        self.node = AbstractionNode(
-            context=self.context, namespace=self.namespace,
-            parameter_overrides=[Parameter(name, value=value)
-                                 for name, value in overrides.items()],
-            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
-        self.executor.add_node(self.node)
-        self.client = AsyncParameterClient(self.tester, self.node.get_fully_qualified_name())
-        assert self.client.wait_for_services(timeout_sec=TIMEOUT)
-        return self.node
 
     def publish(self, occupancy, sec, **kwargs):
         """Publish a map and return it."""
@@ -216,19 +187,6 @@ class Harness:
         msg.pose.position.x, msg.pose.position.y = x, y
         msg.pose.orientation.w = 1.0
         self.pose_publisher.publish(msg)
-
-    def spin_until(self, predicate, timeout=TIMEOUT):
-        """Spin until ``predicate()`` holds; return whether it does."""
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
-
-    def spin_for(self, seconds):
-        """Spin for a while, collecting whatever arrives."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
 
     def solved(self, budget=None):
         """Return the non-ERROR statuses, of one budget if named."""
@@ -266,44 +224,15 @@ class Harness:
         assert future.done()
         return future.result().map
 
-    def set_parameters(self, atomically=False, **values):
-        """Set parameters through the node's service; return the results."""
-        parameters = [value if isinstance(value, Parameter) else Parameter(name, value=value)
-                      for name, value in values.items()]
-        call = self.client.set_parameters_atomically if atomically else \
-            self.client.set_parameters
-        future = call(parameters)
-        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
-        assert future.done()
-        result = future.result()
-        return [result.result] if atomically else result.results
-
-    def get_parameters(self, *names):
-        """Get parameter values through the node's service."""
-        future = self.client.get_parameters(list(names))
-        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
-        assert future.done()
-        return [parameter_value_to_python(value) for value in future.result().values]
-
-    def close(self):
-        """Destroy the nodes and the executor."""
-        if self.node is not None:
-            self.node.destroy_node()
-        self.tester.destroy_node()
-        self.executor.shutdown()
-
 
 @pytest.fixture
 def ros(monkeypatch):
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    harness = Harness(context)
-    try:
-        yield harness
-    finally:
-        harness.close()
-        rclpy.try_shutdown(context=context)
+    with ros_context(monkeypatch, DOMAIN_ID) as context:
+        harness = Harness(context)
+        try:
+            yield harness
+        finally:
+            harness.close()
 
 
 # The focus: a prior that follows the robot.

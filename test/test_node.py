@@ -24,13 +24,11 @@ import math
 import os
 import threading
 import time
-import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
 from ib_abstraction_ros import conversions
 from ib_abstraction_ros.maps import occupancy_to_probability
-from ib_abstraction_ros.node import AbstractionNode
 from ib_abstraction_ros.node import MAP_QOS
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
@@ -39,22 +37,13 @@ from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.parameter import parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy
-from rclpy.qos import QoSProfile
-from rclpy.qos import ReliabilityPolicy
+from ros_harness import NodeHarness
+from ros_harness import RESULT_QOS
+from ros_harness import ros_context
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 DOMAIN_ID = 1 + 2 * (os.getpid() % 50)
-RESULT_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TIMEOUT = 10.0
 
 
@@ -100,15 +89,11 @@ def status_of(diagnostics):
     return status, {kv.key: kv.value for kv in status.values}
 
 
-class Harness:
+class Harness(NodeHarness):
     """A tester node that publishes maps and records what the node under test publishes."""
 
     def __init__(self, context):
-        self.context = context
-        self.executor = SingleThreadedExecutor(context=context)
-        self.namespace = '/ib_test_' + uuid.uuid4().hex[:12]
-        self.tester = Node('tester', context=context, namespace=self.namespace)
-        self.executor.add_node(self.tester)
+        super().__init__(context, 'ib_test')
         self.grids, self.markers, self.diagnostics = [], [], []
         self.tester.create_subscription(OccupancyGrid, 'abstract_map', self.grids.append,
                                         RESULT_QOS)
@@ -117,40 +102,12 @@ class Harness:
         self.tester.create_subscription(DiagnosticArray, 'diagnostics',
                                         self.diagnostics.append, RESULT_QOS)
         self.map_publisher = self.tester.create_publisher(OccupancyGrid, 'map', MAP_QOS)
-        self.node = None
-        self.client = None
-
-    def start(self, **parameters):
-        """Create the node under test with parameter overrides; no built-in map by default."""
-        overrides = {'default_map': '', **parameters}
-        self.node = AbstractionNode(
-            context=self.context, namespace=self.namespace,
-            parameter_overrides=[Parameter(name, value=value)
-                                 for name, value in overrides.items()],
-            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
-        self.executor.add_node(self.node)
-        self.client = AsyncParameterClient(self.tester, self.node.get_fully_qualified_name())
-        assert self.client.wait_for_services(timeout_sec=TIMEOUT)
-        return self.node
 
     def publish(self, occupancy, sec, **kwargs):
         """Publish a map and return it."""
         msg = grid_msg(occupancy, sec, **kwargs)
         self.map_publisher.publish(msg)
         return msg
-
-    def spin_until(self, predicate, timeout=TIMEOUT):
-        """Spin until ``predicate()`` holds; return whether it does."""
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
-
-    def spin_for(self, seconds):
-        """Spin for a while, collecting whatever arrives."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
 
     def wait_result(self, count):
         """Wait for the count-th abstraction, its markers and its status; return them."""
@@ -177,40 +134,15 @@ class Harness:
         status, values = status_of(self.diagnostics[-1])
         return f'{status.level!r} {status.message} {values}'
 
-    def set_parameters(self, **values):
-        """Set parameters through the node's service and return the results."""
-        future = self.client.set_parameters([Parameter(name, value=value)
-                                             for name, value in values.items()])
-        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
-        assert future.done()
-        return future.result().results
-
-    def get_parameters(self, *names):
-        """Get parameter values through the node's service."""
-        future = self.client.get_parameters(list(names))
-        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
-        assert future.done()
-        return [parameter_value_to_python(value) for value in future.result().values]
-
-    def close(self):
-        """Destroy the nodes and the executor."""
-        if self.node is not None:
-            self.node.destroy_node()
-        self.tester.destroy_node()
-        self.executor.shutdown()
-
 
 @pytest.fixture
 def ros(monkeypatch):
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    harness = Harness(context)
-    try:
-        yield harness
-    finally:
-        harness.close()
-        rclpy.shutdown(context=context)
+    with ros_context(monkeypatch, DOMAIN_ID) as context:
+        harness = Harness(context)
+        try:
+            yield harness
+        finally:
+            harness.close()
 
 
 def check_against_core(grid, markers, diagnostics, source, abstraction, tree):

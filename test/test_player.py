@@ -50,8 +50,6 @@ from ib_abstraction_ros.sequences import scenario_sequence
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -59,6 +57,7 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from ros_harness import ros_context
 
 # Domains 215..231 lie above Linux's ephemeral ports, and apart from the other test modules'.
 DOMAIN_ID = 215 + os.getpid() % 17
@@ -397,13 +396,8 @@ class Collector:
 @pytest.fixture
 def context(monkeypatch):
     """Give a fresh rclpy context on the module's domain."""
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    try:
+    with ros_context(monkeypatch, DOMAIN_ID) as context:
         yield context
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 @pytest.fixture

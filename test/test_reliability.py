@@ -42,9 +42,8 @@ from ib_abstraction_ros.solvers import solve
 from nav_msgs.msg import MapMetaData
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
+from ros_harness import ros_context
 from std_msgs.msg import Header
 
 DOMAIN_ID = 60 + os.getpid() % 10
@@ -82,15 +81,12 @@ class Harness:
 
 @pytest.fixture
 def ros(monkeypatch):
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    harness = Harness(context)
-    try:
-        yield harness
-    finally:
-        harness.close()
-        rclpy.shutdown(context=context)
+    with ros_context(monkeypatch, DOMAIN_ID) as context:
+        harness = Harness(context)
+        try:
+            yield harness
+        finally:
+            harness.close()
 
 
 def map_msg(occupancy, sec):
