@@ -53,6 +53,17 @@ def ros_context(monkeypatch, domain_id):
         rclpy.try_shutdown(context=context)
 
 
+@contextmanager
+def harnessed(monkeypatch, domain_id, harness_class):
+    """Yield ``harness_class(context)`` on a fresh context, closed when the test ends."""
+    with ros_context(monkeypatch, domain_id) as context:
+        harness = harness_class(context)
+        try:
+            yield harness
+        finally:
+            harness.close()
+
+
 class NodeHarness:
     """A tester node in the test's executor, and the node under test once started."""
 

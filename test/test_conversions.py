@@ -30,6 +30,7 @@ from ib_abstraction_ros.solvers import solve
 from nav_msgs.msg import MapMetaData
 import numpy as np
 import pytest
+from reference import expected_values
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker
 
@@ -59,17 +60,6 @@ def abstraction_of(occupancy, policy='probability', D=3.0):
     """Solve the rate form for a map; return the tree's inputs and the abstraction."""
     p_occupied, prior = occupancy_to_probability(occupancy, policy)
     return p_occupied, prior, solve(QuadTree.from_grid(p_occupied, prior), D=D)
-
-
-def expected_values(abstraction, occupancy):
-    """Return round(100 p(y=1|t)) per leaf, -1 where all its cells are unknown (a loop)."""
-    leaves = abstraction.leaves
-    values = []
-    for row, col, size, p_occupied in zip(leaves.row, leaves.col, leaves.size,
-                                          leaves.p_occupied):
-        block = occupancy[row:row + size, col:col + size]
-        values.append(-1 if (block == -1).all() else round(100 * p_occupied))
-    return np.array(values)
 
 
 def leaves_from_markers(markers, resolution):

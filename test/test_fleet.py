@@ -44,9 +44,10 @@ import numpy as np
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
+from reference import expected_values
+from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
-from ros_harness import ros_context
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -97,13 +98,7 @@ def status_of(diagnostics):
 
 def expected_grid(abstraction, occupancy):
     """Return the grid an abstraction paints: round(100 p(y=1|t)), -1 where all unknown."""
-    leaves = abstraction.leaves
-    values = []
-    for row, col, size, p_occupied in zip(leaves.row, leaves.col, leaves.size,
-                                          leaves.p_occupied):
-        block = occupancy[row:row + size, col:col + size]
-        values.append(-1 if (block == -1).all() else round(100 * p_occupied))
-    return leaves.paint(np.array(values))
+    return abstraction.leaves.paint(expected_values(abstraction, occupancy))
 
 
 def drawn_leaves(markers, resolution=RESOLUTION):
@@ -227,12 +222,8 @@ class Harness(NodeHarness):
 
 @pytest.fixture
 def ros(monkeypatch):
-    with ros_context(monkeypatch, DOMAIN_ID) as context:
-        harness = Harness(context)
-        try:
-            yield harness
-        finally:
-            harness.close()
+    with harnessed(monkeypatch, DOMAIN_ID, Harness) as harness:
+        yield harness
 
 
 # The focus: a prior that follows the robot.

@@ -37,9 +37,10 @@ from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
+from reference import expected_values
+from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
-from ros_harness import ros_context
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
@@ -70,17 +71,6 @@ def core(occupancy, policy='probability', **budget):
     """Return the tree and the core's abstraction of a map."""
     tree = QuadTree.from_grid(*occupancy_to_probability(occupancy, policy))
     return tree, solve(tree, **budget)
-
-
-def expected_values(abstraction, occupancy):
-    """Return round(100 p(y=1|t)) per leaf, -1 where all its cells are unknown (a loop)."""
-    leaves = abstraction.leaves
-    values = []
-    for row, col, size, p_occupied in zip(leaves.row, leaves.col, leaves.size,
-                                          leaves.p_occupied):
-        block = occupancy[row:row + size, col:col + size]
-        values.append(-1 if (block == -1).all() else round(100 * p_occupied))
-    return np.array(values)
 
 
 def status_of(diagnostics):
@@ -137,12 +127,8 @@ class Harness(NodeHarness):
 
 @pytest.fixture
 def ros(monkeypatch):
-    with ros_context(monkeypatch, DOMAIN_ID) as context:
-        harness = Harness(context)
-        try:
-            yield harness
-        finally:
-            harness.close()
+    with harnessed(monkeypatch, DOMAIN_ID, Harness) as harness:
+        yield harness
 
 
 def check_against_core(grid, markers, diagnostics, source, abstraction, tree):

@@ -43,7 +43,7 @@ from nav_msgs.msg import MapMetaData
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import ros_context
+from ros_harness import harnessed
 from std_msgs.msg import Header
 
 DOMAIN_ID = 60 + os.getpid() % 10
@@ -81,12 +81,8 @@ class Harness:
 
 @pytest.fixture
 def ros(monkeypatch):
-    with ros_context(monkeypatch, DOMAIN_ID) as context:
-        harness = Harness(context)
-        try:
-            yield harness
-        finally:
-            harness.close()
+    with harnessed(monkeypatch, DOMAIN_ID, Harness) as harness:
+        yield harness
 
 
 def map_msg(occupancy, sec):
