@@ -149,6 +149,8 @@ DEFAULT_MAP_FRAME = 'map'
 _JOIN_TIMEOUT = 2.0
 # Solves that may run at once: the oldest always finishes, the newest gives way to newer maps.
 _MAX_SOLVES = 2
+# The main loop looks at the context at least this often, so that no shutdown is missed.
+_SPIN_PERIOD = 0.1
 # How often the worker looks at running solves, in seconds.
 _POLL_PERIOD = 0.005
 # The MILP gets what building the tree and the fallback leave of time_limit, less this
@@ -1269,7 +1271,7 @@ def _spin(node: AbstractionNode) -> None:
     try:
         while node.context.ok():
             try:
-                executor.spin_once()
+                executor.spin_once(timeout_sec=_SPIN_PERIOD)
             except ExternalShutdownException:
                 raise
             except Exception as error:  # e.g. a malformed service request inside rclpy
