@@ -568,7 +568,8 @@ def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
     With ``settings.budgets`` every budget is solved on the one tree of the map: first a
     fallback tree for each, then the MILPs in turn, each with an equal share of what is left
     of the time limit; each outcome's ``budget`` is its index. The map's tradeoff curve,
-    computed once in at most a tenth of the time limit, rides on every outcome as ``plane``.
+    computed once after the fallbacks in at most a tenth of the time limit, rides on every
+    MILP outcome as ``plane``.
     The MILPs get what is left of ``settings.time_limit``, counted from ``started``
     (``time.monotonic()`` in the node when the solve was started), less a reserve.
     """
@@ -576,13 +577,14 @@ def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
     finished = 0
     try:
         tree = _map_tree(occupancy, settings)
-        plane = _plane(tree, started + _PLANE_SHARE * settings.time_limit)
         for index, budget in enumerate(budgets):
             try:
                 fallback = _painted(_fallback_tree(tree, budget), occupancy)
             except Exception:  # no tree meets the budget: the MILP's outcome says why
                 continue
-            send(False, dataclasses.replace(fallback, budget=index, plane=plane))
+            send(False, dataclasses.replace(fallback, budget=index))
+        # The curve comes after the fallbacks, so that they are out as early as they can be.
+        plane = _plane(tree, started + _PLANE_SHARE * settings.time_limit)
         for index, budget in enumerate(budgets):
             time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
             outcome = _painted(_milp_tree(tree, budget, max(time_limit / (len(budgets) - index),

@@ -1045,7 +1045,12 @@ def _long_map(candidates: list[tuple[str, int, float]], seconds: float) -> Occup
               f'{abstraction.seconds:.2f} s', flush=True)
         if abstraction.status != 'optimal':
             break
-    info = MapMetaData(width=size, height=size, resolution=0.05)
+    return _map_message(occupancy)
+
+
+def _map_message(occupancy: np.ndarray) -> OccupancyGrid:
+    """Return a map message of a grid: 0.05 m cells in frame map, origin at (0, 0)."""
+    info = MapMetaData(width=occupancy.shape[1], height=occupancy.shape[0], resolution=0.05)
     info.origin.orientation.w = 1.0
     return conversions.array_to_occupancy_grid(occupancy, Header(frame_id='map'), info)
 
@@ -1104,7 +1109,9 @@ def run(domain_id: int, seed: int = 0, quick: bool = False,
         print('Solver failures', flush=True)
         sec = _solver_failures(client, node, report, sec, long_map)
         print('Time limits', flush=True)
-        sec = _time_limits(client, report, sec, long_map, [1.0] if quick else [0.5, 1.0, 2.0])
+        # A dense 1024 x 1024 map: its tree takes 0.2 s, so every limit can be kept.
+        dense = _map_message(make_scenario('terrain', 512 if quick else 1024))
+        sec = _time_limits(client, report, sec, dense, [1.0] if quick else [0.5, 1.0, 2.0])
         sec = _settle(client, sec, time_limit=load_time_limit)
         print('Load', flush=True)
         sec = _load(client, node, report, sec, 512 if quick else 1024, 10.0,

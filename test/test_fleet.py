@@ -427,7 +427,10 @@ def test_gains_are_computed_once_for_all_budgets(monkeypatch):
     assert len(built) == 1
     assert [(final, outcome.budget) for final, outcome in sent] == \
         [(False, 0), (False, 1), (False, 2), (True, 0), (True, 1), (True, 2)]
-    assert all(outcome.plane is sent[0][1].plane for _, outcome in sent)
+    # The curve is made once, after the fallbacks, and rides on every MILP outcome.
+    assert all(outcome.plane is None for _, outcome in sent[:3])
+    assert sent[3][1].plane is not None
+    assert all(outcome.plane is sent[3][1].plane for _, outcome in sent[3:])
     for (_, outcome), budget in zip(sent[3:], BUDGETS):
         assert outcome.error is None and outcome.I_X <= budget
 
