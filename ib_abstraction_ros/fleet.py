@@ -45,6 +45,7 @@ import time
 import numpy as np
 
 from .errors import InputError
+from .frontier import TreeKnapsack
 from .quadtree import QuadTree
 from .solvers import informative_core
 
@@ -202,62 +203,33 @@ def focus_tree(p_occupied, prior, weights) -> QuadTree:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Levels:
-    """The informative core arranged for the Lagrangian recursion, level by level."""
+class _Core:
+    """The informative core with its exact Lagrangian solver and each node's leaf count."""
 
     cost: np.ndarray
     gain: np.ndarray
-    # Per level, top first: the core indices of its nodes, and for levels below the root the
-    # distinct parents and each node's position among them.
-    nodes: tuple[np.ndarray, ...]
-    parents: tuple[np.ndarray, ...]
-    slots: tuple[np.ndarray, ...]
+    solver: TreeKnapsack
     # One less than the number of a node's children that overlap the map.
     extra_leaves: np.ndarray
 
 
-def _levels(tree: QuadTree) -> _Levels:
-    """Return the informative core of a tree, grouped by level for the recursion."""
+def _core(tree: QuadTree) -> _Core:
+    """Return the informative core of a tree, ready for the Lagrangian recursion."""
     core = informative_core(tree)
     level, row, col = tree.coordinates(core.ids)
     height, width = tree.shape
     child = np.left_shift(1, tree.depth - level - 1)
     rows = (2 * row * child < height).astype(np.int64) + ((2 * row + 1) * child < height)
     cols = (2 * col * child < width).astype(np.int64) + ((2 * col + 1) * child < width)
-    nodes, parents, slots = [], [], []
-    for k in range(tree.depth):
-        here = np.flatnonzero(level == k)
-        if here.size == 0:
-            break
-        nodes.append(here)
-        unique, slot = np.unique(core.parent[here], return_inverse=True)
-        parents.append(unique)
-        slots.append(slot)
-    return _Levels(cost=core.cost, gain=core.gain, nodes=tuple(nodes), parents=tuple(parents),
-                   slots=tuple(slots), extra_leaves=rows * cols - 1)
+    solver = TreeKnapsack(core.cost, core.gain, core.parent) if core.ids.size else None
+    return _Core(cost=core.cost, gain=core.gain, solver=solver, extra_leaves=rows * cols - 1)
 
 
-def _lagrangian(levels: _Levels, price: float) -> np.ndarray:
-    """Return the core nodes of the tree maximising z.dIy - price z.dIx, where Q > 0."""
-    q_value = levels.gain - price * levels.cost
-    for k in range(len(levels.nodes) - 1, 0, -1):
-        here = levels.nodes[k]
-        positive = np.maximum(q_value[here], 0.0)
-        q_value[levels.parents[k]] += np.bincount(levels.slots[k], weights=positive,
-                                                  minlength=levels.parents[k].size)
-    chosen = np.zeros(levels.cost.size, dtype=bool)
-    for k, here in enumerate(levels.nodes):
-        open_ = q_value[here] > 0
-        if k:
-            open_ &= chosen[levels.parents[k]][levels.slots[k]]
-        chosen[here] = open_
-    return chosen
-
-
-def _point(levels: _Levels, chosen: np.ndarray) -> tuple[float, float, float]:
-    """Return (I_X, I_Y, leaves) of a tree given by its chosen core nodes."""
-    return (math.fsum(levels.cost[chosen]), math.fsum(levels.gain[chosen]),
-            float(1 + int(levels.extra_leaves[chosen].sum())))
+def _point(core: _Core, price: float) -> tuple[float, float, float]:
+    """Return (I_X, I_Y, leaves) of the tree maximising z.dIy - price z.dIx."""
+    chosen = core.solver.lagrangian_sets([price])[:, 0]
+    return (math.fsum(core.cost[chosen]), math.fsum(core.gain[chosen]),
+            float(1 + int(core.extra_leaves[chosen].sum())))
 
 
 def tradeoff_curve(tree: QuadTree, max_points: int = 256,
@@ -300,10 +272,10 @@ def tradeoff_curve(tree: QuadTree, max_points: int = 256,
         raise InputError(f'max_points must be at least 2, got {max_points!r}')
     height, width = tree.shape
     root = (0.0, 0.0, 1.0)
-    levels = _levels(tree)
+    informative = _core(tree)
     points, full = [root], (tree.H_X, tree.I_XY, float(height * width))
-    if levels.cost.size and tree.I_XY > 0:
-        core = _point(levels, _lagrangian(levels, 0.0))
+    if informative.cost.size and tree.I_XY > 0:
+        core = _point(informative, 0.0)
         # The sums of the core are exact; H(X) and I(X;Y) may differ from them by rounding.
         full = (max(tree.H_X, core[0]), core[1], full[2])
         vertices = {root, core}
@@ -322,7 +294,7 @@ def tradeoff_curve(tree: QuadTree, max_points: int = 256,
             if not (high[0] > low[0] and high[1] > low[1]):
                 continue
             slope = (high[1] - low[1]) / (high[0] - low[0])
-            middle = _point(levels, _lagrangian(levels, slope))
+            middle = _point(informative, slope)
             margin = _HULL_TOLERANCE * (high[1] + slope * high[0])
             if (low[0] < middle[0] < high[0]
                     and middle[1] - slope * middle[0] > low[1] - slope * low[0] + margin):

@@ -991,6 +991,25 @@ class TreeKnapsack:
             bound_value = float(max(ub, value) if rate else min(ub, value))
             return KnapsackResult(chosen=chosen, value=value, bound=bound_value, optimal=False)
 
+    def lagrangian_sets(self, prices) -> np.ndarray:
+        """
+        Return the sets that maximise gain - price cost, one column per price.
+
+        Parameters
+        ----------
+        prices : array_like of float
+            The multipliers, >= 0.
+
+        Returns
+        -------
+        numpy.ndarray
+            Boolean (n, K): column k holds the nodes whose Q = g - price c + sum max(0, Q of
+            the children) is positive along their whole ancestor path.
+
+        """
+        Qp, _ = self._tree.lagrangian(np.asarray(prices, np.float64).reshape(-1))
+        return _lagrangian_sets(self._tree, Qp)
+
     def _ctx(self, form, B, lams, deadline):
         Qp, Out = self._tree.lagrangian(lams)
         return _Ctx(self._tree, form, B, lams, Qp, Out, deadline)
