@@ -61,9 +61,11 @@ __all__ = ['KnapsackResult', 'TreeKnapsack']
 
 # Rows of a bound or a Lagrangian table computed at once.
 _CHUNK = 1 << 16
-# Pairs made at once in a merge, and the product size from which rows are screened first.
+# Pairs of a merge's grid taken at once, and the most pairs a block has when they are made.
 _PAIR_CHUNK = 1 << 20
-_SCREEN_PAIRS = 1 << 16
+_LEAF_PAIRS = 16
+# Grids of at most this many pairs are made whole: refining them costs more than it saves.
+_DIRECT_PAIRS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
 # Trees larger than this get fewer far multipliers.
@@ -81,6 +83,8 @@ _BEAM_SCENARIOS = 2
 # Where, as shares of the gap from the bound to the incumbent, the first verification
 # thresholds lie.
 _THRESHOLD_SHARES = tuple(2.0 ** (-k / 2) for k in range(12, 0, -1))
+# Runs inside the bound that take at most this multiple of the first count as equally costly.
+_FLAT_RUNS = 1.3
 
 
 class _Timeout(Exception):
@@ -108,10 +112,12 @@ class KnapsackResult:
     bound : float
         A proven bound on the optimum: an upper bound on the gain (rate form) or a lower
         bound on the cost (relevance form), up to a rounding tolerance of about 1e-11 of the
-        total gain or cost. Equal to ``value`` when ``optimal``; otherwise the best scenario
-        (Lagrangian) bound found before the deadline, never on the wrong side of ``value``.
+        total gain or cost, never on the wrong side of ``value``. When ``optimal``, within
+        ``rel_gap * |value|`` of ``value`` (equal to it at ``rel_gap = 0``); otherwise the
+        best scenario (Lagrangian) bound found before the deadline.
     optimal : bool
-        Whether ``chosen`` is proven optimal; False when the deadline stopped the solve.
+        Whether ``chosen`` is proven optimal within the solve's ``rel_gap``; False when the
+        deadline stopped the solve.
 
     """
 
@@ -361,39 +367,38 @@ class _Ctx:
         return k
 
 
-def _screen_counts(ctx, P, a_seg, a_pts, accC, accG, b_seg, b_pts, Cc, Gc, blen, ct, gt, On):
+class _Staircase:
     """
-    Return, per acc point, how many points of its child block pass the screen, and the block.
+    The best gain found so far at each cost, per segment, over pairs already made.
 
-    The screen is the bound of one multiplier lam, linear in the pair: a pair (a, b) can pass
-    the bounds only if h_a + h_b >= T with h = g - lam c, so once each child block is sorted by
-    h (descending), the passing points of a row are a prefix. The slack keeps the screen a
-    superset of what the full bounds keep, whatever the rounding.
+    The pairs are kept sorted by (segment, cost) as complex numbers ``segment + 1j cost``,
+    which numpy orders lexicographically, with the running maximum of the gain in each
+    segment; dominated pairs are dropped as they come.
     """
-    k = ctx.kscreen
-    lam = ctx.lams[k]
-    ha = accG[a_pts] - lam * accC[a_pts]
-    hb = Gc[b_pts] - lam * Cc[b_pts]
-    order = np.lexsort((-hb, b_seg))
-    b_pts, hb = b_pts[order], hb[order]
-    own = gt[P] - lam * ct[P] + On[P, k]
-    slack = 1e-10 * (ctx.gscale + lam * ctx.cscale)
-    if ctx.form == 'rate':
-        floor = ctx.thr - lam * ctx.B - own - slack
-    else:
-        floor = ctx.B - lam * ctx.thr - own - slack
-    # Count, per query h_a, the block points with h_b >= floor - h_a: one merged sort.
-    na, nb = a_pts.size, b_pts.size
-    value = np.concatenate([-hb, ha - floor[a_seg]])
-    kind = np.r_[np.zeros(nb, np.int8), np.ones(na, np.int8)]
-    owner = np.concatenate([b_seg, a_seg])
-    o = np.lexsort((kind, value, owner))
-    data_before = np.cumsum(kind[o] == 0)
-    counts = np.empty(na, np.int64)
-    queries = o >= nb
-    bstart = np.cumsum(blen) - blen
-    counts[o[queries] - nb] = data_before[queries] - bstart[a_seg[o[queries] - nb]]
-    return counts, b_pts
+
+    def __init__(self):
+        self.key = np.zeros(0, np.complex128)
+        self.best = np.zeros(0, np.complex128)
+
+    def add(self, seg, c, g):
+        """Add the pairs (seg, c, g)."""
+        key = np.concatenate([self.key, seg + 1j * c])
+        gain = np.concatenate([self.best.imag, g])
+        o = np.argsort(key, kind='stable')
+        key, z = key[o], key.real[o] + 1j * gain[o]
+        best = np.maximum.accumulate(z)
+        new = np.empty(z.size, bool)
+        new[:1] = True
+        new[1:] = best[1:] != best[:-1]
+        self.key, self.best = key[new], best[new]
+
+    def beats(self, seg, c, g):
+        """Return where a pair already made has cost <= c and gain > g in the same segment."""
+        if self.key.size == 0:
+            return np.zeros(np.shape(seg), bool)
+        pos = np.searchsorted(self.key, seg + 1j * c, side='right') - 1
+        at = self.best[np.maximum(pos, 0)]
+        return (pos >= 0) & (at.real == seg) & (at.imag > g)
 
 
 def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, fc):
@@ -402,36 +407,80 @@ def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, f
 
     Returns seg, ia, ib, c, g: the segment (index into P), the acc point and the child point of
     every kept pair, and its cost and gain without the node itself, sorted by (segment, cost).
-    A pair is kept if it is on its segment's Pareto staircase and passes the bounds. Pairs are
-    made in chunks of acc rows, so memory stays bounded and the deadline is checked between
-    them; with a threshold the rows are first cut to the prefixes the screen lets through.
+    A pair is kept if it is on its segment's Pareto staircase and passes the bounds.
+
+    Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
+    rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
+    at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in four, and a block is dropped when
+    a pair already made beats that corner (its corners are the pairs made), or when, with a
+    threshold, the corner misses the bound of one multiplier, linear in the pair. Pairs are
+    made only in the blocks of at most _LEAF_PAIRS that remain, so the work follows the
+    staircase rather than the grid. Rows are taken in groups of at most about _PAIR_CHUNK
+    pairs, so memory stays bounded and the deadline is checked between them.
     """
-    nseg = P.size
-    a_seg = np.repeat(np.arange(nseg), a_len)
-    a_pts = _ragged_range(a_off, a_len)
-    b_seg = np.repeat(np.arange(nseg), b_len)
-    b_pts = _ragged_range(b_off, b_len)
-    counts = b_len[a_seg]
-    if ctx.thr is not None and not ctx.beam and int(counts.sum()) > _SCREEN_PAIRS:
-        counts, b_pts = _screen_counts(ctx, P, a_seg, a_pts, accC, accG, b_seg, b_pts, Cc, Gc,
-                                       b_len, ct, gt, On)
-    bstart = np.cumsum(b_len) - b_len
-    ends = np.cumsum(counts)
+    made = _Staircase()
+    screen = ctx.thr is not None and not ctx.beam
+    if screen:
+        k = ctx.kscreen
+        lam = ctx.lams[k]
+        own = gt[P] - lam * ct[P] + On[P, k]
+        slack = 1e-10 * (ctx.gscale + lam * ctx.cscale)
+        if ctx.form == 'rate':
+            floor = ctx.thr - lam * ctx.B - own - slack
+        else:
+            floor = ctx.B - lam * ctx.thr - own - slack
+
+    def passes(seg, c, g):
+        return ~made.beats(seg, c, g) & ((g - lam * c >= floor[seg]) if screen else True)
+
+    rows = np.cumsum(a_len) - a_len
+    a_seg = np.repeat(np.arange(P.size), a_len)
+    ends = np.cumsum(b_len[a_seg])
     cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
                                            _PAIR_CHUNK), side='right')
     parts = []
-    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, a_pts.size]):
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, a_seg.size]):
         _check_deadline(ctx.deadline)
         if hi <= lo:
             continue
-        rows = np.repeat(np.arange(lo, hi), counts[lo:hi])
-        seg = a_seg[rows]
-        ia = a_pts[rows]
-        ib = b_pts[_ragged_range(bstart[a_seg[lo:hi]], counts[lo:hi])]
+        seg = np.unique(a_seg[lo:hi])
+        seg = seg[b_len[seg] > 0]
+        blocks = (seg, np.maximum(lo - rows[seg], 0), np.minimum(hi - rows[seg], a_len[seg]),
+                  np.zeros(seg.size, np.int64), b_len[seg].astype(np.int64))
+        leaves = []
+        if int(np.sum((blocks[2] - blocks[1]) * blocks[4])) <= _DIRECT_PAIRS:
+            leaves, blocks = [blocks], ()
+        while blocks and blocks[0].size:
+            _check_deadline(ctx.deadline)
+            s, i0, i1, j0, j1 = blocks
+            leaf = (i1 - i0) * (j1 - j0) <= _LEAF_PAIRS
+            leaves.append(tuple(x[leaf] for x in blocks))
+            s, i0, i1, j0, j1 = (x[~leaf] for x in blocks)
+            blocks = _split(s, i0, i1, j0, j1)
+            s, i0, i1, j0, j1 = blocks
+            ia0, ia1 = a_off[s] + i0, a_off[s] + i1 - 1
+            ib0, ib1 = b_off[s] + j0, b_off[s] + j1 - 1
+            made.add(np.r_[s, s], np.r_[accC[ia0] + Cc[ib1], accC[ia1] + Cc[ib0]],
+                     np.r_[accG[ia0] + Gc[ib1], accG[ia1] + Gc[ib0]])
+            alive = passes(s, accC[ia0] + Cc[ib0], accG[ia1] + Gc[ib1])
+            blocks = tuple(x[alive] for x in blocks)
+        if not leaves:
+            continue
+        s, i0, i1, j0, j1 = (np.concatenate(x) for x in zip(*leaves))
+        width = j1 - j0
+        size = (i1 - i0) * width
+        blk = np.repeat(np.arange(s.size), size)
+        at = np.arange(blk.size) - np.repeat(np.cumsum(size) - size, size)
+        seg = s[blk]
+        ia = a_off[seg] + i0[blk] + at // width[blk]
+        jb = j0[blk] + at % width[blk]
+        ib = b_off[seg] + jb
         c = accC[ia] + Cc[ib]
         g = accG[ia] + Gc[ib]
-        # Dominance within a node first: it is exact and cheaper than the bounds.
-        sel = _seg_pareto(seg, c, g)
+        # Row-major order, as if every pair were made: equal pairs resolve the same way.
+        sel = np.flatnonzero(passes(seg, c, g))
+        sel = sel[np.argsort(ia[sel] * (int(b_len.max()) + 1) + jb[sel], kind='stable')]
+        sel = sel[_seg_pareto(seg[sel], c[sel], g[sel])]
         par = P[seg[sel]]
         sel = sel[ctx.keep(c[sel] + ct[par], g[sel] + gt[par], On, fc, par)]
         parts.append((seg[sel], ia[sel], ib[sel], c[sel], g[sel]))
@@ -443,6 +492,18 @@ def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, f
         sel = _seg_pareto(seg, c, g)
         seg, ia, ib, c, g = seg[sel], ia[sel], ib[sel], c[sel], g[sel]
     return seg, ia, ib, c, g
+
+
+def _split(s, i0, i1, j0, j1):
+    """Split each block of the pair grid in two along each side longer than 1."""
+    im, jm = (i0 + i1) // 2, (j0 + j1) // 2
+    cut_i, cut_j = i1 - i0 > 1, j1 - j0 > 1
+    lower = (s, i0, np.where(cut_i, im, i1), j0, np.where(cut_j, jm, j1))
+    right = tuple(x[cut_j] for x in (s, i0, np.where(cut_i, im, i1), jm, j1))
+    upper = tuple(x[cut_i] for x in (s, im, i1, j0, np.where(cut_j, jm, j1)))
+    corner = cut_i & cut_j
+    far = tuple(x[corner] for x in (s, im, i1, jm, j1))
+    return tuple(np.concatenate(x) for x in zip(lower, right, upper, far))
 
 
 def _seg_sum(vals, seg, m):
@@ -870,6 +931,11 @@ def _better(a, b, rate):
     return a[1] < b[1] or (a[1] == b[1] and a[2] > b[2])
 
 
+def _inside(rel_gap):
+    """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
+    return float(rel_gap) * (1.0 - 1e-9)
+
+
 def _as_vector(values, name, n):
     """Return values as a float64 vector of length n, or raise InputError."""
     try:
@@ -932,7 +998,8 @@ class TreeKnapsack:
         self._best = None
         self._ub = None
 
-    def solve(self, form: str, bound: float, deadline: float | None = None) -> KnapsackResult:
+    def solve(self, form: str, bound: float, deadline: float | None = None,
+              rel_gap: float = 0.0) -> KnapsackResult:
         """
         Solve the rate or the relevance form of the tree knapsack.
 
@@ -946,6 +1013,10 @@ class TreeKnapsack:
         deadline : float or None
             A ``time.monotonic()`` instant. Once it has passed the solve stops and returns its
             best feasible incumbent with ``optimal=False``.
+        rel_gap : float
+            The relative optimality gap at which the solve stops, as HiGHS's ``mip_rel_gap``:
+            the set is returned as optimal once its value is within ``rel_gap * |value|`` of
+            the proven bound. 0 (the default) proves the exact optimum.
 
         Returns
         -------
@@ -966,6 +1037,8 @@ class TreeKnapsack:
             raise InputError(f'bound must be a number, not {bound!r}') from None
         if not math.isfinite(B) or B < 0:
             raise InputError(f'bound must be finite and non-negative, not {bound!r}')
+        if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
+            raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
         rate = form == 'rate'
         if not rate and B > math.fsum(self._tree.gain):
             raise InputError(f'D_hat = {B!r} exceeds the total gain '
@@ -976,8 +1049,11 @@ class TreeKnapsack:
         try:
             while True:
                 try:
-                    chosen, value = self._solve('rate' if rate else 'rel', B, k, deadline)
-                    return KnapsackResult(chosen=chosen, value=value, bound=value, optimal=True)
+                    chosen, value, proven = self._solve('rate' if rate else 'rel', B, k,
+                                                        deadline, _inside(rel_gap))
+                    proven = max(proven, value) if rate else min(proven, value)
+                    return KnapsackResult(chosen=chosen, value=value, bound=float(proven),
+                                          optimal=True)
                 except OverflowError:      # too many top scenarios: enumerate fewer levels
                     if k <= 0:
                         raise
@@ -1042,7 +1118,7 @@ class TreeKnapsack:
         k = int(np.searchsorted(cnt, top, side='right')) - 1
         return max(0, min(k, self._tree.nlev - 2))
 
-    def _solve(self, form, B, k0, deadline):
+    def _solve(self, form, B, k0, deadline, rel_gap):
         T = self._tree
         rate = form == 'rate'
         st = self.stats = {'dp_runs': 0, 'k0': k0}
@@ -1072,11 +1148,19 @@ class TreeKnapsack:
         self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
         inc_val = inc[2] if rate else inc[1]
         tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
+
+        def settled(bound, value):
+            """Whether the gap from the proven bound to the value is within tolerance."""
+            return (bound - value if rate else value - bound) <= max(rel_gap * abs(value), tolv)
+
+        def certified(chosen, value, bound):
+            """Return the solution with its bound, the value itself if rounding is the gap."""
+            return chosen, value, value if abs(bound - value) <= tolv else bound
+
         # Best scenario on the coarse grid, then refine lambda and use the fine grid.
         bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
-        if bestb is None or (rate and bestb <= inc_val + tolv) or (
-                not rate and bestb >= inc_val - tolv):
-            return inc[0], inc_val
+        if bestb is None or settled(bestb, inc_val):
+            return certified(inc[0], inc_val, inc_val if bestb is None else bestb)
         self._note_bound(bestb, rate)
         lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams)
         ctx = take = None        # the coarse tables go before the fine ones are made
@@ -1085,11 +1169,11 @@ class TreeKnapsack:
             ctx.kscreen = int(ctx.ipos[np.argmin(np.abs(ctx.lams[ctx.ipos] - lstar))])
         bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
         if bestb is None:
-            return inc[0], inc_val
+            return inc[0], inc_val, inc_val
         st['ub'] = float(bestb)
         self._note_bound(bestb, rate)
-        if (rate and bestb <= inc_val + tolv) or (not rate and bestb >= inc_val - tolv):
-            return inc[0], inc_val
+        if settled(bestb, inc_val):
+            return certified(inc[0], inc_val, bestb)
         best = inc
         # 1) Beam heuristic on the best scenarios: a (nearly always optimal) feasible incumbent.
         ctx.beam = _BEAM
@@ -1097,28 +1181,72 @@ class TreeKnapsack:
         ctx.beam = 0
         if sol is not None and _better(sol, best, rate):
             best = sol
-        # 2) Verification. A run at a threshold t between the bound and the incumbent finds the
-        # optimum if it reaches t, and proves that it does not otherwise; a threshold near the
-        # bound prunes far more, so thresholds closing in on the incumbent are tried first.
+        v = best[2] if rate else best[1]
+        if settled(bestb, v):
+            return certified(best[0], v, bestb)
+        return certified(*self._verify(ctx, k0, B, rate, best, bestb, rel_gap))
+
+    def _verify(self, ctx, k0, B, rate, best, bestb, rel_gap):
+        """
+        Prove the incumbent optimal within rel_gap, or find the optimum.
+
+        A run at a threshold t finds the optimum if it reaches t, and proves that it does not
+        otherwise. Runs at thresholds near the bound prune far more, so the thresholds go from
+        just inside the bound out towards the incumbent. Where the runs cost about the same
+        whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
+        ends the solve: it is tried between them, stopped after a budget that doubles each
+        time, with at most as much time as the runs inside.
+        """
         v = best[2] if rate else best[1]
         gap = bestb - v if rate else v - bestb
+        at_incumbent = v + rel_gap * abs(v) if rate else v - rel_gap * abs(v)
+        shares = [share for share in _THRESHOLD_SHARES if share * gap < abs(at_incumbent - bestb)]
         # The scenarios of every threshold are the best of those that reach the incumbent.
         try:
             pool = _enum_scenarios(ctx, k0, v)
         except OverflowError:
             pool = None
-        for share in _THRESHOLD_SHARES if gap > tolv else ():
-            thr = bestb - share * gap if rate else bestb + share * gap
-            sol = self._run(ctx, k0, thr, B, rate, pool=pool)
+        times = []
+        spent_incumbent = budget = 0.0
+        while True:
+            incumbent = not shares or (
+                len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[0]
+                and spent_incumbent <= sum(times))
+            start = time.monotonic()
+            if incumbent:
+                thr = at_incumbent
+                budget = max(2.0 * budget, 3.0 * times[-1]) if shares else math.inf
+                sol = self._attempt(ctx, budget, k0, thr, B, rate, pool)
+                spent_incumbent += time.monotonic() - start
+                if sol is False:
+                    continue
+            else:
+                share = shares.pop(0)
+                thr = bestb - share * gap if rate else bestb + share * gap
+                sol = self._run(ctx, k0, thr, B, rate, pool=pool)
+                times.append(time.monotonic() - start)
             if sol is not None:
-                best = sol if _better(sol, best, rate) else best
-                return best[0], best[2] if rate else best[1]
+                if _better(sol, best, rate):
+                    best = sol
+                value = best[2] if rate else best[1]
+                return best[0], value, value
             self._note_bound(thr, rate)
-        # The incumbent as the threshold: always succeeds.
-        sol = self._run(ctx, k0, v, B, rate, pool=pool)
-        if sol is not None and _better(sol, best, rate):
-            best = sol
-        return best[0], best[2] if rate else best[1]
+            if incumbent or abs(v - thr) <= rel_gap * abs(v):
+                return best[0], v, thr
+
+    def _attempt(self, ctx, budget, k0, thr, B, rate, pool):
+        """Return the result of a run, or False if it ran out of its time budget first."""
+        deadline = ctx.deadline
+        ctx.deadline = min(math.inf if deadline is None else deadline,
+                           time.monotonic() + budget)
+        try:
+            return self._run(ctx, k0, thr, B, rate, pool=pool)
+        except _Timeout:
+            if deadline is not None and time.monotonic() > deadline:
+                raise
+            return False
+        finally:
+            ctx.deadline = deadline
 
     def _run(self, ctx, k0, thr, B, rate, max_scen=None, pool=None):
         """

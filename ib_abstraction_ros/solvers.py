@@ -330,7 +330,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
 
     ``milp`` works on the informative core. An exact combinatorial solver
     (:class:`~ib_abstraction_ros.frontier.TreeKnapsack`: Lagrangian bounds, enumeration of the
-    top levels and a bounded Pareto DP) proves the optimum, and its bound is the optimum. On a
+    top levels and a bounded Pareto DP) proves the optimum within ``mip_rel_gap``, and its
+    bound is the dual bound reported. On a
     core of up to 5,000 nodes it has half the time limit, and HiGHS solves the core MILP from
     its incumbent if that runs out; on a larger core, where HiGHS's set-up alone overruns
     the limit, it has all of it and returns its incumbent and bound on expiry.
@@ -347,7 +348,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     time_limit : float
         Seconds HiGHS may take; on expiry the best incumbent is returned with its gap.
     mip_rel_gap : float
-        HiGHS's relative gap tolerance.
+        The relative gap at which the solve stops, for the exact solver as for HiGHS: the tree
+        is proven within ``mip_rel_gap * |objective|`` of the optimum. 0 proves the optimum.
     full : bool
         Give HiGHS every interior node (``milp-full``) instead of the pipeline above.
 
@@ -391,7 +393,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
             # would overrun the time limit in its set-up, so the solver gets all of it.
             share = _EXACT_SHARE if ids.size <= _HIGHS_FALLBACK_NODES else 1.0
             exact = TreeKnapsack(cost, gain, parent).solve(
-                form, bound, deadline=time.monotonic() + share * time_limit)
+                form, bound, deadline=time.monotonic() + share * time_limit,
+                rel_gap=mip_rel_gap)
             if exact.optimal:
                 chosen, dual_bound = exact.chosen, exact.bound
             else:

@@ -169,9 +169,9 @@ def test_quadtree_core_matches_brute_force(seed):
 
 @pytest.mark.parametrize('seed', range(3))
 def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
-    # Every merge screened by the one-multiplier prefix and made a few pairs at a time, and
-    # the Lagrangian tables and the bounds done a few nodes at a time.
-    monkeypatch.setattr(frontier, '_SCREEN_PAIRS', 0)
+    # Every merge's grid taken a few pairs at a time and cut down to single pairs, and the
+    # Lagrangian tables and the bounds done a few nodes at a time.
+    monkeypatch.setattr(frontier, '_LEAF_PAIRS', 1)
     monkeypatch.setattr(frontier, '_PAIR_CHUNK', 3)
     monkeypatch.setattr(frontier, '_CHUNK', 2)
     rng = np.random.default_rng(2000 + seed)
@@ -189,13 +189,117 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
     core = grid_core(5, size=32)
     bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-    monkeypatch.setattr(frontier, '_SCREEN_PAIRS', 0)
+    monkeypatch.setattr(frontier, '_LEAF_PAIRS', 2)
     monkeypatch.setattr(frontier, '_PAIR_CHUNK', 64)
     monkeypatch.setattr(frontier, '_CHUNK', 5)
     screened = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
     assert plain.optimal and screened.optimal
     assert screened.value == plain.value
     assert np.array_equal(screened.chosen, plain.chosen)
+
+
+def staircases(rng, nseg, longest):
+    """Return ragged frontiers sorted by cost with non-decreasing gains, ties included."""
+    lens = rng.integers(1, longest + 1, nseg)
+    c, g = [], []
+    for n in lens:
+        step_c = rng.random(n) * (rng.random(n) < 0.8)
+        step_g = rng.random(n) * (rng.random(n) < 0.8)
+        c.append(np.cumsum(step_c) / n)
+        g.append(np.cumsum(step_g) / n)
+    return np.cumsum(lens) - lens, lens, np.concatenate(c), np.concatenate(g)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_merge_is_the_staircase_of_all_pairs(seed):
+    # The block-refined merge against every pair made, Pareto-filtered and kept by the bounds.
+    rng = np.random.default_rng(300 + seed)
+    nseg = int(rng.integers(1, 6))
+    parent = np.r_[-1, np.zeros(nseg - 1, np.int64)]
+    tree = frontier._Tree(rng.random(nseg), rng.random(nseg), parent)
+    lams = frontier._coarse_grid(tree)
+    q_plus, outside = tree.lagrangian(lams)
+    P = np.arange(nseg)
+    a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60)
+    b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60)
+    a_seg = np.repeat(P, a_len)
+    rows = np.repeat(np.arange(a_seg.size), b_len[a_seg])
+    seg = a_seg[rows]
+    ia = np.arange(acc_c.size)[rows]
+    row_start = np.cumsum(b_len[a_seg]) - b_len[a_seg]
+    ib = b_off[seg] + np.arange(rows.size) - np.repeat(row_start, b_len[a_seg])
+    c, g = acc_c[ia] + ch_c[ib], acc_g[ia] + ch_g[ib]
+    for form in ('rate', 'rel'):
+        ctx = frontier._Ctx(tree, form, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
+                            outside, None)
+        fc = np.zeros(nseg)
+        scores = ctx.score(c + tree.cost[seg], g + tree.gain[seg], outside, fc, seg)
+        finite = scores[np.isfinite(scores)]
+        for thr in [None] + [float(np.quantile(finite, q)) for q in (0.2, 0.6, 0.95)]:
+            ctx.thr = thr
+            sel = frontier._seg_pareto(seg, c, g)
+            sel = sel[ctx.keep(c[sel] + tree.cost[seg[sel]], g[sel] + tree.gain[seg[sel]],
+                               outside, fc, seg[sel])]
+            want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
+            got = frontier._merge(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c, ch_g,
+                                  tree.cost, tree.gain, outside, fc)
+            for got_column, want_column in zip(got, want):
+                assert np.array_equal(got_column, want_column)
+
+
+@pytest.mark.parametrize('rel_gap', [1e-6, 1e-3, 0.05])
+def test_rel_gap_stops_within_the_gap_of_the_optimum(rel_gap):
+    rng = np.random.default_rng(41)
+    stopped_early = 0
+    for trial in range(60):
+        cost, gain, parent = random_instance(rng, trial)
+        sets = closed_sets(parent)
+        for form in ('rate', 'relevance'):
+            total = cost.sum() if form == 'rate' else math.fsum(gain)
+            bound = total * rng.choice([0.2, 0.5, 0.8])
+            optimum = brute_force(cost, gain, sets, form, bound)[0]
+            optimum = optimum if form == 'rate' else -optimum
+            result = TreeKnapsack(cost, gain, parent).solve(form, bound, rel_gap=rel_gap)
+            chosen = result.chosen
+            assert result.optimal
+            assert all(not chosen[i] or chosen[parent[i]] for i in range(1, len(parent)))
+            if form == 'rate':
+                assert math.fsum(cost[chosen]) <= bound
+                assert optimum - result.value <= rel_gap * result.value + 1e-12
+                assert result.value <= optimum + 1e-12 <= result.bound + 2e-12
+                assert result.bound - result.value <= rel_gap * result.value
+            else:
+                assert math.fsum(gain[chosen]) >= bound
+                assert result.value - optimum <= rel_gap * result.value + 1e-12
+                assert result.bound - 2e-12 <= optimum - 1e-12 <= result.value
+                assert result.value - result.bound <= rel_gap * result.value
+            stopped_early += result.value != optimum
+    if rel_gap >= 0.05:
+        assert stopped_early > 0
+
+
+def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
+    # Every verification tries the incumbent early; the first try runs out of its budget.
+    monkeypatch.setattr(frontier, '_FLAT_RUNS', math.inf)
+    attempt = TreeKnapsack._attempt
+    budgets = []
+
+    def first_runs_out(self, ctx, budget, *args):
+        budgets.append(budget)
+        return attempt(self, ctx, -1.0 if len(budgets) == 1 else budget, *args)
+
+    monkeypatch.setattr(TreeKnapsack, '_attempt', first_runs_out)
+    core = grid_core(7, size=32)
+    for form, fraction in (('rate', 0.3), ('relevance', 0.5), ('relevance', 0.9)):
+        bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
+        budgets.clear()
+        result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+        monkeypatch.setattr(frontier, '_FLAT_RUNS', 0.0)
+        plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+        monkeypatch.setattr(frontier, '_FLAT_RUNS', math.inf)
+        assert result.optimal and plain.optimal
+        assert result.value == plain.value == result.bound
+    assert budgets
 
 
 @pytest.mark.parametrize('form', ['rate', 'relevance'])
@@ -287,6 +391,9 @@ def test_bad_input():
         solver.solve('rate', math.nan)
     with pytest.raises(InputError):
         solver.solve('rate', -1.0)
+    for rel_gap in (-1e-6, math.inf, math.nan, '0'):
+        with pytest.raises(InputError, match='rel_gap'):
+            solver.solve('rate', 1.0, rel_gap=rel_gap)
     with pytest.raises(InputError):
         TreeKnapsack(cost, gain, [0, 0])
     with pytest.raises(InputError):

@@ -243,10 +243,14 @@ def test_exact_solver_agrees_with_highs_on_a_scenario(form):
     tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('floorplan', 48, 1)))
     for fraction in (0.3, 0.6, 0.9):
         bound = fraction * (tree.H_X if form == 'D' else tree.I_XY)
+        exact = solvers.solve(tree, mip_rel_gap=0.0, **{form: bound})
         fast = solvers.solve(tree, **{form: bound})
         full = solvers.solve(tree, method='milp-full', mip_rel_gap=0.0, **{form: bound})
-        assert fast.status == full.status == 'optimal' and fast.gap == 0
-        assert math.isclose(fast.objective, full.objective, rel_tol=1e-9)
+        assert exact.status == fast.status == full.status == 'optimal' and exact.gap == 0
+        assert math.isclose(exact.objective, full.objective, rel_tol=1e-9)
+        # At the default mip_rel_gap of 1e-6 the tree is proven within 1e-6 of the optimum.
+        assert 0 <= fast.gap <= 1e-6
+        assert math.isclose(fast.objective, full.objective, rel_tol=1e-6)
 
 
 def test_time_limit_returns_a_feasible_tree_with_its_gap():
