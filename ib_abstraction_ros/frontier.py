@@ -66,11 +66,19 @@ _PAIR_CHUNK = 1 << 20
 _LEAF_PAIRS = 16
 # Grids of at most this many pairs are made whole: refining them costs more than it saves.
 _DIRECT_PAIRS = 1 << 16
+# The staircase keys: bits of a double dropped, and where the segment starts (a group of
+# rows spans fewer than 2^(63 - _SEG_SHIFT) segments).
+_KEY_BITS = 23
+_KEY_ROUND = (1 << _KEY_BITS) - 1
+_SEG_SHIFT = 64 - 1 - _KEY_BITS
+_LOW_MASK = (1 << _SEG_SHIFT) - 1
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
 # Trees larger than this get fewer far multipliers.
 _WIDE_NODES = 250_000
 _SUM_SLACK = 1e-12
+# Negative costs or gains of at most this relative size are rounding noise, read as 0.
+_NOISE = 1e-9
 # The least and most nodes of the enumerated top tree, and the tree nodes per top node.
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
@@ -371,23 +379,39 @@ class _Staircase:
     """
     The best gain found so far at each cost, per segment, over pairs already made.
 
-    The pairs are kept sorted by (segment, cost) as complex numbers ``segment + 1j cost``,
-    which numpy orders lexicographically, with the running maximum of the gain in each
-    segment; dominated pairs are dropped as they come.
+    Non-negative doubles order as their bit patterns, so a pair is keyed by an int64: the
+    segment in the high bits and the cost's bits less the _KEY_BITS lowest. Costs are rounded
+    up and gains down where they are stored, and queried costs rounded down, so every answer is
+    an existing pair's (within about 2e-9 of its cost), never a better one. The keys are kept
+    sorted with the running maximum of the gain in each segment; dominated pairs are dropped
+    as they come.
     """
 
     def __init__(self):
-        self.key = np.zeros(0, np.complex128)
-        self.best = np.zeros(0, np.complex128)
+        self.key = np.zeros(0, np.int64)
+        self.best = np.zeros(0, np.int64)
+        self.base = 0
+
+    def rebase(self, base):
+        """Forget the segments below base and key the others from it, so keys stay small."""
+        shift = base - self.base
+        keep = self.key >= shift << _SEG_SHIFT
+        self.key = self.key[keep] - (shift << _SEG_SHIFT)
+        self.best = self.best[keep] - (shift << _SEG_SHIFT)
+        self.base = base
+
+    def _bits(self, seg, x, up):
+        bits = (x + 0.0).view(np.int64)          # + 0.0 turns -0.0 into 0.0
+        bits = (bits + _KEY_ROUND) >> _KEY_BITS if up else bits >> _KEY_BITS
+        return ((seg - self.base).astype(np.int64) << _SEG_SHIFT) | bits
 
     def add(self, seg, c, g):
         """Add the pairs (seg, c, g)."""
-        key = np.concatenate([self.key, seg + 1j * c])
-        gain = np.concatenate([self.best.imag, g])
-        o = np.argsort(key, kind='stable')
-        key, z = key[o], key.real[o] + 1j * gain[o]
-        best = np.maximum.accumulate(z)
-        new = np.empty(z.size, bool)
+        key = np.concatenate([self.key, self._bits(seg, c, True)])
+        best = np.concatenate([self.best, self._bits(seg, g, False)])
+        o = np.argsort(key)
+        key, best = key[o], np.maximum.accumulate(best[o])
+        new = np.empty(key.size, bool)
         new[:1] = True
         new[1:] = best[1:] != best[:-1]
         self.key, self.best = key[new], best[new]
@@ -396,9 +420,10 @@ class _Staircase:
         """Return where a pair already made has cost <= c and gain > g in the same segment."""
         if self.key.size == 0:
             return np.zeros(np.shape(seg), bool)
-        pos = np.searchsorted(self.key, seg + 1j * c, side='right') - 1
-        at = self.best[np.maximum(pos, 0)]
-        return (pos >= 0) & (at.real == seg) & (at.imag > g)
+        pos = np.searchsorted(self.key, self._bits(seg, c, False), side='right') - 1
+        best = self.best[np.maximum(pos, 0)]
+        gain = ((best & _LOW_MASK) << _KEY_BITS).view(np.float64)
+        return (pos >= 0) & ((best >> _SEG_SHIFT) == seg - self.base) & (gain > g)
 
 
 def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, fc):
@@ -445,6 +470,7 @@ def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, f
             continue
         seg = np.unique(a_seg[lo:hi])
         seg = seg[b_len[seg] > 0]
+        made.rebase(int(a_seg[lo]))
         blocks = (seg, np.maximum(lo - rows[seg], 0), np.minimum(hi - rows[seg], a_len[seg]),
                   np.zeros(seg.size, np.int64), b_len[seg].astype(np.int64))
         leaves = []
@@ -946,7 +972,9 @@ def _as_vector(values, name, n):
         raise InputError(f'{name} must be a vector with one entry per node ({n})')
     if not np.all(np.isfinite(v)):
         raise InputError(f'{name} must be finite')
-    return v
+    if np.any(v < -_NOISE * max(1.0, float(np.abs(v).max()))):
+        raise InputError(f'{name} must be non-negative')
+    return np.maximum(v, 0.0) + 0.0
 
 
 def _as_parent(parent):
@@ -978,9 +1006,10 @@ class TreeKnapsack:
     Parameters
     ----------
     cost : array_like
-        Cost per node, finite and non-negative (rounding noise such as -1e-20 is accepted).
+        Cost per node, finite and non-negative; rounding noise down to -1e-9 of the largest
+        magnitude is read as 0.
     gain : array_like
-        Gain per node, finite and non-negative (rounding noise such as -1e-20 is accepted).
+        Gain per node, finite and non-negative; rounding noise as for the cost.
     parent : array_like of int
         Parent per node in preorder: ``parent[0] = -1`` and ``0 <= parent[i] < i``.
 

@@ -402,3 +402,7 @@ def test_bad_input():
         TreeKnapsack(cost[:1], gain, [-1, 0])
     with pytest.raises(InputError):
         TreeKnapsack([1.0, math.inf], gain, [-1, 0])
+    with pytest.raises(InputError, match='non-negative'):
+        TreeKnapsack([1.0, -0.5], gain, [-1, 0])
+    noisy = TreeKnapsack([1.0, -1e-20], [0.1, -0.0], [-1, 0])
+    assert noisy.solve('rate', 1.0).value == 0.1
