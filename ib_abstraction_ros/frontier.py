@@ -83,6 +83,9 @@ _NOISE = 1e-9
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
 _SCENARIO_LIMIT = 3000
+# Trees of at least this many nodes try one level more of top scenarios, with this limit.
+_DEEPEN_NODES = 20_000
+_DEEPEN_LIMIT = 1000
 # Relevance bounds divide by the multipliers: rounding of about this relative size in the
 # Lagrangian values is magnified by 1 / lam.
 _ROUNDING = 1e-14
@@ -200,19 +203,24 @@ class _Tree:
             self._tables[key] = self._lagrangian(lams)
         return self._tables[key]
 
-    def _lagrangian(self, lams):
-        n, K = self.n, lams.size
+    def subtree_values(self, lams):
+        """Return Q, shape (n, K): the best gain - lam cost of a rooted part of each subtree."""
+        lams = np.asarray(lams, np.float64)
         Q = np.multiply(self.cost[:, None], -lams[None, :])
         Q += self.gain[:, None]
         # A level is done in chunks of whole sibling groups, so temporaries stay small.
         for L in range(self.nlev - 1, 0, -1):
-            for nd in self._level_chunks(L):
+            for nd, starts in self._level_chunks(L):
                 p = self.parent[nd]
-                starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
                 Q[p[starts]] += np.add.reduceat(np.maximum(Q[nd], 0.0), starts, axis=0)
+        return Q
+
+    def _lagrangian(self, lams):
+        n, K = self.n, lams.size
+        Q = self.subtree_values(lams)
         Out = np.zeros((n, K))
         for L in range(1, self.nlev):
-            for nd in self._level_chunks(L):
+            for nd, _ in self._level_chunks(L):
                 p = self.parent[nd]
                 part = Out[p]
                 part += Q[p]
@@ -221,15 +229,23 @@ class _Tree:
         return np.maximum(Q, 0.0, out=Q), Out
 
     def _level_chunks(self, L):
-        """Yield the nodes of level L in chunks of about _CHUNK that split no sibling group."""
-        nd = self.levels[L]
-        p = self.parent[nd]
-        starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
-        cuts = starts[np.minimum(np.searchsorted(starts, np.arange(_CHUNK, nd.size, _CHUNK)),
-                                 starts.size - 1)]
-        bounds = np.unique(np.r_[0, cuts, nd.size])
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            yield nd[lo:hi]
+        """
+        Return the nodes of level L in chunks of about _CHUNK that split no sibling group.
+
+        Each chunk comes with where its sibling groups start.
+        """
+        key = ('chunks', L, _CHUNK)
+        if key not in self._cache:
+            nd = self.levels[L]
+            p = self.parent[nd]
+            starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
+            cuts = starts[np.minimum(np.searchsorted(starts, np.arange(_CHUNK, nd.size, _CHUNK)),
+                                     starts.size - 1)]
+            bounds = np.unique(np.r_[0, cuts, nd.size])
+            self._cache[key] = [
+                (nd[lo:hi], np.flatnonzero(np.r_[True, p[lo + 1:hi] != p[lo:hi - 1]]))
+                for lo, hi in zip(bounds[:-1], bounds[1:])]
+        return self._cache[key]
 
 
 def _ragged_range(starts, lens):
@@ -883,8 +899,8 @@ def _dual_vals(form, B, lams, C, G, V):
 def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
     """Zoom on the optimal multiplier of the scenario's dual, convex in lambda."""
     lams = np.asarray(lams)
-    for _ in range(rounds):
-        Qp, _ = T.lagrangian(lams)
+    for r in range(rounds):
+        Qp = T.lagrangian(lams)[0] if r == 0 else np.maximum(T.subtree_values(lams), 0.0)
         C, G, V = _scen_value(T, Qp, k0, mask)
         d = _dual_vals(form, B, lams, C, G, V)
         i = int(np.argmin(d) if form == 'rate' else np.argmax(d))
@@ -1186,8 +1202,32 @@ class TreeKnapsack:
             """Return the solution with its bound, the value itself if rounding is the gap."""
             return chosen, value, value if abs(bound - value) <= tolv else bound
 
+        def best_scenario(ctx, k0):
+            """Return k0, bound and mask of the best scenario, k0 lowered until it enumerates."""
+            while True:
+                try:
+                    return (k0, *_enum_scenarios(ctx, k0, inc_val, best_only=True))
+                except OverflowError:
+                    if k0 == 0:
+                        raise
+                    k0 -= 1
+
+        def deepen(ctx, k0, bestb, bmask):
+            """On a large tree, take one more level of scenarios if it tightens the bound."""
+            if bestb is None or T.n < _DEEPEN_NODES or k0 + 2 >= T.nlev:
+                return k0, bestb, bmask
+            try:
+                deeper = _enum_scenarios(ctx, k0 + 1, inc_val, limit=_DEEPEN_LIMIT,
+                                         best_only=True)
+            except OverflowError:
+                return k0, bestb, bmask
+            if deeper[0] is None or (deeper[0] < bestb - tolv if rate else
+                                     deeper[0] > bestb + tolv):
+                return (k0 + 1, *deeper)
+            return k0, bestb, bmask
+
         # Best scenario on the coarse grid, then refine lambda and use the fine grid.
-        bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
+        k0, bestb, bmask = deepen(ctx, *best_scenario(ctx, k0))
         if bestb is None or settled(bestb, inc_val):
             return certified(inc[0], inc_val, inc_val if bestb is None else bestb)
         self._note_bound(bestb, rate)
@@ -1196,7 +1236,8 @@ class TreeKnapsack:
         ctx = self._ctx(form, B, _fine_grid(T, lstar), deadline)
         if ctx.ipos.size:
             ctx.kscreen = int(ctx.ipos[np.argmin(np.abs(ctx.lams[ctx.ipos] - lstar))])
-        bestb, bmask = _enum_scenarios(ctx, k0, inc_val, best_only=True)
+        k0, bestb, bmask = deepen(ctx, *best_scenario(ctx, k0))
+        st['k0'] = k0
         if bestb is None:
             return inc[0], inc_val, inc_val
         st['ub'] = float(bestb)
