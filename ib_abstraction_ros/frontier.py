@@ -83,9 +83,10 @@ _NOISE = 1e-9
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
 _SCENARIO_LIMIT = 3000
-# Trees of at least this many nodes try one level more of top scenarios, with this limit.
-_DEEPEN_NODES = 20_000
+# The scenario limit of the enumerations that try one more level of the top tree, and the
+# most nodes the top tree may then have (the enumeration recurses once per node).
 _DEEPEN_LIMIT = 1000
+_TOP_NODES_DEEPEST = 400
 # Relevance bounds divide by the multipliers: rounding of about this relative size in the
 # Lagrangian values is magnified by 1 / lam.
 _ROUNDING = 1e-14
@@ -175,6 +176,10 @@ class _Tree:
         self._cache = {}
         self._tables = {}
 
+    def levels_up_to(self, k):
+        """Return the number of nodes at levels <= k."""
+        return int(sum(nodes.size for nodes in self.levels[:k + 1]))
+
     def subtree_root_at(self, k):
         """Return r with r[t] the ancestor of t at level k (level(t) >= k), else -1."""
         key = ('r', k)
@@ -214,6 +219,11 @@ class _Tree:
                 p = self.parent[nd]
                 Q[p[starts]] += np.add.reduceat(np.maximum(Q[nd], 0.0), starts, axis=0)
         return Q
+
+    def q_plus(self, lams):
+        """Return max(Q, 0), shape (n, K), for the multipliers lams, not kept."""
+        Q = self.subtree_values(lams)
+        return np.maximum(Q, 0.0, out=Q)
 
     def _lagrangian(self, lams):
         n, K = self.n, lams.size
@@ -896,11 +906,12 @@ def _dual_vals(form, B, lams, C, G, V):
     return r
 
 
-def _refine_lambda(T, form, B, k0, mask, lams, rounds=3, npts=17):
-    """Zoom on the optimal multiplier of the scenario's dual, convex in lambda."""
+def _refine_lambda(T, form, B, k0, mask, lams, Qp, rounds=3, npts=17):
+    """Zoom on the optimal multiplier of the scenario's dual, convex in lambda (Qp at lams)."""
     lams = np.asarray(lams)
     for r in range(rounds):
-        Qp = T.lagrangian(lams)[0] if r == 0 else np.maximum(T.subtree_values(lams), 0.0)
+        if r:
+            Qp = T.q_plus(lams)
         C, G, V = _scen_value(T, Qp, k0, mask)
         d = _dual_vals(form, B, lams, C, G, V)
         i = int(np.argmin(d) if form == 'rate' else np.argmax(d))
@@ -1128,12 +1139,17 @@ class TreeKnapsack:
             the children) is positive along their whole ancestor path.
 
         """
-        Qp, _ = self._tree.lagrangian(np.asarray(prices, np.float64).reshape(-1))
+        Qp = self._tree.q_plus(np.asarray(prices, np.float64).reshape(-1))
         return _lagrangian_sets(self._tree, Qp)
 
     def _ctx(self, form, B, lams, deadline):
         Qp, Out = self._tree.lagrangian(lams)
         return _Ctx(self._tree, form, B, lams, Qp, Out, deadline)
+
+    def _coarse_ctx(self, form, B, deadline):
+        """Return the context of the coarse multipliers: no outside tables, as it runs no DP."""
+        lams = _coarse_grid(self._tree)
+        return _Ctx(self._tree, form, B, lams, self._tree.q_plus(lams), None, deadline)
 
     def _finish(self, chosen):
         T = self._tree
@@ -1167,7 +1183,7 @@ class TreeKnapsack:
         T = self._tree
         rate = form == 'rate'
         st = self.stats = {'dp_runs': 0, 'k0': k0}
-        ctx = self._ctx(form, B, _coarse_grid(T), deadline)
+        ctx = self._coarse_ctx(form, B, deadline)
         # Feasible Lagrangian incumbent.
         take = _lagrangian_sets(T, ctx.Qp)
         cs = T.cost @ take
@@ -1212,31 +1228,17 @@ class TreeKnapsack:
                         raise
                     k0 -= 1
 
-        def deepen(ctx, k0, bestb, bmask):
-            """On a large tree, take one more level of scenarios if it tightens the bound."""
-            if bestb is None or T.n < _DEEPEN_NODES or k0 + 2 >= T.nlev:
-                return k0, bestb, bmask
-            try:
-                deeper = _enum_scenarios(ctx, k0 + 1, inc_val, limit=_DEEPEN_LIMIT,
-                                         best_only=True)
-            except OverflowError:
-                return k0, bestb, bmask
-            if deeper[0] is None or (deeper[0] < bestb - tolv if rate else
-                                     deeper[0] > bestb + tolv):
-                return (k0 + 1, *deeper)
-            return k0, bestb, bmask
-
         # Best scenario on the coarse grid, then refine lambda and use the fine grid.
-        k0, bestb, bmask = deepen(ctx, *best_scenario(ctx, k0))
+        k0, bestb, bmask = best_scenario(ctx, k0)
         if bestb is None or settled(bestb, inc_val):
             return certified(inc[0], inc_val, inc_val if bestb is None else bestb)
         self._note_bound(bestb, rate)
-        lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams)
+        lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams, ctx.Qp)
         ctx = take = None        # the coarse tables go before the fine ones are made
         ctx = self._ctx(form, B, _fine_grid(T, lstar), deadline)
         if ctx.ipos.size:
             ctx.kscreen = int(ctx.ipos[np.argmin(np.abs(ctx.lams[ctx.ipos] - lstar))])
-        k0, bestb, bmask = deepen(ctx, *best_scenario(ctx, k0))
+        k0, bestb, bmask = best_scenario(ctx, k0)
         st['k0'] = k0
         if bestb is None:
             return inc[0], inc_val, inc_val
@@ -1244,19 +1246,54 @@ class TreeKnapsack:
         self._note_bound(bestb, rate)
         if settled(bestb, inc_val):
             return certified(inc[0], inc_val, bestb)
-        best = inc
         # 1) Beam heuristic on the best scenarios: a (nearly always optimal) feasible incumbent.
-        ctx.beam = _BEAM
-        sol = self._run(ctx, k0, bestb, B, rate, max_scen=_BEAM_SCENARIOS)
-        ctx.beam = 0
-        if sol is not None and _better(sol, best, rate):
-            best = sol
+        best = self._beam(ctx, k0, bestb, B, rate, inc)
+        # 2) Deeper top scenarios, enumerated against that incumbent (which prunes them hard),
+        # as long as they tighten the bound; the beam runs again where the best scenario
+        # disagrees with the incumbent.
+        tops = [(k0, bestb)]
+        while (k0 + 2 < T.nlev and T.levels_up_to(k0 + 1) <= _TOP_NODES_DEEPEST
+               and not settled(bestb, best[2] if rate else best[1])):
+            v = best[2] if rate else best[1]
+            try:
+                deeper, mask = _enum_scenarios(ctx, k0 + 1, v, limit=_DEEPEN_LIMIT,
+                                               best_only=True)
+            except OverflowError:
+                break
+            if deeper is None:           # no deeper scenario reaches the incumbent
+                return certified(best[0], v, v)
+            if not (deeper < bestb - tolv if rate else deeper > bestb + tolv):
+                break
+            k0, bestb = k0 + 1, deeper
+            tops.append((k0, bestb))
+            self._note_bound(bestb, rate)
+            if not np.array_equal(best[0][T.level <= k0], mask):
+                best = self._beam(ctx, k0, bestb, B, rate, best)
         v = best[2] if rate else best[1]
         if settled(bestb, v):
             return certified(best[0], v, bestb)
-        return certified(*self._verify(ctx, k0, B, rate, best, bestb, rel_gap))
+        # 3) Verification on the scenarios that reach the incumbent, from the deepest level
+        # whose scenarios can all be listed.
+        pool = None
+        for k0, bestb in reversed(tops):
+            try:
+                pool = _enum_scenarios(ctx, k0, v)
+                break
+            except OverflowError:
+                pass
+        st['k0'], st['ub'] = k0, float(bestb)
+        return certified(*self._verify(ctx, k0, B, rate, best, bestb, rel_gap, pool))
 
-    def _verify(self, ctx, k0, B, rate, best, bestb, rel_gap):
+    def _beam(self, ctx, k0, bestb, B, rate, best):
+        """Return the better of best and the beam's set on the best scenarios."""
+        ctx.beam = _BEAM
+        try:
+            sol = self._run(ctx, k0, bestb, B, rate, max_scen=_BEAM_SCENARIOS)
+        finally:
+            ctx.beam = 0
+        return sol if sol is not None and _better(sol, best, rate) else best
+
+    def _verify(self, ctx, k0, B, rate, best, bestb, rel_gap, pool):
         """
         Prove the incumbent optimal within rel_gap, or find the optimum.
 
@@ -1265,17 +1302,13 @@ class TreeKnapsack:
         just inside the bound out towards the incumbent. Where the runs cost about the same
         whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
         ends the solve: it is tried between them, stopped after a budget that doubles each
-        time, with at most as much time as the runs inside.
+        time, with at most as much time as the runs inside. pool lists the scenarios that reach
+        the incumbent, or is None if there are too many: each run then lists its own.
         """
         v = best[2] if rate else best[1]
         gap = bestb - v if rate else v - bestb
         at_incumbent = v + rel_gap * abs(v) if rate else v - rel_gap * abs(v)
         shares = [share for share in _THRESHOLD_SHARES if share * gap < abs(at_incumbent - bestb)]
-        # The scenarios of every threshold are the best of those that reach the incumbent.
-        try:
-            pool = _enum_scenarios(ctx, k0, v)
-        except OverflowError:
-            pool = None
         times = []
         spent_incumbent = budget = 0.0
         while True:
