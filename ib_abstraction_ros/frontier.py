@@ -83,9 +83,11 @@ _NOISE = 1e-9
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
 _SCENARIO_LIMIT = 3000
-# The scenario limit of the enumerations that try one more level of the top tree, and the
+# The scenario limit of the enumerations that try one more level of the top tree (at most
+# one per so many nodes of the tree, as the DFS costs more than a small tree's DP), and the
 # most nodes the top tree may then have (the enumeration recurses once per node).
 _DEEPEN_LIMIT = 1000
+_NODES_PER_SCENARIO = 8
 _TOP_NODES_DEEPEST = 400
 # Relevance bounds divide by the multipliers: rounding of about this relative size in the
 # Lagrangian values is magnified by 1 / lam.
@@ -97,6 +99,8 @@ _BEAM_SCENARIOS = 2
 _THRESHOLD_SHARES = tuple(2.0 ** (-k / 2) for k in range(12, 0, -1))
 # Runs inside the bound that take at most this multiple of the first count as equally costly.
 _FLAT_RUNS = 1.3
+# Runs at the incumbent may take at most this share of the time of the runs inside.
+_INCUMBENT_SHARE = 0.5
 
 
 class _Timeout(Exception):
@@ -1252,11 +1256,12 @@ class TreeKnapsack:
         # as long as they tighten the bound; the beam runs again where the best scenario
         # disagrees with the incumbent.
         tops = [(k0, bestb)]
+        deepen_limit = min(_DEEPEN_LIMIT, max(T.n // _NODES_PER_SCENARIO, 50))
         while (k0 + 2 < T.nlev and T.levels_up_to(k0 + 1) <= _TOP_NODES_DEEPEST
                and not settled(bestb, best[2] if rate else best[1])):
             v = best[2] if rate else best[1]
             try:
-                deeper, mask = _enum_scenarios(ctx, k0 + 1, v, limit=_DEEPEN_LIMIT,
+                deeper, mask = _enum_scenarios(ctx, k0 + 1, v, limit=deepen_limit,
                                                best_only=True)
             except OverflowError:
                 break
@@ -1302,7 +1307,7 @@ class TreeKnapsack:
         just inside the bound out towards the incumbent. Where the runs cost about the same
         whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
         ends the solve: it is tried between them, stopped after a budget that doubles each
-        time, with at most as much time as the runs inside. pool lists the scenarios that reach
+        time, with at most _INCUMBENT_SHARE of the time of the runs inside. pool lists the scenarios that reach
         the incumbent, or is None if there are too many: each run then lists its own.
         """
         v = best[2] if rate else best[1]
@@ -1314,7 +1319,7 @@ class TreeKnapsack:
         while True:
             incumbent = not shares or (
                 len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[0]
-                and spent_incumbent <= sum(times))
+                and spent_incumbent <= _INCUMBENT_SHARE * sum(times))
             start = time.monotonic()
             if incumbent:
                 thr = at_incumbent
