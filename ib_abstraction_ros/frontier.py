@@ -1307,8 +1307,9 @@ class TreeKnapsack:
         just inside the bound out towards the incumbent. Where the runs cost about the same
         whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
         ends the solve: it is tried between them, stopped after a budget that doubles each
-        time, with at most _INCUMBENT_SHARE of the time of the runs inside. pool lists the scenarios that reach
-        the incumbent, or is None if there are too many: each run then lists its own.
+        time, with at most _INCUMBENT_SHARE of the time of the runs inside. pool lists the
+        scenarios that reach the incumbent, or is None if there are too many: each run then
+        lists its own.
         """
         v = best[2] if rate else best[1]
         gap = bestb - v if rate else v - bestb
