@@ -73,7 +73,7 @@ def _run(occupancy: np.ndarray, settings) -> tuple[float, list]:
 def _shared_seconds(occupancy: np.ndarray, settings) -> tuple[float, float]:
     """Return the seconds the node takes to build a map's tree, and then its curve."""
     start = time.monotonic()
-    tree = node._map_tree(occupancy, settings)
+    tree, _ = node._map_tree(occupancy, settings)
     built = time.monotonic()
     node._plane(tree, start + node._PLANE_SHARE * settings.time_limit)
     return built - start, time.monotonic() - built

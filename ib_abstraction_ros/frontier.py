@@ -988,6 +988,23 @@ def _better(a, b, rate):
     return a[1] < b[1] or (a[1] == b[1] and a[2] > b[2])
 
 
+def _as_mask(values, n):
+    """Return values as a boolean vector of length n, or raise InputError."""
+    mask = np.asarray(values)
+    if mask.dtype != bool or mask.shape != (n,):
+        raise InputError(f'start must be a boolean vector with one entry per node ({n})')
+    return mask
+
+
+def _closed(T, chosen):
+    """Return the nodes of chosen whose ancestors are all chosen."""
+    chosen = chosen.copy()
+    for L in range(1, T.nlev):
+        nodes = T.levels[L]
+        chosen[nodes] &= chosen[T.parent[nodes]]
+    return chosen
+
+
 def _inside(rel_gap):
     """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
     return float(rel_gap) * (1.0 - 1e-9)
@@ -1059,7 +1076,7 @@ class TreeKnapsack:
         self._ub = None
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
-              rel_gap: float = 0.0) -> KnapsackResult:
+              rel_gap: float = 0.0, start=None) -> KnapsackResult:
         """
         Solve the rate or the relevance form of the tree knapsack.
 
@@ -1077,6 +1094,10 @@ class TreeKnapsack:
             The relative optimality gap at which the solve stops, as HiGHS's ``mip_rel_gap``:
             the set is returned as optimal once its value is within ``rel_gap * |value|`` of
             the proven bound. 0 (the default) proves the exact optimum.
+        start : array_like of bool, optional
+            A set to start from, e.g. the solution of a slightly different tree: closed under
+            ancestors and filled (rate) or trimmed (relevance) greedily, it is an incumbent if
+            it is feasible, and it is ignored otherwise.
 
         Returns
         -------
@@ -1099,6 +1120,8 @@ class TreeKnapsack:
             raise InputError(f'bound must be finite and non-negative, not {bound!r}')
         if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
             raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
+        if start is not None:
+            start = _closed(self._tree, _as_mask(start, self._tree.n))
         rate = form == 'rate'
         if not rate and B > math.fsum(self._tree.gain):
             raise InputError(f'D_hat = {B!r} exceeds the total gain '
@@ -1110,7 +1133,7 @@ class TreeKnapsack:
             while True:
                 try:
                     chosen, value, proven = self._solve('rate' if rate else 'rel', B, k,
-                                                        deadline, _inside(rel_gap))
+                                                        deadline, _inside(rel_gap), start)
                     proven = max(proven, value) if rate else min(proven, value)
                     return KnapsackResult(chosen=chosen, value=value, bound=float(proven),
                                           optimal=True)
@@ -1183,7 +1206,7 @@ class TreeKnapsack:
         k = int(np.searchsorted(cnt, top, side='right')) - 1
         return max(0, min(k, self._tree.nlev - 2))
 
-    def _solve(self, form, B, k0, deadline, rel_gap):
+    def _solve(self, form, B, k0, deadline, rel_gap, start):
         T = self._tree
         rate = form == 'rate'
         st = self.stats = {'dp_runs': 0, 'k0': k0}
@@ -1206,9 +1229,10 @@ class TreeKnapsack:
                 break
         if inc is None:
             inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
-        filled = self._finish(_greedy(T, inc[0], B, rate))
-        if (filled[1] <= B if rate else filled[2] >= B) and _better(filled, inc, rate):
-            inc = filled
+        for chosen in (inc[0],) if start is None else (inc[0], start):
+            filled = self._finish(_greedy(T, chosen, B, rate))
+            if (filled[1] <= B if rate else filled[2] >= B) and _better(filled, inc, rate):
+                inc = filled
         self._note(inc, rate)
         self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
         inc_val = inc[2] if rate else inc[1]

@@ -399,6 +399,8 @@ class _Outcome:
     fallback: bool = False
     budget: int = 0
     plane: np.ndarray | None = None
+    gains_updated: bool = False
+    started_from_last: bool = False
 
 
 def _gap(bound: float | None, objective: float) -> float | None:
@@ -480,20 +482,21 @@ def _painted(outcome: _Outcome, occupancy: np.ndarray) -> _Outcome:
     return dataclasses.replace(outcome, values=values, painted=painted)
 
 
-def _milp_tree(tree: QuadTree, settings: _Settings, time_limit: float) -> _Outcome:
-    """Return the MILP's tree, or why there is none."""
+def _milp_tree(tree: QuadTree, settings: _Settings, time_limit: float,
+               start: np.ndarray | None = None) -> tuple[_Outcome, np.ndarray | None]:
+    """Return the MILP's tree and its expanded nodes, or why there is none and None."""
     budget = {'D': settings.D} if settings.budget_mode == 'rate' else {'D_hat': settings.D_hat}
     try:
         abstraction = solve(tree, **budget, method='milp', time_limit=time_limit,
-                            mip_rel_gap=settings.mip_rel_gap)
+                            mip_rel_gap=settings.mip_rel_gap, start=start)
     except AbstractionError as error:
-        return _Outcome(error=str(error))
+        return _Outcome(error=str(error)), None
     except Exception as error:  # a solver bug is reported like any failed solve
-        return _Outcome(error=f'unexpected {type(error).__name__}: {error}')
+        return _Outcome(error=f'unexpected {type(error).__name__}: {error}'), None
     return _Outcome(leaves=abstraction.leaves, I_X=abstraction.I_X, I_Y=abstraction.I_Y,
                     I_XY=tree.I_XY, H_X=tree.H_X, status=abstraction.status,
                     bound=abstraction.dual_bound, gap=abstraction.gap,
-                    milp_seconds=abstraction.seconds)
+                    milp_seconds=abstraction.seconds), abstraction.expanded
 
 
 def _preferred(milp: _Outcome, fallback: _Outcome | None, settings: _Settings) -> _Outcome:
@@ -521,35 +524,71 @@ def _send(connection: Connection, final: bool, outcome: _Outcome) -> None:
         pass
 
 
-def _exit_with_node(connection: Connection) -> None:
-    """Exit this solver process as soon as the node's end of the pipe closes."""
+def _exit_with_node(life: Connection) -> None:
+    """Exit this solver process as soon as the node's end of the life pipe closes."""
     try:
-        connection.poll(None)  # the node never sends: this returns when its end closes
+        life.poll(None)  # the node never sends: this returns when its end closes
     except OSError:
         pass
     os._exit(0)
 
 
-def _solve_map(connection: Connection, occupancy: np.ndarray, settings: _Settings,
-               started: float) -> None:
-    """Run :func:`_solve_outcomes` in a solver process, sending the outcomes to the node."""
+@dataclasses.dataclass
+class _Memory:
+    """What a solver process keeps of its last map: its tree and each budget's tree."""
+
+    tree: QuadTree | None = None
+    expanded: dict = dataclasses.field(default_factory=dict)
+
+
+def _serve(connection: Connection, life: Connection, occupancy: np.ndarray,
+           settings: _Settings, started: float) -> None:
+    """
+    Solve maps in a solver process, one after another, sending the outcomes to the node.
+
+    The first map comes with the process; the next come on the connection, each once the
+    node has taken the outcomes of the one before. The last map's tree is kept, so that a
+    map that changes only locally has its gains recomputed only above the changed cells, and
+    each budget's last tree is the next solve's start.
+    """
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     # However the node ends, even killed, its solves end with it.
-    threading.Thread(target=_exit_with_node, args=(connection,), daemon=True).start()
-    _solve_outcomes(occupancy, settings, started,
-                    lambda final, outcome: _send(connection, final, outcome))
+    threading.Thread(target=_exit_with_node, args=(life,), daemon=True).start()
+    memory = _Memory()
+    while True:
+        _solve_outcomes(occupancy, settings, started,
+                        lambda final, outcome: _send(connection, final, outcome), memory)
+        try:
+            occupancy, settings, started = connection.recv()
+        except (EOFError, OSError):
+            os._exit(0)
 
 
-def _map_tree(occupancy: np.ndarray, settings: _Settings) -> QuadTree:
-    """Return the full tree of a map under the settings' unknown policy and prior."""
+def _map_tree(occupancy: np.ndarray, settings: _Settings,
+              memory: _Memory | None = None) -> tuple[QuadTree, bool]:
+    """
+    Return the full tree of a map under the settings' unknown policy and prior.
+
+    With a memory of a map of the same shape and prior (uniform, not the focus), only the
+    nodes above the changed cells are recomputed (:meth:`QuadTree.updated`); the second
+    value says so. The memory keeps the tree of a uniform prior.
+    """
     p_occupied, prior = occupancy_to_probability(occupancy, settings.unknown_policy,
                                                  settings.unknown_probability)
     focus = settings.focus
     if settings.prior != 'focus' or focus is None:
-        return QuadTree.from_grid(p_occupied, prior)
+        if memory is None:
+            return QuadTree.from_grid(p_occupied, prior), False
+        before = memory.tree
+        if before is None:
+            memory.tree = QuadTree.from_grid(p_occupied, prior)
+            return memory.tree, False
+        memory.tree = before.updated(p_occupied, prior)
+        # An update keeps dIx (the prior is the same); a tree built anew has its own.
+        return memory.tree, memory.tree.dIx is before.dIx
     weights = focus_weights(occupancy.shape, focus.resolution, (focus.u, focus.v),
                             settings.focus_sigma, settings.focus_floor)
-    return focus_tree(p_occupied, prior, weights)
+    return focus_tree(p_occupied, prior, weights), False
 
 
 def _plane(tree: QuadTree, deadline: float) -> np.ndarray | None:
@@ -561,7 +600,8 @@ def _plane(tree: QuadTree, deadline: float) -> np.ndarray | None:
 
 
 def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
-                    send: Callable[[bool, _Outcome], None]) -> None:
+                    send: Callable[[bool, _Outcome], None],
+                    memory: _Memory | None = None) -> None:
     """
     Abstract one map: send a fallback tree (``final`` False), then the MILP's outcome.
 
@@ -571,12 +611,17 @@ def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
     computed once after the fallbacks in at most a tenth of the time limit, rides on every
     MILP outcome as ``plane``.
     The MILPs get what is left of ``settings.time_limit``, counted from ``started``
-    (``time.monotonic()`` in the node when the solve was started), less a reserve.
+    (``time.monotonic()`` in the node when the solve was started), less a reserve. With a
+    memory, the tree is updated from the last map's where it can be, and each budget's MILP
+    starts from that budget's last tree, if the trees have the same shape.
     """
     budgets = _budget_settings(settings)
     finished = 0
     try:
-        tree = _map_tree(occupancy, settings)
+        before = None if memory is None else memory.tree
+        tree, updated = _map_tree(occupancy, settings, memory)
+        if memory is not None and (before is None or before.shape != tree.shape):
+            memory.expanded.clear()
         for index, budget in enumerate(budgets):
             try:
                 fallback = _painted(_fallback_tree(tree, budget), occupancy)
@@ -587,9 +632,14 @@ def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
         plane = _plane(tree, started + _PLANE_SHARE * settings.time_limit)
         for index, budget in enumerate(budgets):
             time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
-            outcome = _painted(_milp_tree(tree, budget, max(time_limit / (len(budgets) - index),
-                                                            _MIN_TIME_LIMIT)), occupancy)
-            send(True, dataclasses.replace(outcome, budget=index, plane=plane))
+            start = None if memory is None else memory.expanded.get(index)
+            outcome, expanded = _milp_tree(
+                tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT), start)
+            if memory is not None and expanded is not None:
+                memory.expanded[index] = expanded
+            send(True, dataclasses.replace(_painted(outcome, occupancy), budget=index,
+                                           plane=plane, gains_updated=updated,
+                                           started_from_last=start is not None))
             finished += 1
         return
     except AbstractionError as error:
@@ -610,10 +660,51 @@ def _start_fork_server() -> None:
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
-class _Solve:
-    """One map's solve, of one budget or several, running in a solver process of its own."""
+class _Worker:
+    """A solver process, which solves the maps it is sent one after another."""
 
-    def __init__(self, msg: OccupancyGrid, occupancy: np.ndarray, settings: _Settings) -> None:
+    def __init__(self, occupancy: np.ndarray, settings: _Settings, started: float) -> None:
+        """Start the process on its first map."""
+        # The node sends maps and receives outcomes on the connection; it never writes to
+        # the life pipe, whose end closing (the node ending, even killed) ends the process.
+        self.connection, child = _PROCESSES.Pipe(duplex=True)
+        life, self._life = _PROCESSES.Pipe(duplex=False)
+        self.process = _PROCESSES.Process(
+            target=_serve, args=(child, life, occupancy, settings, started),
+            name='ib_abstraction_solve', daemon=True)
+        try:
+            self.process.start()
+        except BaseException:
+            self.connection.close()
+            self._life.close()
+            raise
+        finally:
+            child.close()
+            life.close()
+
+    def send(self, occupancy: np.ndarray, settings: _Settings, started: float) -> None:
+        """Give the idle process its next map."""
+        self.connection.send((occupancy, settings, started))
+
+    def stop(self) -> None:
+        """Kill the process, if it still runs, and release its resources."""
+        if self.connection.closed:
+            return
+        self.connection.close()
+        self._life.close()
+        if self.process.exitcode is None:
+            self.process.kill()
+            self.process.join(_REAP_TIMEOUT)
+        if self.process.exitcode is not None:
+            self.process.close()
+
+
+class _Solve:
+    """One map's solve, of one budget or several, in a solver process (a :class:`_Worker`)."""
+
+    def __init__(self, msg: OccupancyGrid, occupancy: np.ndarray, settings: _Settings,
+                 worker: _Worker | None = None) -> None:
+        """Solve the map in the idle worker given, or in a new one."""
         self.msg, self.settings = msg, settings
         self.budgets = _budget_settings(settings)
         self.started = time.monotonic()
@@ -621,18 +712,15 @@ class _Solve:
         self.outcomes: list[_Outcome | None] = [None] * len(self.budgets)
         self.plane: np.ndarray | None = None
         self._fallbacks: list[_Outcome | None] = [None] * len(self.budgets)
-        # Duplex (a socket pair): the solver process sees the node's end close.
-        self._receiver, sender = _PROCESSES.Pipe(duplex=True)
-        self._process = _PROCESSES.Process(
-            target=_solve_map, args=(sender, occupancy, settings, self.started),
-            name='ib_abstraction_solve', daemon=True)
-        try:
-            self._process.start()
-        except BaseException:
-            self._receiver.close()
-            raise
-        finally:
-            sender.close()
+        self._idle = False
+        if worker is not None:
+            try:
+                worker.send(occupancy, settings, self.started)
+            except (OSError, ValueError):    # the idle process has gone: start another
+                worker.stop()
+                worker = None
+        self._worker = worker or _Worker(occupancy, settings, self.started)
+        self._receiver, self._process = self._worker.connection, self._worker.process
 
     @property
     def done(self) -> bool:
@@ -659,7 +747,9 @@ class _Solve:
             else:
                 self._fallbacks[index] = outcome
         if self.done:
-            self._settle(now, None)
+            # Every outcome came from the process: it waits for its next map.
+            self._idle = True
+            self.seconds = now - self.started
             return
         overrun = now - self.started - self.settings.time_limit
         if overrun > _DEADLINE_SLACK:
@@ -683,14 +773,14 @@ class _Solve:
 
     def stop(self) -> None:
         """Kill the solver process, if it still runs, and release its resources."""
-        if self._receiver.closed:
-            return
-        self._receiver.close()
-        if self._process.exitcode is None:
-            self._process.kill()
-            self._process.join(_REAP_TIMEOUT)
-        if self._process.exitcode is not None:
-            self._process.close()
+        self._worker.stop()
+
+    def release(self) -> _Worker | None:
+        """Return the solver process if it finished the map and waits for another, else stop it."""
+        if self._idle and self._worker.process.exitcode is None:
+            return self._worker
+        self.stop()
+        return None
 
     def describe(self) -> str:
         """Describe the solve's map, e.g. 'the 256 x 256 map of stamp 2.000000000'."""
@@ -765,6 +855,9 @@ class AbstractionNode(Node):
         super().__init__(node_name, **kwargs)
         self._condition = threading.Condition()
         self._pending: tuple[OccupancyGrid, np.ndarray] | None = None
+        # The solver process of the last finished solve, waiting for the next map; only the
+        # worker thread touches it.
+        self._idle_worker: _Worker | None = None
         self._resolve = False
         self._refocus = False
         self._stopping = False
@@ -1056,6 +1149,8 @@ class AbstractionNode(Node):
         finally:
             running = [solve_.describe() for solve_ in solves if not solve_.done]
             self._stop_all(solves)
+            if self._idle_worker is not None:
+                self._idle_worker.stop()
             if running:
                 # After Ctrl-C the context is shut down: log without /rosout.
                 logger = (self.get_logger() if self.context.ok()
@@ -1083,8 +1178,9 @@ class AbstractionNode(Node):
                 x=focus[1], y=focus[2], u=u, v=v, resolution=float(msg.info.resolution)))
         if len(solves) >= _MAX_SOLVES:
             solves.pop().stop()
+        worker, self._idle_worker = self._idle_worker, None
         try:
-            solves.append(_Solve(msg, occupancy, settings))
+            solves.append(_Solve(msg, occupancy, settings, worker))
         except OSError as error:
             self._report_error(f'map not abstracted: could not start a solver process: '
                                f'{error}', msg, settings)
@@ -1095,7 +1191,14 @@ class AbstractionNode(Node):
         for solve_ in solves:
             solve_.poll(now)
         while solves and solves[0].done:
-            self._publish(solves.pop(0))
+            solve_ = solves.pop(0)
+            self._publish(solve_)
+            # The newest finished solver process waits for the next map, with its tree.
+            worker = solve_.release()
+            if worker is not None:
+                if self._idle_worker is not None:
+                    self._idle_worker.stop()
+                self._idle_worker = worker
 
     @staticmethod
     def _stop_all(solves: list[_Solve]) -> None:
@@ -1122,6 +1225,8 @@ class AbstractionNode(Node):
                 'H_X': outcome.H_X, 'I_Y_share': share, 'leaves': leaves,
                 'status': outcome.status, 'gap': outcome.gap, 'solve_seconds': solve_.seconds,
                 'milp_seconds': outcome.milp_seconds, 'fallback': outcome.fallback,
+                'gains_updated': outcome.gains_updated,
+                'started_from_last': outcome.started_from_last,
             })
             summary = (f'{msg.info.width} x {msg.info.height} map: {leaves} leaves, I_X '
                        f'{outcome.I_X:.4g} nats, I_Y {outcome.I_Y:.4g} nats = '

@@ -377,9 +377,10 @@ class QuadTree:
             A tree equal to ``QuadTree.from_grid(p_occupied, prior)``; this one is unchanged.
 
         """
+        given = prior
         p_occupied, prior = _validate_grid(p_occupied, prior)
         if p_occupied.shape != self.shape or not np.array_equal(prior, self.mass[-1]):
-            return QuadTree.from_grid(p_occupied, prior)
+            return QuadTree.from_grid(p_occupied, given)
         known = prior > 0
         rows, cols = np.nonzero(known & (p_occupied != self.value[-1]))
         if rows.size == 0:

@@ -324,7 +324,8 @@ def _repair(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, chosen: np.n
 
 
 def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
-               mip_rel_gap: float = 1e-6, full: bool = False) -> Abstraction:
+               mip_rel_gap: float = 1e-6, full: bool = False,
+               start: np.ndarray | None = None) -> Abstraction:
     """
     Solve the rate or the relevance form of the MILP exactly.
 
@@ -352,6 +353,10 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
         is proven within ``mip_rel_gap * |objective|`` of the optimum. 0 proves the optimum.
     full : bool
         Give HiGHS every interior node (``milp-full``) instead of the pipeline above.
+    start : numpy.ndarray, optional
+        The ``expanded`` mask of a tree to start from, typically the solution of the same map
+        before a local change: its nodes in the core, closed under ancestors and greedily
+        filled or trimmed, are an incumbent if they are feasible. Ignored by ``milp-full``.
 
     Returns
     -------
@@ -367,12 +372,15 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
 
     """
     form, bound = _validate_budget(D, D_hat)
+    if start is not None and (np.asarray(start).dtype != bool
+                              or np.shape(start) != (tree.num_nodes,)):
+        raise InputError(f'start must be a boolean mask of the {tree.num_nodes} interior nodes')
     if not time_limit > 0:
         raise InputError(f'time_limit must be > 0 seconds, got {time_limit!r}')
     if not mip_rel_gap >= 0:
         raise InputError(f'mip_rel_gap must be >= 0, got {mip_rel_gap!r}')
     method = 'milp-full' if full else 'milp'
-    start = time.perf_counter()
+    started = time.perf_counter()
     if full:
         ids = np.arange(tree.num_nodes)
         parent = tree.parents(ids)
@@ -394,7 +402,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
             share = _EXACT_SHARE if ids.size <= _HIGHS_FALLBACK_NODES else 1.0
             exact = TreeKnapsack(cost, gain, parent).solve(
                 form, bound, deadline=time.monotonic() + share * time_limit,
-                rel_gap=mip_rel_gap)
+                rel_gap=mip_rel_gap, start=None if start is None else np.asarray(start)[ids])
             if exact.optimal:
                 chosen, dual_bound = exact.chosen, exact.bound
             else:
@@ -406,7 +414,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
                 else:
                     status, chosen, dual_bound = 'time_limit', incumbent, exact.bound
         if dual_bound is None:
-            remaining = max(time_limit - (time.perf_counter() - start), _MIN_HIGHS_SECONDS)
+            remaining = max(time_limit - (time.perf_counter() - started), _MIN_HIGHS_SECONDS)
             status, chosen, dual_bound = _solve_highs(cost, gain, parent, form, bound,
                                                       remaining, mip_rel_gap, warm_start)
             if fast_bound is not None:
@@ -419,7 +427,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     if dual_bound is None:
         dual_bound = math.fsum(gain[chosen]) if form == 'rate' else math.fsum(cost[chosen])
     return _finish(tree, expanded, method=method, status=status, form=form,
-                   dual_bound=dual_bound, seconds=time.perf_counter() - start)
+                   dual_bound=dual_bound, seconds=time.perf_counter() - started)
 
 
 def _better_tree(first: np.ndarray, second: np.ndarray, cost: np.ndarray, gain: np.ndarray,
@@ -640,7 +648,8 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
 
 
 def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None,
-          time_limit: float = 60.0, mip_rel_gap: float = 1e-6) -> Abstraction:
+          time_limit: float = 60.0, mip_rel_gap: float = 1e-6,
+          start: np.ndarray | None = None) -> Abstraction:
     """
     Solve with any of :data:`METHODS`.
 
@@ -658,6 +667,8 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
         Seconds the solver may take.
     mip_rel_gap : float
         Relative gap tolerance of the MILP.
+    start : numpy.ndarray, optional
+        For ``milp``: the expanded mask of a tree to start from, as in :func:`solve_milp`.
 
     Returns
     -------
@@ -679,4 +690,4 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
     if method == 'relaxation':
         return convex_relaxation(tree, D=D, D_hat=D_hat, time_limit=time_limit)
     return solve_milp(tree, D=D, D_hat=D_hat, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
-                      full=method == 'milp-full')
+                      full=method == 'milp-full', start=start)

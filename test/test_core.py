@@ -233,3 +233,8 @@ def test_update_with_another_prior_or_shape_rebuilds():
     prior[0, 0] = 0
     assert math.isclose(tree.updated(p, prior).H_X, math.log(35))
     assert tree.updated(p[:5]).shape == (5, 6)
+    # Rebuilt exactly as a fresh build: the uniform prior is not normalised twice.
+    rebuilt, fresh = tree.updated(p[:5, :5]), QuadTree.from_grid(p[:5, :5])
+    assert np.array_equal(rebuilt.dIx, fresh.dIx) and np.array_equal(rebuilt.dIy, fresh.dIy)
+    for ours, theirs in zip(rebuilt.mass + rebuilt.occupied, fresh.mass + fresh.occupied):
+        assert np.array_equal(ours, theirs)

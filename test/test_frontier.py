@@ -278,6 +278,26 @@ def test_rel_gap_stops_within_the_gap_of_the_optimum(rel_gap):
         assert stopped_early > 0
 
 
+def test_any_start_leaves_the_optimum():
+    # A start is only an incumbent: optimal, random, infeasible or empty, the optimum stays.
+    rng = np.random.default_rng(43)
+    for trial in range(60):
+        cost, gain, parent = random_instance(rng, trial)
+
+        for form in ('rate', 'relevance'):
+            total = cost.sum() if form == 'rate' else math.fsum(gain)
+            bound = total * rng.choice([0.2, 0.5, 0.8])
+            plain = TreeKnapsack(cost, gain, parent).solve(form, bound)
+            for start in (plain.chosen, rng.random(parent.size) < 0.5,
+                          np.ones(parent.size, bool), np.zeros(parent.size, bool)):
+                result = TreeKnapsack(cost, gain, parent).solve(form, bound, start=start)
+                assert result.optimal and result.value == plain.value
+    with pytest.raises(InputError, match='start'):
+        TreeKnapsack(cost, gain, parent).solve('rate', 0.0, start=np.ones(parent.size + 1, bool))
+    with pytest.raises(InputError, match='start'):
+        TreeKnapsack(cost, gain, parent).solve('rate', 0.0, start=np.ones(parent.size))
+
+
 def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
     # Every verification tries the incumbent early; the first try runs out of its budget.
     monkeypatch.setattr(frontier, '_FLAT_RUNS', math.inf)

@@ -28,6 +28,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
 from ib_abstraction_ros import conversions
+from ib_abstraction_ros import soak
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.node import MAP_QOS
 from ib_abstraction_ros.quadtree import QuadTree
@@ -283,6 +284,34 @@ def test_identical_republication_is_not_solved_again(ros):
     ros.publish(occupancy, sec=4, resolution=0.5)
     grid, _, _ = ros.wait_result(2)
     assert grid.header.stamp.sec == 4 and grid.info.resolution == 0.5
+
+
+@pytest.mark.parametrize('budget', [{'D': 2.5}, {'budget_mode': 'relevance', 'D_hat': 0.15}])
+def test_a_local_change_is_solved_in_the_same_process_from_the_last_tree(ros, budget):
+    # The solver process of the first map waits for the next with its tree: the gains are
+    # updated above the changed cells only, and the MILP starts from the last tree.
+    first = make_scenario('terrain', 64, 5)
+    ros.publish(first, sec=1)
+    ros.start(mip_rel_gap=0.0, **budget)
+    ros.wait_result(1)
+    (solver,) = soak.solver_processes(os.getpid())
+    second = first.copy()
+    second[40:48, 8:20] = 100                     # an obstacle appears
+    source = ros.publish(second, sec=2)
+    grid, markers, diagnostics = ros.wait_result(2)
+    assert soak.solver_processes(os.getpid()) == [solver]
+    values = status_of(diagnostics)[1]
+    assert values['gains_updated'] == 'True' and values['started_from_last'] == 'True'
+    form = {key: value for key, value in budget.items() if key != 'budget_mode'}
+    tree = QuadTree.from_grid(*occupancy_to_probability(second))
+    abstraction = solve(tree, mip_rel_gap=0.0, **form)
+    check_against_core(grid, markers, diagnostics, source, abstraction, tree)
+    # A map of another shape is built anew, in the same process.
+    ros.publish(first[:48], sec=3)
+    _, _, diagnostics = ros.wait_result(3)
+    values = status_of(diagnostics)[1]
+    assert values['gains_updated'] == 'False' and values['started_from_last'] == 'False'
+    assert soak.solver_processes(os.getpid()) == [solver]
 
 
 def test_relevance_mode(ros):

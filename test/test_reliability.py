@@ -350,6 +350,7 @@ def test_maps_during_a_long_solve_are_coalesced_and_the_newest_is_solved(ros):
     serve(client, small(1))
     client.publisher.publish(long_map(2))
     assert client.spin_until(lambda: soak.solver_processes(os.getpid()), TIMEOUT)
+    client.spin_for(0.5)     # the solver process of map 1 waits for the next map: map 2
     most = 0
     for sec in range(3, 33):
         client.publisher.publish(small(sec, 16))

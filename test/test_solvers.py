@@ -253,6 +253,24 @@ def test_exact_solver_agrees_with_highs_on_a_scenario(form):
         assert math.isclose(fast.objective, full.objective, rel_tol=1e-6)
 
 
+@pytest.mark.parametrize('form', ['D', 'D_hat'])
+def test_a_start_from_the_map_before_a_local_change_leaves_the_optimum(form):
+    occupancy = make_scenario('floorplan', 64, 4)
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    bound = 0.6 * (tree.H_X if form == 'D' else tree.I_XY)
+    before = solvers.solve(tree, mip_rel_gap=0.0, **{form: bound})
+    changed = occupancy.copy()
+    changed[20:28, 30:34] = 100                 # a door closes
+    after_tree = tree.updated(*occupancy_to_probability(changed))
+    bound = 0.6 * (after_tree.H_X if form == 'D' else after_tree.I_XY)
+    plain = solvers.solve(after_tree, mip_rel_gap=0.0, **{form: bound})
+    started = solvers.solve(after_tree, mip_rel_gap=0.0, start=before.expanded, **{form: bound})
+    assert started.status == plain.status == 'optimal' and started.gap == 0
+    assert started.objective == plain.objective
+    with pytest.raises(InputError, match='start'):
+        solvers.solve(after_tree, start=before.expanded[:-1], **{form: bound})
+
+
 def test_time_limit_returns_a_feasible_tree_with_its_gap():
     tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('terrain', 256, 2)))
     result = solvers.solve(tree, D_hat=0.9 * tree.I_XY, time_limit=1e-3)
