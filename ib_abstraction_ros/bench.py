@@ -71,6 +71,45 @@ def _solve_end_to_end(occupancy: np.ndarray, form: str, fraction: float, mip_rel
             'nodes': tree.num_nodes, 'leaves': len(result.leaves)}
 
 
+def _local_change(occupancy: np.ndarray) -> np.ndarray:
+    """Return the map with an 8 x 8 block at its centre made occupied: a door closing."""
+    changed = occupancy.copy()
+    row, col = occupancy.shape[0] // 2, occupancy.shape[1] // 2
+    changed[row:row + 8, col:col + 8] = 100
+    return changed
+
+
+def _local_change_row(occupancy: np.ndarray, form: str, fraction: float, time_limit: float,
+                      repeat: int) -> dict:
+    """
+    Time a local change of a solved map: its gains anew and updated, its solve cold and warm.
+
+    Warm is from the last map's tree of the same budget, as the node starts each solve.
+    """
+    before = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    bound = fraction * (before.I_XY if form == 'D_hat' else before.H_X)
+    last = solve(before, time_limit=time_limit, **{form: bound}).expanded
+    changed = occupancy_to_probability(_local_change(occupancy))
+    times = {'fresh': [], 'updated': [], 'cold': [], 'warm': []}
+    for _ in range(repeat):
+        start = time.perf_counter()
+        tree = QuadTree.from_grid(*changed)
+        times['fresh'].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        tree = before.updated(*changed)
+        times['updated'].append(time.perf_counter() - start)
+        bound = fraction * (tree.I_XY if form == 'D_hat' else tree.H_X)
+        start = time.perf_counter()
+        cold = solve(tree, time_limit=time_limit, **{form: bound})
+        times['cold'].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        warm = solve(tree, time_limit=time_limit, start=last, **{form: bound})
+        times['warm'].append(time.perf_counter() - start)
+    row = {key: statistics.median(values) for key, values in times.items()}
+    row['agree'] = math.isclose(cold.objective, warm.objective, rel_tol=2e-6)
+    return row
+
+
 def _peak_rss_mb() -> float:
     """
     Return this process's peak resident memory in MB.
@@ -171,6 +210,11 @@ def main(argv=None) -> int:
     parser.add_argument('--mip-rel-gap', type=float, default=1e-6, help=argparse.SUPPRESS)
     parser.add_argument('--time-limit', type=float, default=10.0,
                         help='time limit of each solve, as the node parameter time_limit')
+    parser.add_argument('--local-change-instances', nargs='*',
+                        default=['depot', 'warehouse', 'floorplan-2048'],
+                        help='instances also timed after a local change, as the node solves '
+                             'it: gains updated above the changed cells, MILP started from '
+                             'the last tree')
     args = parser.parse_args(argv)
     if args.child:
         _child(args)
@@ -226,6 +270,20 @@ def main(argv=None) -> int:
             verdict = 'met' if worst <= TARGETS[name] else \
                 f'missed by {worst / TARGETS[name]:.1f}x'
             print(f'    target <= {TARGETS[name]:g} s: worst budget {worst:.3f} s, {verdict}')
+    if args.local_change_instances:
+        print('\nAfter a local change (an 8 x 8 block at the centre made occupied):')
+        print(_row(['instance', 'budget', 'gains new', 'updated', 'solve cold', 'warm',
+                    'agree']))
+    for name in args.local_change_instances:
+        occupancy = _instance(name, maps)
+        if occupancy is None:
+            print(f'{name}: skipped, {maps / (name + ".yaml")} is absent')
+            continue
+        for form, fraction in BUDGETS:
+            row = _local_change_row(occupancy, form, fraction, args.time_limit, args.repeat)
+            print(_row([name, f'{form} {fraction:g}', f'{row["fresh"]:.3f}',
+                        f'{row["updated"]:.3f}', f'{row["cold"]:.3f}', f'{row["warm"]:.3f}',
+                        'yes' if row['agree'] else 'NO']))
     return 0
 
 

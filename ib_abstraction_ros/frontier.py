@@ -1229,10 +1229,11 @@ class TreeKnapsack:
                 break
         if inc is None:
             inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
+        started = False
         for chosen in (inc[0],) if start is None else (inc[0], start):
             filled = self._finish(_greedy(T, chosen, B, rate))
             if (filled[1] <= B if rate else filled[2] >= B) and _better(filled, inc, rate):
-                inc = filled
+                inc, started = filled, chosen is start
         self._note(inc, rate)
         self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
         inc_val = inc[2] if rate else inc[1]
@@ -1275,7 +1276,8 @@ class TreeKnapsack:
         if settled(bestb, inc_val):
             return certified(inc[0], inc_val, bestb)
         # 1) Beam heuristic on the best scenarios: a (nearly always optimal) feasible incumbent.
-        best = self._beam(ctx, k0, bestb, B, rate, inc)
+        # A start that beats the Lagrangian incumbent is taken as the beam's would be.
+        best = inc if started else self._beam(ctx, k0, bestb, B, rate, inc)
         # 2) Deeper top scenarios, enumerated against that incumbent (which prunes them hard),
         # as long as they tighten the bound; the beam runs again where the best scenario
         # disagrees with the incumbent.
