@@ -83,11 +83,12 @@ _NOISE = 1e-9
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
 _SCENARIO_LIMIT = 3000
-# The scenario limit of the enumerations that try one more level of the top tree (at most
-# one per so many nodes of the tree, as the DFS costs more than a small tree's DP), and the
-# most nodes the top tree may then have (the enumeration recurses once per node).
+# The scenario limit of the enumerations that try one more level of the top tree (one per so
+# many nodes of the tree, as the DFS can cost more than a small tree's DP, but at least the
+# least), and the most nodes the top tree may then have (the DFS recurses once per node).
 _DEEPEN_LIMIT = 1000
 _NODES_PER_SCENARIO = 8
+_DEEPEN_LEAST = 500
 _TOP_NODES_DEEPEST = 400
 # Relevance bounds divide by the multipliers: rounding of about this relative size in the
 # Lagrangian values is magnified by 1 / lam.
@@ -1282,7 +1283,7 @@ class TreeKnapsack:
         # as long as they tighten the bound; the beam runs again where the best scenario
         # disagrees with the incumbent.
         tops = [(k0, bestb)]
-        deepen_limit = min(_DEEPEN_LIMIT, max(T.n // _NODES_PER_SCENARIO, 50))
+        deepen_limit = min(_DEEPEN_LIMIT, max(T.n // _NODES_PER_SCENARIO, _DEEPEN_LEAST))
         while (k0 + 2 < T.nlev and T.levels_up_to(k0 + 1) <= _TOP_NODES_DEEPEST
                and not settled(bestb, best[2] if rate else best[1])):
             v = best[2] if rate else best[1]
