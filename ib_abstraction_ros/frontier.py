@@ -98,7 +98,8 @@ _BEAM_SCENARIOS = 2
 # Where, as shares of the gap from the bound to the incumbent, the first verification
 # thresholds lie.
 _THRESHOLD_SHARES = tuple(2.0 ** (-k / 2) for k in range(12, 0, -1))
-# Runs inside the bound that take at most this multiple of the first count as equally costly.
+# A run inside the bound that takes at most this multiple of the one before costs about the
+# same.
 _FLAT_RUNS = 1.3
 # Runs at the incumbent may take at most this share of the time of the runs inside.
 _INCUMBENT_SHARE = 0.5
@@ -1346,7 +1347,7 @@ class TreeKnapsack:
         spent_incumbent = budget = 0.0
         while True:
             incumbent = not shares or (
-                len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[0]
+                len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[-2]
                 and spent_incumbent <= _INCUMBENT_SHARE * sum(times))
             start = time.monotonic()
             if incumbent:
