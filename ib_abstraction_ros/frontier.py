@@ -1280,7 +1280,7 @@ class TreeKnapsack:
         self._note_bound(bestb, rate)
         if settled(bestb, inc_val):
             return certified(inc[0], inc_val, bestb)
-        # 1) Beam heuristic on the best scenarios: a (nearly always optimal) feasible incumbent.
+        # 1) Beam heuristic on the best scenarios: a feasible incumbent, often the optimum.
         # A start that beats the Lagrangian incumbent is taken as the beam's would be.
         best = inc if started else self._beam(ctx, k0, bestb, B, rate, inc)
         # 2) Deeper top scenarios, enumerated against that incumbent (which prunes them hard),

@@ -1192,13 +1192,15 @@ class AbstractionNode(Node):
             solve_.poll(now)
         while solves and solves[0].done:
             solve_ = solves.pop(0)
-            self._publish(solve_)
-            # The newest finished solver process waits for the next map, with its tree.
-            worker = solve_.release()
-            if worker is not None:
-                if self._idle_worker is not None:
-                    self._idle_worker.stop()
-                self._idle_worker = worker
+            try:
+                self._publish(solve_)
+            finally:
+                # The newest finished solver process waits for the next map, with its tree.
+                worker = solve_.release()
+                if worker is not None:
+                    if self._idle_worker is not None:
+                        self._idle_worker.stop()
+                    self._idle_worker = worker
 
     @staticmethod
     def _stop_all(solves: list[_Solve]) -> None:

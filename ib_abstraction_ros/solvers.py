@@ -332,10 +332,10 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     ``milp`` works on the informative core. An exact combinatorial solver
     (:class:`~ib_abstraction_ros.frontier.TreeKnapsack`: Lagrangian bounds, enumeration of the
     top levels and a bounded Pareto DP) proves the optimum within ``mip_rel_gap``, and its
-    bound is the dual bound reported. On a
-    core of up to 5,000 nodes it has half the time limit, and HiGHS solves the core MILP from
-    its incumbent if that runs out; on a larger core, where HiGHS's set-up alone overruns
-    the limit, it has all of it and returns its incumbent and bound on expiry.
+    bound is the dual bound reported. On a core of up to 5,000 nodes it has half the time
+    limit, and HiGHS solves the core MILP from its incumbent if that runs out; on a larger
+    core, where HiGHS's set-up alone overruns the limit, it has all of it and returns its
+    incumbent and bound on expiry.
     ``milp-full`` gives the paper's whole-tree model to HiGHS, for comparison.
 
     Parameters
