@@ -877,13 +877,18 @@ def _enum_scenarios(ctx, k0, thr, limit=_SCENARIO_LIMIT, best_only=False):
     return out
 
 
+def _closed(T, chosen):
+    """Return the nodes of chosen (rows: one column per set) whose ancestors are all chosen."""
+    chosen = chosen.copy()
+    for L in range(1, T.nlev):
+        nodes = T.levels[L]
+        chosen[nodes] &= chosen[T.parent[nodes]]
+    return chosen
+
+
 def _lagrangian_sets(T, Qp):
     """Return take[t, k], the Lagrangian optimum of each multiplier (top-down, Q > 0)."""
-    take = Qp > 0
-    for L in range(1, T.nlev):
-        nd = T.levels[L]
-        take[nd] &= take[T.parent[nd]]
-    return take
+    return _closed(T, Qp > 0)
 
 
 def _coarse_grid(T):
@@ -999,15 +1004,6 @@ def _as_mask(values, n):
     if mask.dtype != bool or mask.shape != (n,):
         raise InputError(f'start must be a boolean vector with one entry per node ({n})')
     return mask
-
-
-def _closed(T, chosen):
-    """Return the nodes of chosen whose ancestors are all chosen."""
-    chosen = chosen.copy()
-    for L in range(1, T.nlev):
-        nodes = T.levels[L]
-        chosen[nodes] &= chosen[T.parent[nodes]]
-    return chosen
 
 
 def _inside(rel_gap):
