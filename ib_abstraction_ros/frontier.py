@@ -991,6 +991,16 @@ def _prune_zero(T, chosen):
     return chosen & has
 
 
+def _value(sol, rate):
+    """Return the objective of a (chosen, cost, gain) solution: its gain (rate) or cost."""
+    return sol[2] if rate else sol[1]
+
+
+def _feasible(sol, B, rate):
+    """Whether a (chosen, cost, gain) solution meets the budget, by its exactly rounded sums."""
+    return sol[1] <= B if rate else sol[2] >= B
+
+
 def _better(a, b, rate):
     """Compare two (chosen, cost, gain) solutions with the tie rule of the form."""
     if rate:
@@ -1225,7 +1235,7 @@ class TreeKnapsack:
         inc = None
         for kb in f[:16]:                      # exact (fsum) feasibility check
             sol = self._finish(take[:, kb])
-            if (rate and sol[1] <= B) or (not rate and sol[2] >= B):
+            if _feasible(sol, B, rate):
                 inc = sol
                 break
         if inc is None:
@@ -1233,11 +1243,11 @@ class TreeKnapsack:
         started = False
         for chosen in (inc[0],) if start is None else (inc[0], start):
             filled = self._finish(_greedy(T, chosen, B, rate))
-            if (filled[1] <= B if rate else filled[2] >= B) and _better(filled, inc, rate):
+            if _feasible(filled, B, rate) and _better(filled, inc, rate):
                 inc, started = filled, chosen is start
         self._note(inc, rate)
         self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
-        inc_val = inc[2] if rate else inc[1]
+        inc_val = _value(inc, rate)
         tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
 
         def settled(bound, value):
@@ -1285,8 +1295,8 @@ class TreeKnapsack:
         tops = [(k0, bestb)]
         deepen_limit = min(_DEEPEN_LIMIT, max(T.n // _NODES_PER_SCENARIO, _DEEPEN_LEAST))
         while (k0 + 2 < T.nlev and T.levels_up_to(k0 + 1) <= _TOP_NODES_DEEPEST
-               and not settled(bestb, best[2] if rate else best[1])):
-            v = best[2] if rate else best[1]
+               and not settled(bestb, _value(best, rate))):
+            v = _value(best, rate)
             try:
                 deeper, mask = _enum_scenarios(ctx, k0 + 1, v, limit=deepen_limit,
                                                best_only=True)
@@ -1301,7 +1311,7 @@ class TreeKnapsack:
             self._note_bound(bestb, rate)
             if not np.array_equal(best[0][T.level <= k0], mask):
                 best = self._beam(ctx, k0, bestb, B, rate, best)
-        v = best[2] if rate else best[1]
+        v = _value(best, rate)
         if settled(bestb, v):
             return certified(best[0], v, bestb)
         # 3) Verification on the scenarios that reach the incumbent, from the deepest level
@@ -1338,7 +1348,7 @@ class TreeKnapsack:
         scenarios that reach the incumbent, or is None if there are too many: each run then
         lists its own.
         """
-        v = best[2] if rate else best[1]
+        v = _value(best, rate)
         gap = bestb - v if rate else v - bestb
         at_incumbent = v + rel_gap * abs(v) if rate else v - rel_gap * abs(v)
         shares = [share for share in _THRESHOLD_SHARES if share * gap < abs(at_incumbent - bestb)]
@@ -1364,7 +1374,7 @@ class TreeKnapsack:
             if sol is not None:
                 if _better(sol, best, rate):
                     best = sol
-                value = best[2] if rate else best[1]
+                value = _value(best, rate)
                 return best[0], value, value
             self._note_bound(thr, rate)
             if incumbent or abs(v - thr) <= rel_gap * abs(v):
@@ -1413,14 +1423,14 @@ class TreeKnapsack:
                 cand = cand[np.lexsort((-G[cand], C[cand]))]
             for p in cand[:8]:
                 sol = self._finish(_reconstruct(T, store, p))
-                if (rate and sol[1] <= B) or (not rate and sol[2] >= B):
+                if _feasible(sol, B, rate):
                     break
             else:
                 continue
             if found is None or _better(sol, found, rate):
                 found = sol
             self._note(found, rate)
-            v = found[2] if rate else found[1]
+            v = _value(found, rate)
             if not ctx.beam:
                 thr = max(thr, v) if rate else min(thr, v)
         return found

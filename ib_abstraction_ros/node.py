@@ -720,7 +720,6 @@ class _Solve:
                 worker.stop()
                 worker = None
         self._worker = worker or _Worker(occupancy, settings, self.started)
-        self._receiver, self._process = self._worker.connection, self._worker.process
 
     @property
     def done(self) -> bool:
@@ -729,14 +728,14 @@ class _Solve:
 
     def poll(self, now: float) -> None:
         """Take the outcomes that have come; past the deadline, settle for the fallbacks."""
-        while not self.done and self._receiver.poll():
+        while not self.done and self._worker.connection.poll():
             try:
-                final, outcome = self._receiver.recv()
+                final, outcome = self._worker.connection.recv()
             except (EOFError, OSError):
-                self._process.join(_REAP_TIMEOUT)
+                self._worker.process.join(_REAP_TIMEOUT)
                 self._settle(now, lambda index: _Outcome(
                     error='the solver process ended without a result (exit code '
-                          f'{self._process.exitcode})'))
+                          f'{self._worker.process.exitcode})'))
                 return
             if self.plane is None:
                 self.plane = outcome.plane
