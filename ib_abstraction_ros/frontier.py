@@ -59,6 +59,7 @@ import time
 import numpy as np
 
 from .errors import InputError
+from .tree_knapsack.greedy import ratio_greedy
 
 __all__ = ['KnapsackResult', 'TreeKnapsack']
 
@@ -1240,6 +1241,10 @@ class TreeKnapsack:
                 break
         if inc is None:
             inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
+        ratio_tree = self._finish(ratio_greedy(T.cost, T.gain, T.parent,
+                                               'rate' if rate else 'relevance', B))
+        if _feasible(ratio_tree, B, rate) and _better(ratio_tree, inc, rate):
+            inc = ratio_tree
         started = False
         for chosen in (inc[0],) if start is None else (inc[0], start):
             filled = self._finish(_greedy(T, chosen, B, rate))

@@ -37,18 +37,18 @@ process of its own, forked from a fork server, so the node keeps serving paramet
 solver crash cannot take the node down, and a solve can be stopped at once. At most two
 solves run: the older always finishes, so abstractions keep coming under a stream of maps,
 while a newer map replaces the newer solve; results are published oldest first, and a
-parameter change stops both. On a time limit the better of the MILP's tree and a greedy
-fallback tree is published, and a solver that overruns its limit is stopped and its
-fallback published. A map the settings cannot abstract (over ``max_cells``, or a relevance
-floor above its information) is reported and kept, to be solved again when the parameters
-change. The last good abstraction stays published whatever fails.
+parameter change stops both. The ``method`` parameter picks the solver, ``milp`` by default.
+On a time limit the better of the solver's tree and the greedy ratio tree is published, and a
+solver that overruns its limit is stopped and the greedy tree published. A map the settings
+cannot abstract (over ``max_cells``, or a relevance floor above its information) is reported
+and kept, to be solved again when the parameters change. The last good abstraction stays
+published whatever fails.
 """
 
 import dataclasses
 from dataclasses import dataclass
 from dataclasses import fields
 import hashlib
-import heapq
 import math
 import multiprocessing
 from multiprocessing import forkserver
@@ -104,7 +104,8 @@ from .quadtree import QuadTree
 from .scenarios import make_scenario
 from .scenarios import SCENARIO_RESOLUTION
 from .scenarios import SCENARIOS
-from .solvers import informative_core
+from .solvers import greedy_tree
+from .solvers import METHODS
 from .solvers import solve
 
 __all__ = [
@@ -159,8 +160,6 @@ _MILP_RESERVE = 0.1
 # A solve still running this long after its time limit is stopped and its fallback tree
 # published, in seconds.
 _DEADLINE_SLACK = 0.15
-# Candidates the fallback tree's greedy looks at, at most.
-_FALLBACK_STEPS = 200_000
 # A solve that has not even a fallback tree this long after its time limit is stopped.
 _OVERRUN_GRACE = 2.0
 # The smallest time limit handed to the MILP, in seconds.
@@ -293,6 +292,12 @@ _PARAMETERS = {
                         '(diagnostics WARN).', 'finite, > 0', _finite_positive),
     'mip_rel_gap': _Spec(1e-6, 'Relative optimality gap at which the MILP stops.',
                          'finite, >= 0', _finite_at_least_zero),
+    'method': _Spec('milp', "The solver: 'milp' the exact tree knapsack of the informative "
+                    "core (HiGHS on small cores when it runs out of time), 'milp-full' the "
+                    "paper's whole-tree MILP in HiGHS, 'qtree' the best Q-tree search tree "
+                    "within the budget, 'relaxation' the paper's LP relaxation rounded at 0.5 "
+                    "(a tree over the budget is reported, not published), 'greedy' the greedy "
+                    'ratio tree.', 'one of: ' + ', '.join(METHODS), _one_of(*METHODS)),
     'max_cells': _Spec(16_777_216, "Largest map accepted, in cells of the quadtree's "
                        'padded 2^L x 2^L square; larger maps are rejected.', '>= 1',
                        _at_least_one),
@@ -358,6 +363,7 @@ class _Settings:
     prior: str = 'uniform'
     focus_sigma: float = 5.0
     focus_floor: float = 0.01
+    method: str = 'milp'
     focus: _Focus | None = None
 
 
@@ -401,6 +407,7 @@ class _Outcome:
     plane: np.ndarray | None = None
     gains_updated: bool = False
     started_from_last: bool = False
+    method: str = 'greedy'
 
 
 def _gap(bound: float | None, objective: float) -> float | None:
@@ -414,64 +421,17 @@ def _gap(bound: float | None, objective: float) -> float | None:
 
 def _fallback_tree(tree: QuadTree, settings: _Settings) -> _Outcome:
     """
-    Return a quick tree that meets the budget, for a MILP that overruns its time limit.
+    Return the greedy ratio tree, for a solve that overruns its time limit.
 
-    Greedy: of the core nodes whose parent is expanded, expand the one of the highest dIy / dIx
-    that still fits in D (rate), or until the tree reaches D_hat (relevance). After
-    :data:`_FALLBACK_STEPS` candidates it stops (rate) or expands the whole core (relevance).
-    The gap is against the fractional knapsack without the tree constraints, a relaxation.
+    It is :func:`~ib_abstraction_ros.solvers.greedy_tree`, with its fractional knapsack
+    bound, a relaxation; every ``milp`` solve starts from it too.
     """
-    core = informative_core(tree)
-    cost, gain, parent = core.cost, core.gain, core.parent
-    rate = settings.budget_mode == 'rate'
-    # As in the MILP, a floor a few ulps above the core's gain is the whole core's gain.
-    floor, total = settings.D_hat, math.fsum(gain)
-    if not rate and floor > total * (1.0 + _FEASIBILITY_TOLERANCE):
-        raise InputError('the relevance floor exceeds the information of the map')
-    floor = min(floor, total)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        ratio = np.where(cost > 0, gain / cost, np.inf)
-    children = np.flatnonzero(parent >= 0)
-    children = children[np.argsort(parent[children], kind='stable')]
-    starts = np.searchsorted(parent[children], np.arange(cost.size + 1)).tolist()
-    children, priority = children.tolist(), (-ratio).tolist()
-    weights = (cost if rate else gain).tolist()
-    # Stop short of the bound by a margin that covers the rounding of the running sum.
-    limit = settings.D * (1.0 - 1e-12) if rate else floor * (1.0 + 1e-12)
-    chosen = np.zeros(cost.size, dtype=bool)
-    frontier = [(priority[node], node) for node in np.flatnonzero(parent < 0).tolist()]
-    heapq.heapify(frontier)
-    used, steps = 0.0, 0
-    while frontier and (rate or used < limit) and steps < _FALLBACK_STEPS:
-        steps += 1
-        node = heapq.heappop(frontier)[1]
-        if rate and used + weights[node] > limit:
-            continue
-        used += weights[node]
-        chosen[node] = True
-        for child in children[starts[node]:starts[node + 1]]:
-            heapq.heappush(frontier, (priority[child], child))
-    if rate and math.fsum(cost[chosen]) > settings.D:
-        chosen[:] = False
-    elif not rate and math.fsum(gain[chosen]) < floor:
-        chosen[:] = True
-    expanded = np.zeros(tree.num_nodes, dtype=bool)
-    expanded[core.ids[chosen]] = True
-    i_x, i_y = tree.information(expanded)
-    order = np.argsort(-ratio, kind='stable')
-    if rate:
-        budget, weight, value, objective = settings.D, cost[order], gain[order], i_y
-    else:
-        budget, weight, value, objective = floor, gain[order], cost[order], i_x
-    filled = np.cumsum(weight)
-    whole = int(np.searchsorted(filled, budget, side='right' if rate else 'left'))
-    bound = math.fsum(value[:whole])
-    if whole < weight.size and weight[whole] > 0:
-        room = budget - (filled[whole - 1] if whole else 0.0)
-        bound += value[whole] * min(max(room / weight[whole], 0.0), 1.0)
-    return _Outcome(leaves=tree.leaves(expanded), I_X=i_x, I_Y=i_y, I_XY=tree.I_XY,
-                    H_X=tree.H_X, status='time_limit', bound=bound, gap=_gap(bound, objective),
-                    fallback=True)
+    budget = {'D': settings.D} if settings.budget_mode == 'rate' else {'D_hat': settings.D_hat}
+    greedy = greedy_tree(tree, **budget)
+    objective = greedy.I_Y if settings.budget_mode == 'rate' else greedy.I_X
+    return _Outcome(leaves=greedy.leaves, I_X=greedy.I_X, I_Y=greedy.I_Y, I_XY=tree.I_XY,
+                    H_X=tree.H_X, status='time_limit', bound=greedy.dual_bound,
+                    gap=_gap(greedy.dual_bound, objective), fallback=True)
 
 
 def _painted(outcome: _Outcome, occupancy: np.ndarray) -> _Outcome:
@@ -482,12 +442,12 @@ def _painted(outcome: _Outcome, occupancy: np.ndarray) -> _Outcome:
     return dataclasses.replace(outcome, values=values, painted=painted)
 
 
-def _milp_tree(tree: QuadTree, settings: _Settings, time_limit: float,
-               start: np.ndarray | None = None) -> tuple[_Outcome, np.ndarray | None]:
-    """Return the MILP's tree and its expanded nodes, or why there is none and None."""
+def _solved_tree(tree: QuadTree, settings: _Settings, time_limit: float,
+                 start: np.ndarray | None = None) -> tuple[_Outcome, np.ndarray | None]:
+    """Return the tree of the settings' method and its expanded nodes, or why there is none."""
     budget = {'D': settings.D} if settings.budget_mode == 'rate' else {'D_hat': settings.D_hat}
     try:
-        abstraction = solve(tree, **budget, method='milp', time_limit=time_limit,
+        abstraction = solve(tree, **budget, method=settings.method, time_limit=time_limit,
                             mip_rel_gap=settings.mip_rel_gap, start=start)
     except AbstractionError as error:
         return _Outcome(error=str(error)), None
@@ -496,7 +456,8 @@ def _milp_tree(tree: QuadTree, settings: _Settings, time_limit: float,
     return _Outcome(leaves=abstraction.leaves, I_X=abstraction.I_X, I_Y=abstraction.I_Y,
                     I_XY=tree.I_XY, H_X=tree.H_X, status=abstraction.status,
                     bound=abstraction.dual_bound, gap=abstraction.gap,
-                    milp_seconds=abstraction.seconds), abstraction.expanded
+                    milp_seconds=abstraction.seconds, method=abstraction.method), \
+        abstraction.expanded
 
 
 def _preferred(milp: _Outcome, fallback: _Outcome | None, settings: _Settings) -> _Outcome:
@@ -622,7 +583,7 @@ def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
         tree, updated = _map_tree(occupancy, settings, memory)
         if memory is not None and (before is None or before.shape != tree.shape):
             memory.expanded.clear()
-        for index, budget in enumerate(budgets):
+        for index, budget in enumerate(budgets if settings.method != 'greedy' else ()):
             try:
                 fallback = _painted(_fallback_tree(tree, budget), occupancy)
             except Exception:  # no tree meets the budget: the MILP's outcome says why
@@ -633,7 +594,7 @@ def _solve_outcomes(occupancy: np.ndarray, settings: _Settings, started: float,
         for index, budget in enumerate(budgets):
             time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
             start = None if memory is None else memory.expanded.get(index)
-            outcome, expanded = _milp_tree(
+            outcome, expanded = _solved_tree(
                 tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT), start)
             if memory is not None and expanded is not None:
                 memory.expanded[index] = expanded
@@ -1226,6 +1187,7 @@ class AbstractionNode(Node):
                 'H_X': outcome.H_X, 'I_Y_share': share, 'leaves': leaves,
                 'status': outcome.status, 'gap': outcome.gap, 'solve_seconds': solve_.seconds,
                 'milp_seconds': outcome.milp_seconds, 'fallback': outcome.fallback,
+                'method': outcome.method,
                 'gains_updated': outcome.gains_updated,
                 'started_from_last': outcome.started_from_last,
             })

@@ -39,19 +39,21 @@ import numpy as np
 from .errors import InputError, SolverError
 from .frontier import TreeKnapsack
 from .quadtree import Leaves, level_offset, QuadTree
+from .tree_knapsack.greedy import fractional_bound, ratio_greedy
 
 __all__ = [
     'Abstraction',
     'Core',
     'METHODS',
     'convex_relaxation',
+    'greedy_tree',
     'informative_core',
     'qtree_search',
     'solve',
     'solve_milp',
 ]
 
-METHODS = ('milp', 'milp-full', 'qtree', 'relaxation')
+METHODS = ('milp', 'milp-full', 'qtree', 'relaxation', 'greedy')
 
 # Q-tree search for a budget bisects log(1 / beta) over this range.
 _LOG_PRICE_RANGE = 40.0
@@ -83,7 +85,8 @@ class Abstraction:
     method : str
         One of :data:`METHODS`.
     status : str
-        ``optimal``, ``time_limit``, ``interrupted`` or ``infeasible``.
+        ``optimal``, ``time_limit``, ``interrupted`` or ``infeasible``; ``feasible`` for
+        ``greedy``, a tree within the budget that nothing proves optimal.
     objective : float
         The solved form's objective in nats: I_Y (rate form, Q-tree search) or I_X (relevance).
     dual_bound : float or None
@@ -545,6 +548,49 @@ def _lagrangian_tree_within(tree: QuadTree, form: str, bound: float) -> np.ndarr
     return best
 
 
+def greedy_tree(tree: QuadTree, *, D=None, D_hat=None) -> Abstraction:
+    """
+    Return the greedy ratio tree: expand, best dIy / dIx first, what the budget allows.
+
+    Of the core nodes whose parent is expanded, the one of the highest dIy / dIx on its path
+    from the root is expanded next; a node that does not fit in D is skipped with its subtree
+    (rate), and expansion stops once I_Y reaches D_hat (relevance). See
+    :func:`~ib_abstraction_ros.tree_knapsack.greedy.ratio_greedy`. Every ``milp`` solve
+    starts from this tree, so no ``milp`` result is worse.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    D, D_hat : float, optional
+        Exactly one: the rate budget or the relevance floor, in nats.
+
+    Returns
+    -------
+    Abstraction
+        The tree, status ``feasible``. Its ``dual_bound`` is the fractional knapsack bound
+        without the tree constraints, a relaxation.
+
+    Raises
+    ------
+    InputError
+        If the budget is out of range.
+    SolverError
+        If D_hat exceeds I(X;Y).
+
+    """
+    form, bound = _validate_budget(D, D_hat)
+    started = time.perf_counter()
+    core = informative_core(tree)
+    if form == 'relevance':
+        bound = _reachable_floor(tree, bound, math.fsum(core.gain))
+    expanded = np.zeros(tree.num_nodes, dtype=bool)
+    expanded[core.ids[ratio_greedy(core.cost, core.gain, core.parent, form, bound)]] = True
+    return _finish(tree, expanded, method='greedy', status='feasible', form=form,
+                   dual_bound=fractional_bound(core.cost, core.gain, form, bound),
+                   seconds=time.perf_counter() - started)
+
+
 def qtree_search(tree: QuadTree, beta=None, *, D=None, D_hat=None) -> Abstraction:
     """
     Maximise I_Y - I_X / beta over pruned trees by the bottom-up Q recursion.
@@ -660,7 +706,7 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
     D, D_hat : float, optional
         Exactly one, except for ``qtree`` given ``beta``, which then ignores them.
     method : str
-        ``milp``, ``milp-full``, ``qtree`` or ``relaxation``.
+        ``milp``, ``milp-full``, ``qtree``, ``relaxation`` or ``greedy``.
     beta : float, optional
         Q-tree search's trade-off parameter.
     time_limit : float
@@ -689,5 +735,7 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
         return qtree_search(tree, beta, D=None if beta else D, D_hat=None if beta else D_hat)
     if method == 'relaxation':
         return convex_relaxation(tree, D=D, D_hat=D_hat, time_limit=time_limit)
+    if method == 'greedy':
+        return greedy_tree(tree, D=D, D_hat=D_hat)
     return solve_milp(tree, D=D, D_hat=D_hat, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
                       full=method == 'milp-full', start=start)

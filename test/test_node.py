@@ -189,7 +189,7 @@ BAD_PARAMETERS = [
     ('unknown_probability', 1.5), ('unknown_probability', -0.1), ('time_limit', 0.0),
     ('time_limit', -1.0), ('time_limit', math.inf), ('mip_rel_gap', -1e-3),
     ('mip_rel_gap', math.nan), ('max_cells', 0), ('default_map', 'terrain'),
-    ('default_map_delay', 1.0),
+    ('default_map_delay', 1.0), ('method', 'simplex'),
 ]
 
 
@@ -323,6 +323,25 @@ def test_relevance_mode(ros):
     assert abstraction.I_Y >= 0.12
     check_against_core(grid, markers, diagnostics, source, abstraction, tree)
     assert status_of(diagnostics)[1]['budget_mode'] == 'relevance'
+
+
+@pytest.mark.parametrize('method', ['greedy', 'qtree', 'milp-full'])
+def test_method_picks_the_solver_and_the_diagnostics_name_it(ros, method):
+    occupancy = small_map(3)
+    source = ros.publish(occupancy, sec=4)
+    ros.start(D=2.5, method=method)
+    grid, _, diagnostics = ros.wait_result(1)
+    tree, abstraction = core(occupancy, D=2.5, method=method)
+    np.testing.assert_array_equal(
+        conversions.occupancy_grid_to_array(grid),
+        abstraction.leaves.paint(expected_values(abstraction, occupancy)))
+    assert grid.info == source.info
+    status, values = status_of(diagnostics)
+    assert values['method'] == method and values['status'] == abstraction.status
+    assert values['fallback'] == 'False'
+    assert math.isclose(float(values['I_Y']), abstraction.I_Y, rel_tol=1e-8, abs_tol=1e-12)
+    assert status.level == (DiagnosticStatus.OK if abstraction.status == 'optimal'
+                            else DiagnosticStatus.WARN)
 
 
 def test_relevance_floor_above_the_information_is_reported(ros):

@@ -1,0 +1,169 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The greedy ratio tree of a tree knapsack, and the fractional bound that goes with it.
+
+Greedy: of the nodes whose parent is chosen, choose the one of the highest gain per cost,
+and skip (with its subtree) a node that does not fit (rate form), or stop once the gain
+reaches the floor (relevance form). A best-first walk of that kind takes the nodes in the
+order of their bottleneck ratio ``b_t = min(g_t / c_t, b_parent)``, highest first: once a
+node is taken, its children of higher ratio are the best nodes left. Ties go by index, so
+that every node comes after its parent and, in a preorder tree, a subtree of equal
+bottlenecks (zero-gain nodes above informative ones) is walked whole before the next. The
+walk is that order, taken in whole prefixes.
+"""
+
+import math
+
+import numpy as np
+
+__all__ = ['fractional_bound', 'greedy_order', 'ratio_greedy']
+
+
+def _depths(parent: np.ndarray) -> np.ndarray:
+    """Return the depth of every node of a tree with ``parent[i] < i``, roots at depth 0."""
+    depth = np.zeros(parent.size, np.int64)
+    ancestor = parent.copy()
+    while True:
+        below_root = ancestor >= 0
+        if not below_root.any():
+            return depth
+        depth[below_root] += 1
+        ancestor[below_root] = parent[ancestor[below_root]]
+
+
+def _ratios(cost: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """Return gain per cost; a node of cost 0 is free to take, its ratio infinite."""
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return np.where(cost > 0, gain / np.where(cost > 0, cost, 1.0), np.inf)
+
+
+def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """
+    Return the nodes in the greedy's order: bottleneck ratio down, then index.
+
+    Parameters
+    ----------
+    cost, gain : numpy.ndarray
+        Non-negative cost and gain per node.
+    parent : numpy.ndarray
+        Parent per node, ``parent[i] < i``, -1 at a root.
+
+    Returns
+    -------
+    numpy.ndarray
+        A permutation of the nodes in which every node comes after its parent.
+
+    """
+    depth = _depths(parent)
+    bottleneck = _ratios(cost, gain)
+    by_depth = np.argsort(depth, kind='stable')
+    starts = np.searchsorted(depth[by_depth], np.arange(int(depth.max(initial=0)) + 2))
+    for level in range(1, starts.size - 1):
+        nodes = by_depth[starts[level]:starts[level + 1]]
+        bottleneck[nodes] = np.minimum(bottleneck[nodes], bottleneck[parent[nodes]])
+    return np.lexsort((np.arange(parent.size), -bottleneck))
+
+
+def _with_subtrees(dropped: np.ndarray, parent: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """Return dropped with every descendant of a dropped node; order has parents first."""
+    dropped = dropped.copy()
+    has_parent = order[parent[order] >= 0]
+    while True:
+        below = has_parent[dropped[parent[has_parent]] & ~dropped[has_parent]]
+        if below.size == 0:
+            return dropped
+        dropped[below] = True
+
+
+def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
+                 bound: float) -> np.ndarray:
+    """
+    Return the greedy ratio tree of a budget: an ancestor-closed set of nodes.
+
+    Parameters
+    ----------
+    cost, gain : numpy.ndarray
+        Non-negative cost and gain per node.
+    parent : numpy.ndarray
+        Parent per node, ``parent[i] < i``, -1 at a root.
+    form : str
+        ``'rate'`` (cost at most ``bound``) or ``'relevance'`` (gain at least ``bound``).
+    bound : float
+        The budget D or the floor D_hat.
+
+    Returns
+    -------
+    numpy.ndarray
+        Boolean mask of the chosen nodes. Rate: within the budget by an exactly rounded sum.
+        Relevance: the shortest prefix of the order that reaches the floor, every node if
+        none does.
+
+    """
+    order = greedy_order(cost, gain, parent)
+    chosen = np.zeros(parent.size, bool)
+    if form != 'rate':
+        if bound <= 0:
+            return chosen
+        reached = np.cumsum(gain[order]) >= bound * (1.0 + 1e-12)
+        last = int(np.argmax(reached)) if reached.any() else order.size - 1
+        chosen[order[:last + 1]] = True
+        if math.fsum(gain[chosen]) < bound:
+            chosen[:] = True
+        return chosen
+    dropped = np.zeros(parent.size, bool)
+    # Each round takes the longest prefix of the nodes left that fits, then drops the node
+    # that did not fit and whatever can no longer fit, with their subtrees.
+    while True:
+        spare = bound - math.fsum(cost[chosen])
+        left = order[~(chosen | dropped)[order]]
+        too_big = left[cost[left] > spare * (1.0 - 1e-12)]
+        if too_big.size:
+            dropped[too_big] = True
+            dropped = _with_subtrees(dropped, parent, order)
+            left = order[~(chosen | dropped)[order]]
+        fits = int(np.searchsorted(np.cumsum(cost[left]), spare * (1.0 - 1e-12), 'right'))
+        chosen[left[:fits]] = True
+        if fits == left.size:
+            break
+        dropped[left[fits]] = True
+        dropped = _with_subtrees(dropped, parent, order)
+    # A running sum of many costs may round below the exact one: drop the last nodes taken
+    # (children come after their parents) until the exactly rounded sum fits.
+    taken = order[chosen[order]]
+    while taken.size and math.fsum(cost[taken]) > bound:
+        taken = taken[:-max(1, taken.size // 1000)]
+    chosen[:] = False
+    chosen[taken] = True
+    return chosen
+
+
+def fractional_bound(cost: np.ndarray, gain: np.ndarray, form: str, bound: float) -> float:
+    """
+    Return the fractional knapsack bound without the tree constraints, a relaxation.
+
+    Rate: an upper bound on the gain of any set of cost at most ``bound``. Relevance: a lower
+    bound on the cost of any set of gain at least ``bound``.
+    """
+    order = np.argsort(-_ratios(cost, gain), kind='stable')
+    rate = form == 'rate'
+    weight, value = (cost[order], gain[order]) if rate else (gain[order], cost[order])
+    filled = np.cumsum(weight)
+    whole = int(np.searchsorted(filled, bound, side='right' if rate else 'left'))
+    total = math.fsum(value[:whole])
+    if whole < weight.size and weight[whole] > 0:
+        room = bound - (filled[whole - 1] if whole else 0.0)
+        total += value[whole] * min(max(room / weight[whole], 0.0), 1.0)
+    return total
