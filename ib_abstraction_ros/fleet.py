@@ -45,9 +45,9 @@ import time
 import numpy as np
 
 from .errors import InputError
-from .frontier import TreeKnapsack
 from .quadtree import QuadTree
 from .solvers import informative_core
+from .tree_knapsack import TreeKnapsack
 
 __all__ = [
     'TRADEOFF_COLUMNS',

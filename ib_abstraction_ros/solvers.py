@@ -37,8 +37,8 @@ import highspy
 import numpy as np
 
 from .errors import InputError, SolverError
-from .frontier import TreeKnapsack
 from .quadtree import Leaves, level_offset, QuadTree
+from .tree_knapsack import TreeKnapsack
 
 __all__ = [
     'Abstraction',

@@ -17,11 +17,11 @@
 import math
 import time
 
-from ib_abstraction_ros import frontier
 from ib_abstraction_ros.errors import InputError
-from ib_abstraction_ros.frontier import KnapsackResult, TreeKnapsack
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
+from ib_abstraction_ros.tree_knapsack import bounds, levels, pareto, search
+from ib_abstraction_ros.tree_knapsack import KnapsackResult, TreeKnapsack
 import numpy as np
 import pytest
 
@@ -171,9 +171,10 @@ def test_quadtree_core_matches_brute_force(seed):
 def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
     # Every merge's grid taken a few pairs at a time and cut down to single pairs, and the
     # Lagrangian tables and the bounds done a few nodes at a time.
-    monkeypatch.setattr(frontier, '_LEAF_PAIRS', 1)
-    monkeypatch.setattr(frontier, '_PAIR_CHUNK', 3)
-    monkeypatch.setattr(frontier, '_CHUNK', 2)
+    monkeypatch.setattr(pareto, '_LEAF_PAIRS', 1)
+    monkeypatch.setattr(pareto, '_PAIR_CHUNK', 3)
+    monkeypatch.setattr(levels, '_CHUNK', 2)
+    monkeypatch.setattr(bounds, '_CHUNK', 2)
     rng = np.random.default_rng(2000 + seed)
     for trial in range(40):
         cost, gain, parent = random_instance(rng, trial)
@@ -189,9 +190,10 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
     core = grid_core(5, size=32)
     bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-    monkeypatch.setattr(frontier, '_LEAF_PAIRS', 2)
-    monkeypatch.setattr(frontier, '_PAIR_CHUNK', 64)
-    monkeypatch.setattr(frontier, '_CHUNK', 5)
+    monkeypatch.setattr(pareto, '_LEAF_PAIRS', 2)
+    monkeypatch.setattr(pareto, '_PAIR_CHUNK', 64)
+    monkeypatch.setattr(levels, '_CHUNK', 5)
+    monkeypatch.setattr(bounds, '_CHUNK', 5)
     screened = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
     assert plain.optimal and screened.optimal
     assert screened.value == plain.value
@@ -216,8 +218,8 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
     rng = np.random.default_rng(300 + seed)
     nseg = int(rng.integers(1, 6))
     parent = np.r_[-1, np.zeros(nseg - 1, np.int64)]
-    tree = frontier._Tree(rng.random(nseg), rng.random(nseg), parent)
-    lams = frontier._coarse_grid(tree)
+    tree = levels._Tree(rng.random(nseg), rng.random(nseg), parent)
+    lams = bounds._coarse_grid(tree)
     q_plus, outside = tree.lagrangian(lams)
     P = np.arange(nseg)
     a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60)
@@ -230,19 +232,19 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
     ib = b_off[seg] + np.arange(rows.size) - np.repeat(row_start, b_len[a_seg])
     c, g = acc_c[ia] + ch_c[ib], acc_g[ia] + ch_g[ib]
     for form in ('rate', 'rel'):
-        ctx = frontier._Ctx(tree, form, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
-                            outside, None)
+        ctx = bounds._Ctx(tree, form, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
+                          outside, None)
         fc = np.zeros(nseg)
         scores = ctx.score(c + tree.cost[seg], g + tree.gain[seg], outside, fc, seg)
         finite = scores[np.isfinite(scores)]
         for thr in [None] + [float(np.quantile(finite, q)) for q in (0.2, 0.6, 0.95)]:
             ctx.thr = thr
-            sel = frontier._seg_pareto(seg, c, g)
+            sel = pareto._seg_pareto(seg, c, g)
             sel = sel[ctx.keep(c[sel] + tree.cost[seg[sel]], g[sel] + tree.gain[seg[sel]],
                                outside, fc, seg[sel])]
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
-            got = frontier._merge(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c, ch_g,
-                                  tree.cost, tree.gain, outside, fc)
+            got = pareto._merge(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c, ch_g,
+                                tree.cost, tree.gain, outside, fc)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
 
@@ -300,7 +302,7 @@ def test_any_start_leaves_the_optimum():
 
 def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
     # Every verification tries the incumbent early; the first try runs out of its budget.
-    monkeypatch.setattr(frontier, '_FLAT_RUNS', math.inf)
+    monkeypatch.setattr(search, '_FLAT_RUNS', math.inf)
     attempt = TreeKnapsack._attempt
     budgets = []
 
@@ -314,9 +316,9 @@ def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatc
         bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
         budgets.clear()
         result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(frontier, '_FLAT_RUNS', 0.0)
+        monkeypatch.setattr(search, '_FLAT_RUNS', 0.0)
         plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(frontier, '_FLAT_RUNS', math.inf)
+        monkeypatch.setattr(search, '_FLAT_RUNS', math.inf)
         assert result.optimal and plain.optimal
         assert result.value == plain.value == result.bound
     assert budgets
@@ -327,11 +329,11 @@ def test_greedy_keeps_a_feasible_closed_set_and_never_worsens_it(form):
     rng = np.random.default_rng(17)
     for trial in range(60):
         cost, gain, parent = random_instance(rng, trial)
-        tree = frontier._Tree(cost, gain, parent)
+        tree = levels._Tree(cost, gain, parent)
         rate = form == 'rate'
         bound = (cost.sum() if rate else math.fsum(gain)) * rng.choice([0.2, 0.5, 0.8])
         start = np.zeros(parent.size, bool) if rate else np.ones(parent.size, bool)
-        chosen = frontier._greedy(tree, start, bound, rate)
+        chosen = search._greedy(tree, start, bound, rate)
         assert all(not chosen[i] or chosen[parent[i]] for i in range(1, parent.size))
         if rate:
             assert math.fsum(cost[chosen]) <= bound
@@ -380,7 +382,7 @@ def test_deadline_during_solve(monkeypatch, checks):
                         ('relevance', 0.5 * math.fsum(core.gain))):
         exact = solver.solve(form, bound)
         calls = iter(range(10 ** 9))
-        monkeypatch.setattr(frontier.time, 'monotonic',
+        monkeypatch.setattr(search.time, 'monotonic',
                             lambda: 0.0 if next(calls) < checks else 2.0)
         result = solver.solve(form, bound, deadline=1.0)
         monkeypatch.undo()

@@ -1,0 +1,57 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+An exact solver for the tree knapsack of the informative core.
+
+The tree is given in preorder (``parent[i] < i``, ``parent[0] = -1``) with a cost c >= 0 and
+a gain g >= 0 per node. A solution is an ancestor-closed set z of nodes:
+
+- rate form: maximise g.z subject to c.z <= D, ties broken by the lower cost;
+- relevance form: minimise c.z subject to g.z >= D_hat, ties broken by the higher gain;
+
+and no chosen node has a chosen subtree of total gain exactly 0.
+
+The algorithm:
+
+1. Lagrangian tables. For a grid of multipliers lam_k, bottom-up
+   ``Q_t = g_t - lam c_t + sum_ch max(0, Q_ch)`` and top-down
+   ``Out_t = Out_p + Q_p - max(0, Q_t)``. For any set containing t, the (gain - lam cost) of
+   its part outside subtree(t) is at most ``Out_t``.
+2. Top scenarios. Much of the Lagrangian gap comes from a few big, low-ratio nodes at the
+   top of the quadtree. A DFS with bound pruning enumerates the ancestor-closed subsets sigma
+   of the top tree ``T0 = {level <= k0}``; each sigma fixes those nodes, and the forest below
+   has a tighter Lagrangian bound. Once an incumbent is known, the top tree grows a level at a
+   time while the enumeration against the incumbent stays small and tightens the bound.
+3. Per scenario, an exact bottom-up Pareto DP over subtree frontiers, level by level and
+   vectorised over all nodes of a level (ragged numpy arrays). Every frontier point, partial
+   sums included, is pruned with ``g + min_k [lam_k (D - c) + Out_k] < LB`` (rate) or the
+   analogous cost bound (relevance), plus the cost cap from forced ancestors. Two frontiers
+   are merged by refining their grid of pairs in blocks: a block goes whole when a pair
+   already made dominates its cheapest corner or its best corner misses the bound of one
+   multiplier, linear in the pair; pairs are made only in the small blocks left.
+4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
+   trimmed (relevance), a given start, and a beam run on the best scenarios give a feasible
+   incumbent. An exact run at a threshold t prunes every point whose bound misses t, so it
+   finds the optimum if the optimum reaches t and proves that it does not otherwise. Runs at
+   thresholds from just inside the bound out towards the incumbent (a threshold near the bound
+   prunes far more) end with the first that finds a set; runs at the incumbent itself, less
+   the relative gap allowed, are tried between them where the runs cost alike.
+
+Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
+"""
+
+from .search import KnapsackResult, TreeKnapsack
+
+__all__ = ['KnapsackResult', 'TreeKnapsack']
