@@ -173,8 +173,8 @@ def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
     # Lagrangian tables and the bounds done a few nodes at a time.
     monkeypatch.setattr(pareto, '_LEAF_PAIRS', 1)
     monkeypatch.setattr(pareto, '_PAIR_CHUNK', 3)
-    monkeypatch.setattr(levels, '_CHUNK', 2)
-    monkeypatch.setattr(bounds, '_CHUNK', 2)
+    monkeypatch.setattr(levels, '_TABLE_ROWS', 2)
+    monkeypatch.setattr(bounds, '_BOUND_ROWS', 2)
     rng = np.random.default_rng(2000 + seed)
     for trial in range(40):
         cost, gain, parent = random_instance(rng, trial)
@@ -192,8 +192,8 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
     monkeypatch.setattr(pareto, '_LEAF_PAIRS', 2)
     monkeypatch.setattr(pareto, '_PAIR_CHUNK', 64)
-    monkeypatch.setattr(levels, '_CHUNK', 5)
-    monkeypatch.setattr(bounds, '_CHUNK', 5)
+    monkeypatch.setattr(levels, '_TABLE_ROWS', 5)
+    monkeypatch.setattr(bounds, '_BOUND_ROWS', 5)
     screened = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
     assert plain.optimal and screened.optimal
     assert screened.value == plain.value
@@ -218,8 +218,8 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
     rng = np.random.default_rng(300 + seed)
     nseg = int(rng.integers(1, 6))
     parent = np.r_[-1, np.zeros(nseg - 1, np.int64)]
-    tree = levels._Tree(rng.random(nseg), rng.random(nseg), parent)
-    lams = bounds._coarse_grid(tree)
+    tree = levels.Tree(rng.random(nseg), rng.random(nseg), parent)
+    lams = bounds.coarse_grid(tree)
     q_plus, outside = tree.lagrangian(lams)
     P = np.arange(nseg)
     a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60)
@@ -232,19 +232,19 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
     ib = b_off[seg] + np.arange(rows.size) - np.repeat(row_start, b_len[a_seg])
     c, g = acc_c[ia] + ch_c[ib], acc_g[ia] + ch_g[ib]
     for form in ('rate', 'rel'):
-        ctx = bounds._Ctx(tree, form, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
-                          outside, None)
+        ctx = bounds.Objective(tree, form, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
+                               outside, None)
         fc = np.zeros(nseg)
         scores = ctx.score(c + tree.cost[seg], g + tree.gain[seg], outside, fc, seg)
         finite = scores[np.isfinite(scores)]
         for thr in [None] + [float(np.quantile(finite, q)) for q in (0.2, 0.6, 0.95)]:
-            ctx.thr = thr
-            sel = pareto._seg_pareto(seg, c, g)
+            ctx.threshold = thr
+            sel = pareto.segment_pareto(seg, c, g)
             sel = sel[ctx.keep(c[sel] + tree.cost[seg[sel]], g[sel] + tree.gain[seg[sel]],
                                outside, fc, seg[sel])]
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
-            got = pareto._merge(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c, ch_g,
-                                tree.cost, tree.gain, outside, fc)
+            got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c,
+                                     ch_g, tree.cost, tree.gain, outside, fc)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
 
@@ -329,7 +329,7 @@ def test_greedy_keeps_a_feasible_closed_set_and_never_worsens_it(form):
     rng = np.random.default_rng(17)
     for trial in range(60):
         cost, gain, parent = random_instance(rng, trial)
-        tree = levels._Tree(cost, gain, parent)
+        tree = levels.Tree(cost, gain, parent)
         rate = form == 'rate'
         bound = (cost.sum() if rate else math.fsum(gain)) * rng.choice([0.2, 0.5, 0.8])
         start = np.zeros(parent.size, bool) if rate else np.ones(parent.size, bool)

@@ -12,196 +12,246 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The objective context, its bound tests, the dual values and the multiplier grids."""
+
+"""The objective of a solve, its bound tests, the dual values and the multiplier grids."""
 
 import math
 import time
 
 import numpy as np
 
-from .levels import _CHUNK
+from .levels import Tree
 
+# Rows of a bound computed at once.
+_BOUND_ROWS = 1 << 16
 # Trees larger than this get fewer far multipliers.
 _WIDE_NODES = 250_000
 _SUM_SLACK = 1e-12
-
-
 # Relevance bounds divide by the multipliers: rounding of about this relative size in the
 # Lagrangian values is magnified by 1 / lam.
 _ROUNDING = 1e-14
 
 
-class _Timeout(Exception):
+class Timeout(Exception):
     """The deadline of a solve has passed."""
 
 
-def _check_deadline(deadline):
-    """Raise _Timeout if the monotonic clock is past the deadline."""
+def check_deadline(deadline: float | None) -> None:
+    """Raise Timeout if the monotonic clock is past the deadline."""
     if deadline is not None and time.monotonic() > deadline:
-        raise _Timeout
+        raise Timeout
 
 
-class _Ctx:
-    """The objective, its Lagrangian tables and the bound tests."""
+class Objective:
+    """
+    The objective of a solve, its Lagrangian tables and the bound tests.
 
-    def __init__(self, tree, form, budget, lams, Qp, Out, deadline):
-        self.t = tree
+    Attributes
+    ----------
+    threshold : float or None
+        The incumbent the points must reach: a lower bound on the gain (rate) or an upper
+        bound on the cost (relevance); None keeps every feasible point.
+    beam : int
+        If > 0, heuristic mode: each node also keeps its best ``beam`` points.
+    cost_cap, gain_floor : float
+        The budget with the rounding slack of plainly summed points.
+    positive, inverse, zero : numpy.ndarray
+        The multipliers with 1 / lam finite, those inverses, and the others.
+    screen : int
+        The multiplier whose linear bound screens the blocks of a merge.
+    rounding : float
+        The rounding a relevance bound may carry.
+    tolerance : float
+        The slack of the pruning tests.
+
+    """
+
+    def __init__(self, tree: Tree, form: str, budget: float, lams: np.ndarray,
+                 q_plus: np.ndarray, outside: np.ndarray | None,
+                 deadline: float | None) -> None:
+        self.tree = tree
         self.form = form
-        self.B = float(budget)
+        self.budget = float(budget)
         self.lams = lams
-        self.Qp, self.Out = Qp, Out
+        self.q_plus, self.outside = q_plus, outside
         self.deadline = deadline
-        self.thr = None           # lower bound on gain (rate) / upper bound on cost (rel)
-        self.beam = 0             # > 0: heuristic mode, also keep the best `beam` points per node
-        self.gscale = max(float(tree.gain.sum()), 1e-300)
-        self.cscale = max(float(tree.cost.sum()), 1e-300)
+        self.threshold = None
+        self.beam = 0
+        self.gain_scale = max(float(tree.gain.sum()), 1e-300)
+        self.cost_scale = max(float(tree.cost.sum()), 1e-300)
         # Screens on plainly summed points allow for rounding; the chosen set is then checked
         # with exactly rounded sums.
-        self.cap = self.B + _SUM_SLACK * self.cscale
-        self.floor = self.B - _SUM_SLACK * self.gscale
-        pos = lams > 1.0 / np.finfo(np.float64).max     # 1 / lam is finite
-        self.ipos = np.flatnonzero(pos)
-        self.invl = 1.0 / lams[pos]
-        self.izero = np.flatnonzero(~pos)
-        self.kscreen = int(np.argmax(lams)) if pos.any() else 0
-        # The rounding a bound may carry, and the slack of the pruning tests.
+        self.cost_cap = self.budget + _SUM_SLACK * self.cost_scale
+        self.gain_floor = self.budget - _SUM_SLACK * self.gain_scale
+        positive = lams > 1.0 / np.finfo(np.float64).max     # 1 / lam is finite
+        self.positive = np.flatnonzero(positive)
+        self.inverse = 1.0 / lams[positive]
+        self.zero = np.flatnonzero(~positive)
+        self.screen = int(np.argmax(lams)) if positive.any() else 0
         rate = form == 'rate'
-        self.rounding = 0.0 if rate or not pos.any() else \
-            _ROUNDING * self.gscale * float(self.invl.max())
-        self.tol = 1e-11 * (self.gscale if rate else self.cscale) + self.rounding
+        self.rounding = 0.0 if rate or not positive.any() else \
+            _ROUNDING * self.gain_scale * float(self.inverse.max())
+        self.tolerance = 1e-11 * (self.gain_scale if rate else self.cost_scale) + self.rounding
 
-    def score(self, c, g, On, fcn, seg):
+    def score(self, c: np.ndarray, g: np.ndarray, outside: np.ndarray, forced_cost: np.ndarray,
+              rows: np.ndarray) -> np.ndarray:
         """
         Bound the objective of any completion of the points.
 
         Rate: an upper bound on the total gain, -inf if the cost is infeasible. Relevance: a
-        lower bound on the total cost, inf if the gain is infeasible. On and fcn are the
-        per-node outside Lagrangian values and forced outside cost; seg is the node row of
-        each point.
+        lower bound on the total cost, inf if the gain is infeasible. outside and forced_cost
+        are the per-node outside values and forced outside cost; rows is the node row of each
+        point.
         """
-        B = self.B
-        out = np.empty(c.size)
-        for s in range(0, c.size, _CHUNK):
-            _check_deadline(self.deadline)
-            e = min(s + _CHUNK, c.size)
-            cs, gs, Os, fs = c[s:e], g[s:e], On[seg[s:e]], fcn[seg[s:e]]
+        budget = self.budget
+        scores = np.empty(c.size)
+        for start in range(0, c.size, _BOUND_ROWS):
+            check_deadline(self.deadline)
+            stop = min(start + _BOUND_ROWS, c.size)
+            c_part, g_part = c[start:stop], g[start:stop]
+            outside_part, forced_part = outside[rows[start:stop]], forced_cost[rows[start:stop]]
             if self.form == 'rate':
-                v = gs + (self.lams[None, :] * (B - cs[:, None]) + Os).min(1)
-                v[cs + fs > self.cap] = -np.inf
+                bound = g_part + (self.lams[None, :] * (budget - c_part[:, None])
+                                  + outside_part).min(1)
+                bound[c_part + forced_part > self.cost_cap] = -np.inf
             else:
-                need = ((B - gs[:, None] - Os[:, self.ipos]) * self.invl[None, :]).max(1)
-                v = cs + np.maximum(need, fs)
-                if self.izero.size:
-                    v[gs + Os[:, self.izero[0]] < B - 1e-11 * self.gscale] = np.inf
-            out[s:e] = v
-        return out
+                need = ((budget - g_part[:, None] - outside_part[:, self.positive])
+                        * self.inverse[None, :]).max(1)
+                bound = c_part + np.maximum(need, forced_part)
+                if self.zero.size:
+                    unreachable = (g_part + outside_part[:, self.zero[0]]
+                                   < budget - 1e-11 * self.gain_scale)
+                    bound[unreachable] = np.inf
+            scores[start:stop] = bound
+        return scores
 
-    def keep(self, c, g, On, fcn, seg):
+    def keep(self, c: np.ndarray, g: np.ndarray, outside: np.ndarray, forced_cost: np.ndarray,
+             rows: np.ndarray) -> np.ndarray:
         """
         Return the mask of the candidate points to keep.
 
-        c and g are the subtree-part totals of the points; On is the (m, K) outside Lagrangian
-        value per node, not-yet-merged children included; fcn is the forced outside cost per
-        node; seg is the node row of each point.
+        c and g are the subtree-part totals of the points; outside is the (m, K) outside value
+        per node, not-yet-merged children included; forced_cost is the forced outside cost per
+        node; rows is the node row of each point.
         """
-        if self.form == 'rate' and self.thr is None:
-            return c + fcn[seg] <= self.cap
-        sc = self.score(c, g, On, fcn, seg)
+        if self.form == 'rate' and self.threshold is None:
+            return c + forced_cost[rows] <= self.cost_cap
+        scores = self.score(c, g, outside, forced_cost, rows)
         rate = self.form == 'rate'
-        if self.thr is None:
-            k = sc < np.inf
+        if self.threshold is None:
+            kept = scores < np.inf
         elif rate:
-            k = sc >= self.thr - self.tol
+            kept = scores >= self.threshold - self.tolerance
         else:
-            k = sc <= self.thr + self.tol
+            kept = scores <= self.threshold + self.tolerance
         if self.beam and c.size:
-            el = np.flatnonzero(np.isfinite(sc) & ~k)
-            if el.size:
-                o = el[np.lexsort((-sc[el] if rate else sc[el], seg[el]))]
-                so = seg[o]
-                st = np.r_[0, np.flatnonzero(so[1:] != so[:-1]) + 1]
-                ln = np.diff(np.r_[st, so.size])
-                rank = np.arange(so.size) - np.repeat(st, ln)
-                k[o[rank < self.beam]] = True
+            dropped = np.flatnonzero(np.isfinite(scores) & ~kept)
+            if dropped.size:
+                order = dropped[np.lexsort((-scores[dropped] if rate else scores[dropped],
+                                            rows[dropped]))]
+                ordered_rows = rows[order]
+                starts = np.r_[0, np.flatnonzero(ordered_rows[1:] != ordered_rows[:-1]) + 1]
+                lengths = np.diff(np.r_[starts, ordered_rows.size])
+                rank = np.arange(ordered_rows.size) - np.repeat(starts, lengths)
+                kept[order[rank < self.beam]] = True
             if not rate:
                 # Relevance: also keep each node's max-gain point so a feasible root point
                 # survives.
-                el = np.flatnonzero(np.isfinite(sc))
-                if el.size:
-                    o = el[np.lexsort((-g[el], seg[el]))]
-                    so = seg[o]
-                    first = np.r_[True, so[1:] != so[:-1]]
-                    k[o[first]] = True
-        return k
+                finite = np.flatnonzero(np.isfinite(scores))
+                if finite.size:
+                    order = finite[np.lexsort((-g[finite], rows[finite]))]
+                    ordered_rows = rows[order]
+                    first = np.r_[True, ordered_rows[1:] != ordered_rows[:-1]]
+                    kept[order[first]] = True
+        return kept
 
 
-def _bound(ctx, C, G, V):
-    """Bound a partial scenario: upper bound on gain (rate), lower bound on cost (relevance)."""
-    lam = ctx.lams
-    if ctx.form == 'rate':
-        if C > ctx.B:
+def top_bound(objective: Objective, cost: float, gain: float, roots_value: np.ndarray) -> float:
+    """
+    Bound a partial top assignment: upper bound on gain (rate), lower bound on cost (relevance).
+
+    cost and gain are the totals of its chosen top nodes, roots_value the sum of Q+ over the
+    subtrees still open, per multiplier.
+    """
+    lams = objective.lams
+    budget = objective.budget
+    if objective.form == 'rate':
+        if cost > budget:
             return -math.inf
-        return G + float(np.min(lam * (ctx.B - C) + V))
-    if ctx.izero.size and G + V[ctx.izero[0]] < ctx.B - 1e-11 * ctx.gscale:
+        return gain + float(np.min(lams * (budget - cost) + roots_value))
+    if (objective.zero.size
+            and gain + roots_value[objective.zero[0]] < budget - 1e-11 * objective.gain_scale):
         return math.inf
-    need = float(np.max((ctx.B - G - V[ctx.ipos]) * ctx.invl))
-    return C + max(need, 0.0)
+    need = float(np.max((budget - gain - roots_value[objective.positive]) * objective.inverse))
+    return cost + max(need, 0.0)
 
 
-def _coarse_grid(T):
+def coarse_grid(tree: Tree) -> np.ndarray:
     """Return the coarse multiplier grid of a tree."""
-    base = max(T.gain.sum(), 1e-300) / max(T.cost.sum(), 1e-300)
+    base = max(tree.gain.sum(), 1e-300) / max(tree.cost.sum(), 1e-300)
     return np.concatenate([[0.0], base * 2.0 ** np.linspace(-24, 12, 37)])
 
 
-def _scen_value(T, Qp, k0, mask):
-    """Return (C, G, V) of a scenario, V the sum of Qp over its forest roots per multiplier."""
-    top = np.flatnonzero(T.level <= k0)
-    ch = np.zeros(T.n, bool)
-    ch[top[mask]] = True
-    V = np.zeros(Qp.shape[1])
-    if k0 + 1 < T.nlev:
-        roots = T.levels[k0 + 1]
-        fr = roots[ch[T.parent[roots]]]
-        V = Qp[fr].sum(0)
-    return float(T.cost[ch].sum()), float(T.gain[ch].sum()), V
-
-
-def _dual_vals(form, B, lams, C, G, V):
-    """Return the dual bound of a scenario per multiplier."""
-    if form == 'rate':
-        return G + lams * (B - C) + V          # minimised over lambda
-    with np.errstate(divide='ignore', invalid='ignore'):
-        r = C + (B - G - V) / lams             # maximised over lambda > 0
-    r[lams <= 0] = -np.inf
-    return r
-
-
-def _refine_lambda(T, form, B, k0, mask, lams, Qp, rounds=3, npts=17):
-    """Zoom on the optimal multiplier of the scenario's dual, convex in lambda (Qp at lams)."""
-    lams = np.asarray(lams)
-    for r in range(rounds):
-        if r:
-            Qp = T.q_plus(lams)
-        C, G, V = _scen_value(T, Qp, k0, mask)
-        d = _dual_vals(form, B, lams, C, G, V)
-        i = int(np.argmin(d) if form == 'rate' else np.argmax(d))
-        lo = lams[max(i - 1, 0)]
-        hi = lams[min(i + 1, lams.size - 1)]
-        if lo <= 0:
-            lo = hi * 1e-3
-        lams = np.geomspace(lo, hi, npts)
-    return float(lams[npts // 2])
-
-
-def _fine_grid(T, lstar, span=0.25, nf=21):
+def top_value(tree: Tree, q_plus: np.ndarray, top_level: int,
+              mask: np.ndarray) -> tuple[float, float, np.ndarray]:
     """
-    Return the multipliers: dense around lstar, every half octave within 4, and every 2.
+    Return the cost, gain and roots value of a top assignment.
+
+    The roots value is the sum of q_plus over its forest roots, per multiplier.
+    """
+    top = np.flatnonzero(tree.level <= top_level)
+    chosen = np.zeros(tree.n, bool)
+    chosen[top[mask]] = True
+    roots_value = np.zeros(q_plus.shape[1])
+    if top_level + 1 < tree.level_count:
+        roots = tree.levels[top_level + 1]
+        forest_roots = roots[chosen[tree.parent[roots]]]
+        roots_value = q_plus[forest_roots].sum(0)
+    return float(tree.cost[chosen].sum()), float(tree.gain[chosen].sum()), roots_value
+
+
+def dual_values(form: str, budget: float, lams: np.ndarray, cost: float, gain: float,
+                roots_value: np.ndarray) -> np.ndarray:
+    """Return the dual bound of a top assignment per multiplier."""
+    if form == 'rate':
+        return gain + lams * (budget - cost) + roots_value          # minimised over lambda
+    with np.errstate(divide='ignore', invalid='ignore'):
+        duals = cost + (budget - gain - roots_value) / lams        # maximised over lambda > 0
+    duals[lams <= 0] = -np.inf
+    return duals
+
+
+def refine_multiplier(tree: Tree, form: str, budget: float, top_level: int, mask: np.ndarray,
+                      lams: np.ndarray, q_plus: np.ndarray, rounds: int = 3,
+                      points: int = 17) -> float:
+    """
+    Zoom on the optimal multiplier of a top assignment's dual, convex in lambda.
+
+    q_plus is the Q+ table at lams.
+    """
+    lams = np.asarray(lams)
+    for zoom in range(rounds):
+        if zoom:
+            q_plus = tree.q_plus(lams)
+        cost, gain, roots_value = top_value(tree, q_plus, top_level, mask)
+        duals = dual_values(form, budget, lams, cost, gain, roots_value)
+        best = int(np.argmin(duals) if form == 'rate' else np.argmax(duals))
+        low = lams[max(best - 1, 0)]
+        high = lams[min(best + 1, lams.size - 1)]
+        if low <= 0:
+            low = high * 1e-3
+        lams = np.geomspace(low, high, points)
+    return float(lams[points // 2])
+
+
+def fine_grid(tree: Tree, centre: float, span: float = 0.25, dense: int = 21) -> np.ndarray:
+    """
+    Return the multipliers: dense around centre, every half octave within 4, and every 2.
 
     On a tree of over _WIDE_NODES nodes the far ones are every 4 octaves, to keep the
     tables' memory down.
     """
-    stride = 2 if T.n <= _WIDE_NODES else 4
-    return np.unique(np.concatenate([_coarse_grid(T)[::stride],
-                                     lstar * 2.0 ** np.linspace(-4, 4, 17),
-                                     lstar * 2.0 ** np.linspace(-span, span, nf)]))
+    stride = 2 if tree.n <= _WIDE_NODES else 4
+    return np.unique(np.concatenate([coarse_grid(tree)[::stride],
+                                     centre * 2.0 ** np.linspace(-4, 4, 17),
+                                     centre * 2.0 ** np.linspace(-span, span, dense)]))

@@ -12,14 +12,17 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The level DP of a top assignment and the reconstruction of its chosen set."""
+
+"""The level DP of a top assignment, and the reconstruction of its chosen set."""
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from .bounds import _check_deadline
-from .pareto import _merge, _ragged_range, _seg_sum
+from .bounds import check_deadline, Objective
+from .levels import Tree
+from .pareto import merge_child, ragged_range, segment_sums
+from .top import TopAssignment
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,7 +57,24 @@ class LevelFrontier:
 
 @dataclass(frozen=True, slots=True)
 class LevelTrace:
-    """What the reconstruction needs of a level: its nodes, rounds and point sources."""
+    """
+    What the reconstruction needs of a level.
+
+    Attributes
+    ----------
+    nodes : numpy.ndarray
+        The active nodes of the level; the traces index them by row.
+    rounds : tuple of PointLinks
+        The back-pointers of each merge round: round r merged the child r of every node with
+        more than r children.
+    source : numpy.ndarray
+        Per frontier point, its point in the round of its node's last child, -1 if none.
+    empty : numpy.ndarray
+        Per frontier point, whether it is the empty point (the node not chosen).
+    child_count, child_start : numpy.ndarray
+        Per node row, its active children and the row of the first in the level below.
+
+    """
 
     nodes: np.ndarray
     rounds: tuple[PointLinks, ...]
@@ -64,139 +84,147 @@ class LevelTrace:
     child_start: np.ndarray
 
 
-def _dp(ctx, sc):
+def level_dp(objective: Objective, assignment: TopAssignment
+             ) -> tuple[np.ndarray, np.ndarray, list[LevelTrace | None]] | None:
     """
-    Run the exact pruned Pareto DP of a scenario.
+    Run the exact pruned Pareto DP of a top assignment.
 
-    Returns (C, G, store), the root frontier and the back-pointers, or None if nothing
-    survives.
+    Returns (cost, gain, traces), the root frontier and the back-pointers of every level, or
+    None if nothing survives.
     """
-    T = ctx.t
-    cost, gain = T.cost, T.gain
-    active, forced = sc.active, sc.forced
-    store = [None] * T.nlev
+    tree = objective.tree
+    cost, gain = tree.cost, tree.gain
+    active, forced = assignment.active, assignment.forced
+    traces = [None] * tree.level_count
     below = None
-    for L in range(T.nlev - 1, -1, -1):
-        _check_deadline(ctx.deadline)
-        nodes = T.levels[L]
+    for depth in range(tree.level_count - 1, -1, -1):
+        check_deadline(objective.deadline)
+        nodes = tree.levels[depth]
         nodes = nodes[active[nodes]]
-        m = nodes.size
-        if m == 0:
-            if L == 0:
+        count = nodes.size
+        if count == 0:
+            if depth == 0:
                 return None
             below = None
-            store[L] = None
+            traces[depth] = None
             continue
-        ct, gt = cost[nodes], gain[nodes]
-        out_n = sc.outside(nodes)
-        fc = sc.fc(nodes)
-        fr = forced[nodes]
+        node_cost, node_gain = cost[nodes], gain[nodes]
+        node_outside = assignment.outside(nodes)
+        forced_cost = assignment.forced_cost(nodes)
+        is_forced = forced[nodes]
         if below is not None:
-            cn = below.nodes
-            amap = np.full(T.levels[L].size, -1, np.int64)
-            amap[T.pos[nodes]] = np.arange(m)
-            cpar = amap[T.pos[T.parent[cn]]]
-            nch = np.bincount(cpar, minlength=m)
-            cstart = np.cumsum(nch) - nch
-            cval = sc.val(cn)
-            Cc, Gc, coff, clen = below.cost, below.gain, below.offset, below.length
+            child_nodes = below.nodes
+            row_of = np.full(tree.levels[depth].size, -1, np.int64)
+            row_of[tree.position[nodes]] = np.arange(count)
+            child_row = row_of[tree.position[tree.parent[child_nodes]]]
+            child_count = np.bincount(child_row, minlength=count)
+            child_start = np.cumsum(child_count) - child_count
+            child_values = assignment.values(child_nodes)
         else:
-            nch = np.zeros(m, np.int64)
-            cstart = np.zeros(m, np.int64)
-        maxr = int(nch.max())
+            child_count = np.zeros(count, np.int64)
+            child_start = np.zeros(count, np.int64)
+        most_children = int(child_count.max())
         rounds = []
-        acc_off = np.arange(m, dtype=np.int64)
-        acc_len = np.ones(m, np.int64)
-        accC = np.zeros(m)
-        accG = np.zeros(m)
-        if maxr:
+        acc_offset = np.arange(count, dtype=np.int64)
+        acc_length = np.ones(count, np.int64)
+        acc_cost = np.zeros(count)
+        acc_gain = np.zeros(count)
+        if most_children:
             # The outside of a partial point: the node's outside and its unmerged children.
-            outside = _seg_sum(cval, cpar, m)
-            outside += out_n
-            for r in range(maxr):
-                _check_deadline(ctx.deadline)
-                P = np.flatnonzero(nch > r)
-                cidx = cstart[P] + r
-                outside[P] -= cval[cidx]
-                seg, ia, ib, c, g = _merge(ctx, P, acc_off[P], acc_len[P], accC, accG,
-                                           coff[cidx], clen[cidx], Cc, Gc, ct, gt,
-                                           outside, fc)
-                newlen = np.bincount(seg, minlength=P.size)
-                acc_off = np.zeros(m, np.int64)
-                acc_off[P] = np.cumsum(newlen) - newlen
-                acc_len = np.zeros(m, np.int64)
-                acc_len[P] = newlen
-                accC, accG = c, g
-                rounds.append(MergeRound(PointLinks(ia, ib), acc_off, acc_len, accC, accG))
+            outside = segment_sums(child_values, child_row, count)
+            outside += node_outside
+            for merged in range(most_children):
+                check_deadline(objective.deadline)
+                merging = np.flatnonzero(child_count > merged)
+                child = child_start[merging] + merged
+                outside[merging] -= child_values[child]
+                segment, acc_point, child_point, c, g = merge_child(
+                    objective, merging, acc_offset[merging], acc_length[merging], acc_cost,
+                    acc_gain, below.offset[child], below.length[child], below.cost,
+                    below.gain, node_cost, node_gain, outside, forced_cost)
+                new_length = np.bincount(segment, minlength=merging.size)
+                acc_offset = np.zeros(count, np.int64)
+                acc_offset[merging] = np.cumsum(new_length) - new_length
+                acc_length = np.zeros(count, np.int64)
+                acc_length[merging] = new_length
+                acc_cost, acc_gain = c, g
+                rounds.append(MergeRound(PointLinks(acc_point, child_point), acc_offset,
+                                         acc_length, acc_cost, acc_gain))
         # Candidate points: a node with j children uses round j - 1, a leaf (0, 0); the empty
         # points of the free nodes come first.
-        pn = [np.flatnonzero(~fr)]
-        pc = [np.zeros(pn[0].size)]
-        pg = [np.zeros(pn[0].size)]
-        ps = [np.full(pn[0].size, -1, np.int64)]
-        ne = pn[0].size
-        leaf = np.flatnonzero(nch == 0)
-        pn.append(leaf)
-        pc.append(np.zeros(leaf.size))
-        pg.append(np.zeros(leaf.size))
-        ps.append(np.full(leaf.size, -1, np.int64))
-        for j in range(1, maxr + 1):
-            tj = np.flatnonzero(nch == j)
-            if tj.size == 0:
+        point_node = [np.flatnonzero(~is_forced)]
+        point_cost = [np.zeros(point_node[0].size)]
+        point_gain = [np.zeros(point_node[0].size)]
+        point_source = [np.full(point_node[0].size, -1, np.int64)]
+        empty_count = point_node[0].size
+        leaf = np.flatnonzero(child_count == 0)
+        point_node.append(leaf)
+        point_cost.append(np.zeros(leaf.size))
+        point_gain.append(np.zeros(leaf.size))
+        point_source.append(np.full(leaf.size, -1, np.int64))
+        for children in range(1, most_children + 1):
+            parents = np.flatnonzero(child_count == children)
+            if parents.size == 0:
                 continue
-            rd = rounds[j - 1]
-            idx = _ragged_range(rd.offset[tj], rd.length[tj])
-            pn.append(np.repeat(tj, rd.length[tj]))
-            pc.append(rd.cost[idx])
-            pg.append(rd.gain[idx])
-            ps.append(idx)
-        pn = np.concatenate(pn)
-        pc = np.concatenate(pc)
-        pg = np.concatenate(pg)
-        ps = np.concatenate(ps)
-        emp = np.zeros(pn.size, bool)
-        emp[:ne] = True
-        it = ~emp
-        pc[it] += ct[pn[it]]
-        pg[it] += gt[pn[it]]
-        k = np.ones(pn.size, bool)
-        k[it] = ctx.keep(pc[it], pg[it], out_n, fc, pn[it]) & ((pg[it] > 0) | fr[pn[it]])
-        pn, pc, pg, ps, emp = pn[k], pc[k], pg[k], ps[k], emp[k]
-        o = np.argsort(pn, kind='stable')
-        pn, pc, pg, ps, emp = pn[o], pc[o], pg[o], ps[o], emp[o]
-        ln = np.bincount(pn, minlength=m).astype(np.int64)
-        if (ln == 0).any():
-            return None     # a forced node lost all its points: the scenario is dead
-        off = np.cumsum(ln) - ln
-        store[L] = LevelTrace(nodes, tuple(rd.links for rd in rounds), ps, emp, nch, cstart)
-        below = LevelFrontier(nodes, off, ln, pc, pg)
-    return below.cost, below.gain, store
+            last_round = rounds[children - 1]
+            points = ragged_range(last_round.offset[parents], last_round.length[parents])
+            point_node.append(np.repeat(parents, last_round.length[parents]))
+            point_cost.append(last_round.cost[points])
+            point_gain.append(last_round.gain[points])
+            point_source.append(points)
+        point_node = np.concatenate(point_node)
+        point_cost = np.concatenate(point_cost)
+        point_gain = np.concatenate(point_gain)
+        point_source = np.concatenate(point_source)
+        point_empty = np.zeros(point_node.size, bool)
+        point_empty[:empty_count] = True
+        taken = ~point_empty
+        point_cost[taken] += node_cost[point_node[taken]]
+        point_gain[taken] += node_gain[point_node[taken]]
+        kept = np.ones(point_node.size, bool)
+        kept[taken] = (objective.keep(point_cost[taken], point_gain[taken], node_outside,
+                                      forced_cost, point_node[taken])
+                       & ((point_gain[taken] > 0) | is_forced[point_node[taken]]))
+        point_node, point_cost, point_gain = point_node[kept], point_cost[kept], point_gain[kept]
+        point_source, point_empty = point_source[kept], point_empty[kept]
+        order = np.argsort(point_node, kind='stable')
+        point_node, point_cost = point_node[order], point_cost[order]
+        point_gain = point_gain[order]
+        point_source, point_empty = point_source[order], point_empty[order]
+        length = np.bincount(point_node, minlength=count).astype(np.int64)
+        if (length == 0).any():
+            return None     # a forced node lost all its points: the top assignment is dead
+        offset = np.cumsum(length) - length
+        traces[depth] = LevelTrace(nodes, tuple(merge_round.links for merge_round in rounds),
+                                   point_source, point_empty, child_count, child_start)
+        below = LevelFrontier(nodes, offset, length, point_cost, point_gain)
+    return below.cost, below.gain, traces
 
 
-def _reconstruct(T, store, root_point):
+def reconstruct(tree: Tree, traces: list[LevelTrace | None], root_point: int) -> np.ndarray:
     """Return the chosen mask of a flat point index of the root frontier."""
-    chosen = np.zeros(T.n, bool)
-    sel_nodes = np.array([0], np.int64)
-    sel_pts = np.array([int(root_point)], np.int64)
-    for L in range(T.nlev):
-        st = store[L]
-        ne = ~st.empty[sel_pts]
-        sel_nodes, sel_pts = sel_nodes[ne], sel_pts[ne]
-        if sel_nodes.size == 0:
+    chosen = np.zeros(tree.n, bool)
+    rows = np.array([0], np.int64)
+    points = np.array([int(root_point)], np.int64)
+    for depth in range(tree.level_count):
+        trace = traces[depth]
+        taken = ~trace.empty[points]
+        rows, points = rows[taken], points[taken]
+        if rows.size == 0:
             break
-        chosen[st.nodes[sel_nodes]] = True
-        nch = st.child_count[sel_nodes]
-        if L + 1 >= T.nlev or nch.max() == 0:
+        chosen[trace.nodes[rows]] = True
+        child_count = trace.child_count[rows]
+        if depth + 1 >= tree.level_count or child_count.max() == 0:
             break
-        j = st.source[sel_pts].copy()
-        cn, cp = [], []
-        for r in range(int(nch.max()), 0, -1):
-            mk = np.flatnonzero(nch >= r)
-            prev, chi = st.rounds[r - 1].previous, st.rounds[r - 1].child
-            jj = j[mk]
-            cn.append(st.child_start[sel_nodes[mk]] + r - 1)
-            cp.append(chi[jj])
-            j[mk] = prev[jj]
-        sel_nodes = np.concatenate(cn)
-        sel_pts = np.concatenate(cp)
+        source = trace.source[points].copy()
+        child_rows, child_points = [], []
+        for merged in range(int(child_count.max()), 0, -1):
+            merging = np.flatnonzero(child_count >= merged)
+            links = trace.rounds[merged - 1]
+            at = source[merging]
+            child_rows.append(trace.child_start[rows[merging]] + merged - 1)
+            child_points.append(links.child[at])
+            source[merging] = links.previous[at]
+        rows = np.concatenate(child_rows)
+        points = np.concatenate(child_points)
     return chosen

@@ -12,76 +12,92 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The level structure of a preorder tree and its Lagrangian tables."""
+"""The level structure of a preorder tree and its Lagrangian tables Q+ and Out."""
 
 import numpy as np
 
-# Rows of a bound or a Lagrangian table computed at once.
-_CHUNK = 1 << 16
-
-
+# Rows of a Lagrangian table computed at once.
+_TABLE_ROWS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
 
 
-class _Tree:
+class Tree:
     """
     The level structure of a preorder tree.
 
     The nodes of one level, in index order, have non-decreasing parents, so the children of a
     node are contiguous in the next level's list.
+
+    Attributes
+    ----------
+    cost, gain, parent : numpy.ndarray
+        The tree, in preorder.
+    n : int
+        The number of nodes.
+    level : numpy.ndarray
+        The depth of each node, 0 at the root.
+    level_count : int
+        The number of levels.
+    levels : list of numpy.ndarray
+        The nodes of each level, in index order.
+    position : numpy.ndarray
+        The index of each node in its level's list.
+    ancestor_cost : numpy.ndarray
+        The total cost of each node's proper ancestors.
+
     """
 
-    def __init__(self, cost, gain, parent):
+    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> None:
         self.cost = cost
         self.gain = gain
         self.parent = parent
         n = self.n = parent.size
-        lev = np.zeros(n, np.int64)
-        a = parent.copy()
+        level = np.zeros(n, np.int64)
+        ancestor = parent.copy()
         while True:
-            m = a >= 0
-            if not m.any():
+            below_root = ancestor >= 0
+            if not below_root.any():
                 break
-            lev[m] += 1
-            a[m] = parent[a[m]]
-        self.level = lev
-        self.nlev = int(lev.max()) + 1
-        self.levels = [np.flatnonzero(lev == L) for L in range(self.nlev)]
-        pos = np.empty(n, np.int64)
+            level[below_root] += 1
+            ancestor[below_root] = parent[ancestor[below_root]]
+        self.level = level
+        self.level_count = int(level.max()) + 1
+        self.levels = [np.flatnonzero(level == depth) for depth in range(self.level_count)]
+        position = np.empty(n, np.int64)
         for nodes in self.levels:
-            pos[nodes] = np.arange(nodes.size)
-        self.pos = pos
-        anc = np.zeros(n)
-        for L in range(1, self.nlev):
-            nd = self.levels[L]
-            p = parent[nd]
-            anc[nd] = anc[p] + self.cost[p]
-        self.anccost = anc
+            position[nodes] = np.arange(nodes.size)
+        self.position = position
+        ancestor_cost = np.zeros(n)
+        for depth in range(1, self.level_count):
+            nodes = self.levels[depth]
+            parents = parent[nodes]
+            ancestor_cost[nodes] = ancestor_cost[parents] + self.cost[parents]
+        self.ancestor_cost = ancestor_cost
         self._cache = {}
         self._tables = {}
 
-    def levels_up_to(self, k):
-        """Return the number of nodes at levels <= k."""
-        return int(sum(nodes.size for nodes in self.levels[:k + 1]))
+    def levels_up_to(self, depth: int) -> int:
+        """Return the number of nodes at levels <= depth."""
+        return int(sum(nodes.size for nodes in self.levels[:depth + 1]))
 
-    def subtree_root_at(self, k):
-        """Return r with r[t] the ancestor of t at level k (level(t) >= k), else -1."""
-        key = ('r', k)
+    def subtree_root_at(self, depth: int) -> np.ndarray:
+        """Return r with r[t] the ancestor of t at level depth (level(t) >= depth), else -1."""
+        key = ('r', depth)
         if key in self._cache:
             return self._cache[key]
-        r = np.full(self.n, -1, np.int64)
-        if k < self.nlev:
-            r[self.levels[k]] = self.levels[k]
-            for L in range(k + 1, self.nlev):
-                nd = self.levels[L]
-                r[nd] = r[self.parent[nd]]
-        self._cache[key] = r
-        return r
+        root = np.full(self.n, -1, np.int64)
+        if depth < self.level_count:
+            root[self.levels[depth]] = self.levels[depth]
+            for below in range(depth + 1, self.level_count):
+                nodes = self.levels[below]
+                root[nodes] = root[self.parent[nodes]]
+        self._cache[key] = root
+        return root
 
-    def lagrangian(self, lams):
+    def lagrangian(self, lams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
-        Return the max(Q, 0) and Out tables, shape (n, K), for the multipliers lams.
+        Return the Q+ = max(Q, 0) and Out tables, shape (n, K), for the multipliers lams.
 
         The last :data:`_TABLES_KEPT` pairs of tables are kept: they are n x K each.
         """
@@ -93,65 +109,68 @@ class _Tree:
             self._tables[key] = self._lagrangian(lams)
         return self._tables[key]
 
-    def subtree_values(self, lams):
+    def subtree_values(self, lams: np.ndarray) -> np.ndarray:
         """Return Q, shape (n, K): the best gain - lam cost of a rooted part of each subtree."""
         lams = np.asarray(lams, np.float64)
         Q = np.multiply(self.cost[:, None], -lams[None, :])
         Q += self.gain[:, None]
         # A level is done in chunks of whole sibling groups, so temporaries stay small.
-        for L in range(self.nlev - 1, 0, -1):
-            for nd, starts in self._level_chunks(L):
-                p = self.parent[nd]
-                Q[p[starts]] += np.add.reduceat(np.maximum(Q[nd], 0.0), starts, axis=0)
+        for depth in range(self.level_count - 1, 0, -1):
+            for nodes, starts in self._level_chunks(depth):
+                parents = self.parent[nodes]
+                Q[parents[starts]] += np.add.reduceat(np.maximum(Q[nodes], 0.0), starts, axis=0)
         return Q
 
-    def q_plus(self, lams):
-        """Return max(Q, 0), shape (n, K), for the multipliers lams, not kept."""
+    def q_plus(self, lams: np.ndarray) -> np.ndarray:
+        """Return Q+ = max(Q, 0), shape (n, K), for the multipliers lams, not kept."""
         Q = self.subtree_values(lams)
         return np.maximum(Q, 0.0, out=Q)
 
-    def _lagrangian(self, lams):
-        n, K = self.n, lams.size
+    def _lagrangian(self, lams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the Q+ and Out tables: Out_t = Out_p + Q_p - Q+_t, top-down."""
+        n, count = self.n, lams.size
         Q = self.subtree_values(lams)
-        Out = np.zeros((n, K))
-        for L in range(1, self.nlev):
-            for nd, _ in self._level_chunks(L):
-                p = self.parent[nd]
-                part = Out[p]
-                part += Q[p]
-                part -= np.maximum(Q[nd], 0.0)
-                Out[nd] = part
-        return np.maximum(Q, 0.0, out=Q), Out
+        outside = np.zeros((n, count))
+        for depth in range(1, self.level_count):
+            for nodes, _ in self._level_chunks(depth):
+                parents = self.parent[nodes]
+                part = outside[parents]
+                part += Q[parents]
+                part -= np.maximum(Q[nodes], 0.0)
+                outside[nodes] = part
+        return np.maximum(Q, 0.0, out=Q), outside
 
-    def _level_chunks(self, L):
+    def _level_chunks(self, depth: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """
-        Return the nodes of level L in chunks of about _CHUNK that split no sibling group.
+        Return the nodes of a level in chunks of about _TABLE_ROWS that split no sibling group.
 
         Each chunk comes with where its sibling groups start.
         """
-        key = ('chunks', L, _CHUNK)
+        key = ('chunks', depth, _TABLE_ROWS)
         if key not in self._cache:
-            nd = self.levels[L]
-            p = self.parent[nd]
-            starts = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
-            cuts = starts[np.minimum(np.searchsorted(starts, np.arange(_CHUNK, nd.size, _CHUNK)),
+            nodes = self.levels[depth]
+            parents = self.parent[nodes]
+            starts = np.flatnonzero(np.r_[True, parents[1:] != parents[:-1]])
+            cuts = starts[np.minimum(np.searchsorted(starts, np.arange(_TABLE_ROWS, nodes.size,
+                                                                       _TABLE_ROWS)),
                                      starts.size - 1)]
-            bounds = np.unique(np.r_[0, cuts, nd.size])
+            bounds = np.unique(np.r_[0, cuts, nodes.size])
             self._cache[key] = [
-                (nd[lo:hi], np.flatnonzero(np.r_[True, p[lo + 1:hi] != p[lo:hi - 1]]))
+                (nodes[lo:hi],
+                 np.flatnonzero(np.r_[True, parents[lo + 1:hi] != parents[lo:hi - 1]]))
                 for lo, hi in zip(bounds[:-1], bounds[1:])]
         return self._cache[key]
 
 
-def _closed(T, chosen):
+def ancestor_closed(tree: Tree, chosen: np.ndarray) -> np.ndarray:
     """Return the nodes of chosen (rows: one column per set) whose ancestors are all chosen."""
     chosen = chosen.copy()
-    for L in range(1, T.nlev):
-        nodes = T.levels[L]
-        chosen[nodes] &= chosen[T.parent[nodes]]
+    for depth in range(1, tree.level_count):
+        nodes = tree.levels[depth]
+        chosen[nodes] &= chosen[tree.parent[nodes]]
     return chosen
 
 
-def _lagrangian_sets(T, Qp):
+def lagrangian_sets(tree: Tree, q_plus: np.ndarray) -> np.ndarray:
     """Return take[t, k], the Lagrangian optimum of each multiplier (top-down, Q > 0)."""
-    return _closed(T, Qp > 0)
+    return ancestor_closed(tree, q_plus > 0)

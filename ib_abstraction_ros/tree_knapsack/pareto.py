@@ -12,11 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Pareto staircases of subtree frontiers and the block-refined merge."""
+
+"""Pareto staircases of subtree frontiers, and the block-refined merge of two frontiers."""
 
 import numpy as np
 
-from .bounds import _check_deadline
+from .bounds import check_deadline, Objective
 
 # Pairs of a merge's grid taken at once, and the most pairs a block has when they are made.
 _PAIR_CHUNK = 1 << 20
@@ -30,19 +31,25 @@ _KEY_ROUND = (1 << _KEY_BITS) - 1
 _SEG_SHIFT = 64 - 1 - _KEY_BITS
 _LOW_MASK = (1 << _SEG_SHIFT) - 1
 
+# The blocks of a pair grid: segment, first and last + 1 row, first and last + 1 column.
+Blocks = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+# Merged points: segment, accumulated point, child point, cost and gain.
+MergedPoints = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
-def _ragged_range(starts, lens):
+
+def ragged_range(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Return the concatenation of arange(s, s + n) over the pairs (s, n)."""
-    lens = np.asarray(lens, np.int64)
-    tot = int(lens.sum())
-    if tot == 0:
+    lengths = np.asarray(lengths, np.int64)
+    total = int(lengths.sum())
+    if total == 0:
         return np.zeros(0, np.int64)
-    cl = np.cumsum(lens)
-    seg = np.repeat(np.arange(lens.size), lens)
-    return np.arange(tot, dtype=np.int64) - (cl - lens)[seg] + np.asarray(starts, np.int64)[seg]
+    ends = np.cumsum(lengths)
+    owner = np.repeat(np.arange(lengths.size), lengths)
+    return (np.arange(total, dtype=np.int64) - (ends - lengths)[owner]
+            + np.asarray(starts, np.int64)[owner])
 
 
-def _dense_ranks(values):
+def dense_ranks(values: np.ndarray) -> tuple[np.ndarray, int]:
     """Return the dense ranks of values (equal values share a rank) and how many there are."""
     order = np.argsort(values)
     ordered = values[order]
@@ -54,7 +61,7 @@ def _dense_ranks(values):
     return ranks, int(ranks[order[-1]]) + 1
 
 
-def _seg_pareto(seg, c, g):
+def segment_pareto(segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
     """
     Return the indices of the strict Pareto staircase of each segment.
 
@@ -62,25 +69,26 @@ def _seg_pareto(seg, c, g):
     segment, and among equal (c, g) the first in input order wins. Costs and gains are
     replaced by their dense ranks, so one integer sort orders the points exactly.
     """
-    if seg.size == 0:
+    if segment.size == 0:
         return np.zeros(0, np.int64)
-    c_rank, nc = _dense_ranks(c)
-    g_rank, ng = _dense_ranks(g)
-    nseg = int(seg.max()) + 1
-    if nseg * nc * ng < 2 ** 62:
-        o = np.argsort((seg * nc + c_rank) * ng + (ng - 1 - g_rank), kind='stable')
+    c_rank, c_count = dense_ranks(c)
+    g_rank, g_count = dense_ranks(g)
+    segments = int(segment.max()) + 1
+    if segments * c_count * g_count < 2 ** 62:
+        order = np.argsort((segment * c_count + c_rank) * g_count + (g_count - 1 - g_rank),
+                           kind='stable')
     else:
-        o = np.lexsort((-g_rank, c_rank, seg))
+        order = np.lexsort((-g_rank, c_rank, segment))
     # A point is on the staircase if its gain beats every earlier point of its segment.
-    key = seg[o] * ng + g_rank[o]
+    key = segment[order] * g_count + g_rank[order]
     best = np.maximum.accumulate(key)
-    keep = np.empty(o.size, bool)
+    keep = np.empty(order.size, bool)
     keep[0] = True
     keep[1:] = key[1:] > best[:-1]
-    return o[keep]
+    return order[keep]
 
 
-class _Staircase:
+class Staircase:
     """
     The best gain found so far at each cost, per segment, over pairs already made.
 
@@ -92,12 +100,12 @@ class _Staircase:
     as they come.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.key = np.zeros(0, np.int64)
         self.best = np.zeros(0, np.int64)
         self.base = 0
 
-    def rebase(self, base):
+    def rebase(self, base: int) -> None:
         """Forget the segments below base and key the others from it, so keys stay small."""
         shift = base - self.base
         keep = self.key >= shift << _SEG_SHIFT
@@ -105,39 +113,45 @@ class _Staircase:
         self.best = self.best[keep] - (shift << _SEG_SHIFT)
         self.base = base
 
-    def _bits(self, seg, x, up):
-        bits = (x + 0.0).view(np.int64)          # + 0.0 turns -0.0 into 0.0
-        bits = (bits + _KEY_ROUND) >> _KEY_BITS if up else bits >> _KEY_BITS
-        return ((seg - self.base).astype(np.int64) << _SEG_SHIFT) | bits
+    def _keys(self, segment: np.ndarray, value: np.ndarray, round_up: bool) -> np.ndarray:
+        bits = (value + 0.0).view(np.int64)          # + 0.0 turns -0.0 into 0.0
+        bits = (bits + _KEY_ROUND) >> _KEY_BITS if round_up else bits >> _KEY_BITS
+        return ((segment - self.base).astype(np.int64) << _SEG_SHIFT) | bits
 
-    def add(self, seg, c, g):
-        """Add the pairs (seg, c, g)."""
-        key = np.concatenate([self.key, self._bits(seg, c, True)])
-        best = np.concatenate([self.best, self._bits(seg, g, False)])
-        o = np.argsort(key)
-        key, best = key[o], np.maximum.accumulate(best[o])
-        new = np.empty(key.size, bool)
-        new[:1] = True
-        new[1:] = best[1:] != best[:-1]
-        self.key, self.best = key[new], best[new]
+    def add(self, segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> None:
+        """Add the pairs (segment, c, g)."""
+        key = np.concatenate([self.key, self._keys(segment, c, True)])
+        best = np.concatenate([self.best, self._keys(segment, g, False)])
+        order = np.argsort(key)
+        key, best = key[order], np.maximum.accumulate(best[order])
+        changed = np.empty(key.size, bool)
+        changed[:1] = True
+        changed[1:] = best[1:] != best[:-1]
+        self.key, self.best = key[changed], best[changed]
 
-    def beats(self, seg, c, g):
+    def beats(self, segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Return where a pair already made has cost <= c and gain > g in the same segment."""
         if self.key.size == 0:
-            return np.zeros(np.shape(seg), bool)
-        pos = np.searchsorted(self.key, self._bits(seg, c, False), side='right') - 1
-        best = self.best[np.maximum(pos, 0)]
+            return np.zeros(np.shape(segment), bool)
+        position = np.searchsorted(self.key, self._keys(segment, c, False), side='right') - 1
+        best = self.best[np.maximum(position, 0)]
         gain = ((best & _LOW_MASK) << _KEY_BITS).view(np.float64)
-        return (pos >= 0) & ((best >> _SEG_SHIFT) == seg - self.base) & (gain > g)
+        return ((position >= 0) & ((best >> _SEG_SHIFT) == segment - self.base)
+                & (gain > g))
 
 
-def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, fc):
+def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarray,
+                acc_length: np.ndarray, acc_cost: np.ndarray, acc_gain: np.ndarray,
+                child_offset: np.ndarray, child_length: np.ndarray, child_cost: np.ndarray,
+                child_gain: np.ndarray, node_cost: np.ndarray, node_gain: np.ndarray,
+                outside: np.ndarray, forced_cost: np.ndarray) -> MergedPoints:
     """
-    Merge one child into the accumulated frontiers of the nodes P: the kept pairs.
+    Merge one child into the accumulated frontiers of the nodes merging: the kept pairs.
 
-    Returns seg, ia, ib, c, g: the segment (index into P), the acc point and the child point of
-    every kept pair, and its cost and gain without the node itself, sorted by (segment, cost).
-    A pair is kept if it is on its segment's Pareto staircase and passes the bounds.
+    Returns segment, acc_point, child_point, c, g: the segment (index into merging), the
+    accumulated point and the child point of every kept pair, and its cost and gain without
+    the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
+    Pareto staircase and passes the bounds.
 
     Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
     rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
@@ -148,99 +162,117 @@ def _merge(ctx, P, a_off, a_len, accC, accG, b_off, b_len, Cc, Gc, ct, gt, On, f
     staircase rather than the grid. Rows are taken in groups of at most about _PAIR_CHUNK
     pairs, so memory stays bounded and the deadline is checked between them.
     """
-    made = _Staircase()
-    screen = ctx.thr is not None and not ctx.beam
+    made = Staircase()
+    screen = objective.threshold is not None and not objective.beam
     if screen:
-        k = ctx.kscreen
-        lam = ctx.lams[k]
-        own = gt[P] - lam * ct[P] + On[P, k]
-        slack = 1e-10 * (ctx.gscale + lam * ctx.cscale)
-        if ctx.form == 'rate':
-            floor = ctx.thr - lam * ctx.B - own - slack
+        screen_index = objective.screen
+        lam = objective.lams[screen_index]
+        own = (node_gain[merging] - lam * node_cost[merging]
+               + outside[merging, screen_index])
+        slack = 1e-10 * (objective.gain_scale + lam * objective.cost_scale)
+        if objective.form == 'rate':
+            floor = objective.threshold - lam * objective.budget - own - slack
         else:
-            floor = ctx.B - lam * ctx.thr - own - slack
+            floor = objective.budget - lam * objective.threshold - own - slack
 
-    def passes(seg, c, g):
-        return ~made.beats(seg, c, g) & ((g - lam * c >= floor[seg]) if screen else True)
+    def passes(segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
+        return ~made.beats(segment, c, g) & ((g - lam * c >= floor[segment]) if screen else True)
 
-    rows = np.cumsum(a_len) - a_len
-    a_seg = np.repeat(np.arange(P.size), a_len)
-    ends = np.cumsum(b_len[a_seg])
+    row_start = np.cumsum(acc_length) - acc_length
+    acc_segment = np.repeat(np.arange(merging.size), acc_length)
+    ends = np.cumsum(child_length[acc_segment])
     cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
                                            _PAIR_CHUNK), side='right')
     parts = []
-    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, a_seg.size]):
-        _check_deadline(ctx.deadline)
-        if hi <= lo:
+    for low, high in zip(np.r_[0, cuts], np.r_[cuts, acc_segment.size]):
+        check_deadline(objective.deadline)
+        if high <= low:
             continue
-        seg = np.unique(a_seg[lo:hi])
-        seg = seg[b_len[seg] > 0]
-        made.rebase(int(a_seg[lo]))
-        blocks = (seg, np.maximum(lo - rows[seg], 0), np.minimum(hi - rows[seg], a_len[seg]),
-                  np.zeros(seg.size, np.int64), b_len[seg].astype(np.int64))
+        segment = np.unique(acc_segment[low:high])
+        segment = segment[child_length[segment] > 0]
+        made.rebase(int(acc_segment[low]))
+        blocks = (segment, np.maximum(low - row_start[segment], 0),
+                  np.minimum(high - row_start[segment], acc_length[segment]),
+                  np.zeros(segment.size, np.int64), child_length[segment].astype(np.int64))
         leaves = []
         if int(np.sum((blocks[2] - blocks[1]) * blocks[4])) <= _DIRECT_PAIRS:
             leaves, blocks = [blocks], ()
         while blocks and blocks[0].size:
-            _check_deadline(ctx.deadline)
-            s, i0, i1, j0, j1 = blocks
-            leaf = (i1 - i0) * (j1 - j0) <= _LEAF_PAIRS
-            leaves.append(tuple(x[leaf] for x in blocks))
-            s, i0, i1, j0, j1 = (x[~leaf] for x in blocks)
-            blocks = _split(s, i0, i1, j0, j1)
-            s, i0, i1, j0, j1 = blocks
-            ia0, ia1 = a_off[s] + i0, a_off[s] + i1 - 1
-            ib0, ib1 = b_off[s] + j0, b_off[s] + j1 - 1
-            made.add(np.r_[s, s], np.r_[accC[ia0] + Cc[ib1], accC[ia1] + Cc[ib0]],
-                     np.r_[accG[ia0] + Gc[ib1], accG[ia1] + Gc[ib0]])
-            alive = passes(s, accC[ia0] + Cc[ib0], accG[ia1] + Gc[ib1])
-            blocks = tuple(x[alive] for x in blocks)
+            check_deadline(objective.deadline)
+            segment, row_lo, row_hi, col_lo, col_hi = blocks
+            leaf = (row_hi - row_lo) * (col_hi - col_lo) <= _LEAF_PAIRS
+            leaves.append(tuple(column[leaf] for column in blocks))
+            blocks = split_blocks(*(column[~leaf] for column in blocks))
+            segment, row_lo, row_hi, col_lo, col_hi = blocks
+            acc_first = acc_offset[segment] + row_lo
+            acc_last = acc_offset[segment] + row_hi - 1
+            child_first = child_offset[segment] + col_lo
+            child_last = child_offset[segment] + col_hi - 1
+            made.add(np.r_[segment, segment],
+                     np.r_[acc_cost[acc_first] + child_cost[child_last],
+                           acc_cost[acc_last] + child_cost[child_first]],
+                     np.r_[acc_gain[acc_first] + child_gain[child_last],
+                           acc_gain[acc_last] + child_gain[child_first]])
+            alive = passes(segment, acc_cost[acc_first] + child_cost[child_first],
+                           acc_gain[acc_last] + child_gain[child_last])
+            blocks = tuple(column[alive] for column in blocks)
         if not leaves:
             continue
-        s, i0, i1, j0, j1 = (np.concatenate(x) for x in zip(*leaves))
-        width = j1 - j0
-        size = (i1 - i0) * width
-        blk = np.repeat(np.arange(s.size), size)
-        at = np.arange(blk.size) - np.repeat(np.cumsum(size) - size, size)
-        seg = s[blk]
-        ia = a_off[seg] + i0[blk] + at // width[blk]
-        jb = j0[blk] + at % width[blk]
-        ib = b_off[seg] + jb
-        c = accC[ia] + Cc[ib]
-        g = accG[ia] + Gc[ib]
+        segment, row_lo, row_hi, col_lo, col_hi = (np.concatenate(column)
+                                                   for column in zip(*leaves))
+        width = col_hi - col_lo
+        size = (row_hi - row_lo) * width
+        block = np.repeat(np.arange(segment.size), size)
+        in_block = np.arange(block.size) - np.repeat(np.cumsum(size) - size, size)
+        pair_segment = segment[block]
+        acc_point = acc_offset[pair_segment] + row_lo[block] + in_block // width[block]
+        child_column = col_lo[block] + in_block % width[block]
+        child_point = child_offset[pair_segment] + child_column
+        c = acc_cost[acc_point] + child_cost[child_point]
+        g = acc_gain[acc_point] + child_gain[child_point]
         # Row-major order, as if every pair were made: equal pairs resolve the same way.
-        sel = np.flatnonzero(passes(seg, c, g))
-        sel = sel[np.argsort(ia[sel] * (int(b_len.max()) + 1) + jb[sel], kind='stable')]
-        sel = sel[_seg_pareto(seg[sel], c[sel], g[sel])]
-        par = P[seg[sel]]
-        sel = sel[ctx.keep(c[sel] + ct[par], g[sel] + gt[par], On, fc, par)]
-        parts.append((seg[sel], ia[sel], ib[sel], c[sel], g[sel]))
+        selected = np.flatnonzero(passes(pair_segment, c, g))
+        selected = selected[np.argsort(acc_point[selected] * (int(child_length.max()) + 1)
+                                       + child_column[selected], kind='stable')]
+        selected = selected[segment_pareto(pair_segment[selected], c[selected], g[selected])]
+        nodes = merging[pair_segment[selected]]
+        selected = selected[objective.keep(c[selected] + node_cost[nodes],
+                                           g[selected] + node_gain[nodes],
+                                           outside, forced_cost, nodes)]
+        parts.append((pair_segment[selected], acc_point[selected], child_point[selected],
+                      c[selected], g[selected]))
     if not parts:
         empty = np.zeros(0, np.int64)
         return empty, empty, empty, np.zeros(0), np.zeros(0)
-    seg, ia, ib, c, g = (np.concatenate(column) for column in zip(*parts))
+    segment, acc_point, child_point, c, g = (np.concatenate(column) for column in zip(*parts))
     if len(parts) > 1:
-        sel = _seg_pareto(seg, c, g)
-        seg, ia, ib, c, g = seg[sel], ia[sel], ib[sel], c[sel], g[sel]
-    return seg, ia, ib, c, g
+        selected = segment_pareto(segment, c, g)
+        segment, acc_point, child_point, c, g = (segment[selected], acc_point[selected],
+                                                 child_point[selected], c[selected],
+                                                 g[selected])
+    return segment, acc_point, child_point, c, g
 
 
-def _split(s, i0, i1, j0, j1):
+def split_blocks(segment: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray,
+                 col_lo: np.ndarray, col_hi: np.ndarray) -> Blocks:
     """Split each block of the pair grid in two along each side longer than 1."""
-    im, jm = (i0 + i1) // 2, (j0 + j1) // 2
-    cut_i, cut_j = i1 - i0 > 1, j1 - j0 > 1
-    lower = (s, i0, np.where(cut_i, im, i1), j0, np.where(cut_j, jm, j1))
-    right = tuple(x[cut_j] for x in (s, i0, np.where(cut_i, im, i1), jm, j1))
-    upper = tuple(x[cut_i] for x in (s, im, i1, j0, np.where(cut_j, jm, j1)))
-    corner = cut_i & cut_j
-    far = tuple(x[corner] for x in (s, im, i1, jm, j1))
-    return tuple(np.concatenate(x) for x in zip(lower, right, upper, far))
+    row_mid, col_mid = (row_lo + row_hi) // 2, (col_lo + col_hi) // 2
+    cut_rows, cut_cols = row_hi - row_lo > 1, col_hi - col_lo > 1
+    lower = (segment, row_lo, np.where(cut_rows, row_mid, row_hi), col_lo,
+             np.where(cut_cols, col_mid, col_hi))
+    right = tuple(column[cut_cols] for column in
+                  (segment, row_lo, np.where(cut_rows, row_mid, row_hi), col_mid, col_hi))
+    upper = tuple(column[cut_rows] for column in
+                  (segment, row_mid, row_hi, col_lo, np.where(cut_cols, col_mid, col_hi)))
+    corner = cut_rows & cut_cols
+    far = tuple(column[corner] for column in (segment, row_mid, row_hi, col_mid, col_hi))
+    return tuple(np.concatenate(column) for column in zip(lower, right, upper, far))
 
 
-def _seg_sum(vals, seg, m):
-    """Return the sums of the rows of vals per sorted segment id, shape (m, ...)."""
-    out = np.zeros((m,) + vals.shape[1:])
-    if seg.size:
-        st = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
-        out[seg[st]] = np.add.reduceat(vals, st, axis=0)
-    return out
+def segment_sums(values: np.ndarray, segment: np.ndarray, count: int) -> np.ndarray:
+    """Return the sums of the rows of values per sorted segment id, shape (count, ...)."""
+    sums = np.zeros((count,) + values.shape[1:])
+    if segment.size:
+        starts = np.flatnonzero(np.r_[True, segment[1:] != segment[:-1]])
+        sums[segment[starts]] = np.add.reduceat(values, starts, axis=0)
+    return sums

@@ -12,19 +12,21 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The solve schedule: incumbents, the beam, verification and the input checks."""
+
+"""The solve schedule of TreeKnapsack: incumbents, the beam, verification, the input checks."""
 
 from dataclasses import dataclass
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 
-from .bounds import _bound, _check_deadline, _coarse_grid, _Ctx, _fine_grid
-from .bounds import _refine_lambda, _Timeout
-from .dp import _dp, _reconstruct
-from .levels import _closed, _lagrangian_sets, _Tree
-from .top import _enum_scenarios, _Scenario
+from .bounds import check_deadline, coarse_grid, fine_grid, Objective, refine_multiplier
+from .bounds import Timeout, top_bound
+from .dp import level_dp, reconstruct
+from .levels import ancestor_closed, lagrangian_sets, Tree
+from .top import enumerate_top_assignments, RankedTop, TopAssignment
 from ..errors import InputError
 
 # Negative costs or gains of at most this relative size are rounding noise, read as 0.
@@ -32,22 +34,19 @@ _NOISE = 1e-9
 # The least and most nodes of the enumerated top tree, and the tree nodes per top node.
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
-
-
-# The scenario limit of the enumerations that try one more level of the top tree (one per so
-# many nodes of the tree, as the DFS can cost more than a small tree's DP, but at least the
+# The limit of the enumerations that try one more level of the top tree (one per so many
+# nodes of the tree, as the DFS can cost more than a small tree's DP, but at least the
 # least), and the most nodes the top tree may then have (the DFS recurses once per node).
 _DEEPEN_LIMIT = 1000
-_NODES_PER_SCENARIO = 8
+_NODES_PER_ASSIGNMENT = 8
 _DEEPEN_LEAST = 500
 _TOP_NODES_DEEPEST = 400
-
-
+# The points the beam keeps per node beyond the bound, and the top assignments it runs on.
 _BEAM = 4
-_BEAM_SCENARIOS = 2
+_BEAM_ASSIGNMENTS = 2
 # Where, as shares of the gap from the bound to the incumbent, the first verification
 # thresholds lie.
-_THRESHOLD_SHARES = tuple(2.0 ** (-k / 2) for k in range(12, 0, -1))
+_THRESHOLD_SHARES = tuple(2.0 ** (-step / 2) for step in range(12, 0, -1))
 # A run inside the bound that takes at most this multiple of the one before costs about the
 # same.
 _FLAT_RUNS = 1.3
@@ -72,7 +71,8 @@ class KnapsackResult:
         bound on the cost (relevance form), up to a rounding tolerance of about 1e-11 of the
         total gain or cost, never on the wrong side of ``value``. When ``optimal``, within
         ``rel_gap * |value|`` of ``value`` (equal to it at ``rel_gap = 0``); otherwise the
-        best scenario (Lagrangian) bound found before the deadline.
+        tightest bound proven before the deadline (if none is finite, inf in the rate form
+        and ``value`` in the relevance form).
     optimal : bool
         Whether ``chosen`` is proven optimal within the solve's ``rel_gap``; False when the
         deadline stopped the solve.
@@ -85,7 +85,15 @@ class KnapsackResult:
     optimal: bool
 
 
-def _greedy(T, chosen, B, rate):
+class Solution(NamedTuple):
+    """A feasible candidate set with its exactly rounded (``math.fsum``) cost and gain."""
+
+    chosen: np.ndarray
+    cost: float
+    gain: float
+
+
+def _greedy(tree: Tree, chosen: np.ndarray, budget: float, rate: bool) -> np.ndarray:
     """
     Improve a feasible set greedily, a round of nodes at a time.
 
@@ -94,56 +102,57 @@ def _greedy(T, chosen, B, rate):
     children that the gain floor can spare.
     """
     chosen = chosen.copy()
-    has_parent = T.parent >= 0
-    parent = np.maximum(T.parent, 0)
-    for _ in range(2 * T.nlev):
+    has_parent = tree.parent >= 0
+    parent = np.maximum(tree.parent, 0)
+    for _ in range(2 * tree.level_count):
         if rate:
-            spare = B - math.fsum(T.cost[chosen])
-            open_ = np.flatnonzero(~chosen & (~has_parent | chosen[parent]) & (T.gain > 0)
-                                   & (T.cost <= spare))
-            order = open_[np.argsort(-T.gain[open_] / np.maximum(T.cost[open_], 1e-300))]
-            pick = order[np.cumsum(T.cost[order]) <= spare]
+            spare = budget - math.fsum(tree.cost[chosen])
+            open_ = np.flatnonzero(~chosen & (~has_parent | chosen[parent]) & (tree.gain > 0)
+                                   & (tree.cost <= spare))
+            order = open_[np.argsort(-tree.gain[open_] / np.maximum(tree.cost[open_], 1e-300))]
+            pick = order[np.cumsum(tree.cost[order]) <= spare]
         else:
-            spare = math.fsum(T.gain[chosen]) - B
-            inner = np.zeros(T.n, bool)
-            inner[T.parent[chosen & has_parent]] = True
-            ends = np.flatnonzero(chosen & ~inner & (T.gain <= spare))
-            order = ends[np.argsort(-T.cost[ends] / np.maximum(T.gain[ends], 1e-300))]
-            pick = order[np.cumsum(T.gain[order]) <= spare]
+            spare = math.fsum(tree.gain[chosen]) - budget
+            inner = np.zeros(tree.n, bool)
+            inner[tree.parent[chosen & has_parent]] = True
+            ends = np.flatnonzero(chosen & ~inner & (tree.gain <= spare))
+            order = ends[np.argsort(-tree.cost[ends] / np.maximum(tree.gain[ends], 1e-300))]
+            pick = order[np.cumsum(tree.gain[order]) <= spare]
         if pick.size == 0:
             break
         chosen[pick] = rate
     return chosen
 
 
-def _prune_zero(T, chosen):
+def _prune_zero(tree: Tree, chosen: np.ndarray) -> np.ndarray:
     """Remove the chosen nodes whose chosen subtree has total gain exactly 0."""
-    has = chosen & (T.gain > 0)
-    for L in range(T.nlev - 1, 0, -1):
-        nd = T.levels[L]
-        h = nd[has[nd]]
-        has[T.parent[h]] = True
-    return chosen & has
+    has_gain = chosen & (tree.gain > 0)
+    for depth in range(tree.level_count - 1, 0, -1):
+        nodes = tree.levels[depth]
+        gaining = nodes[has_gain[nodes]]
+        has_gain[tree.parent[gaining]] = True
+    return chosen & has_gain
 
 
-def _value(sol, rate):
-    """Return the objective of a (chosen, cost, gain) solution: its gain (rate) or cost."""
-    return sol[2] if rate else sol[1]
+def _value(solution: Solution, rate: bool) -> float:
+    """Return the objective of a solution: its gain (rate) or its cost (relevance)."""
+    return solution.gain if rate else solution.cost
 
 
-def _feasible(sol, B, rate):
-    """Whether a (chosen, cost, gain) solution meets the budget, by its exactly rounded sums."""
-    return sol[1] <= B if rate else sol[2] >= B
+def _feasible(solution: Solution, budget: float, rate: bool) -> bool:
+    """Whether a solution meets the budget, by its exactly rounded sums."""
+    return solution.cost <= budget if rate else solution.gain >= budget
 
 
-def _better(a, b, rate):
-    """Compare two (chosen, cost, gain) solutions with the tie rule of the form."""
+def _better(first: Solution, second: Solution, rate: bool) -> bool:
+    """Whether first beats second, with the tie rule of the form."""
     if rate:
-        return a[2] > b[2] or (a[2] == b[2] and a[1] < b[1])
-    return a[1] < b[1] or (a[1] == b[1] and a[2] > b[2])
+        return first.gain > second.gain or (
+            first.gain == second.gain and first.cost < second.cost)
+    return first.cost < second.cost or (first.cost == second.cost and first.gain > second.gain)
 
 
-def _as_mask(values, n):
+def _as_mask(values: np.ndarray, n: int) -> np.ndarray:
     """Return values as a boolean vector of length n, or raise InputError."""
     mask = np.asarray(values)
     if mask.dtype != bool or mask.shape != (n,):
@@ -151,41 +160,42 @@ def _as_mask(values, n):
     return mask
 
 
-def _inside(rel_gap):
+def _inside(rel_gap: float) -> float:
     """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
     return float(rel_gap) * (1.0 - 1e-9)
 
 
-def _as_vector(values, name, n):
+def _as_vector(values: np.ndarray, name: str, n: int) -> np.ndarray:
     """Return values as a float64 vector of length n, or raise InputError."""
     try:
-        v = np.array(values, dtype=np.float64).reshape(-1) + 0.0
+        vector = np.array(values, dtype=np.float64).reshape(-1) + 0.0
     except (TypeError, ValueError) as error:
         raise InputError(f'{name} must be an array of numbers: {error}') from None
-    if np.ndim(values) != 1 or v.size != n:
+    if np.ndim(values) != 1 or vector.size != n:
         raise InputError(f'{name} must be a vector with one entry per node ({n})')
-    if not np.all(np.isfinite(v)):
+    if not np.all(np.isfinite(vector)):
         raise InputError(f'{name} must be finite')
-    if np.any(v < -_NOISE * max(1.0, float(np.abs(v).max()))):
+    if np.any(vector < -_NOISE * max(1.0, float(np.abs(vector).max()))):
         raise InputError(f'{name} must be non-negative')
-    return np.maximum(v, 0.0) + 0.0
+    return np.maximum(vector, 0.0) + 0.0
 
 
-def _as_parent(parent):
+def _as_parent(parent: np.ndarray) -> np.ndarray:
     """Return parent as an int64 preorder parent vector, or raise InputError."""
     try:
         raw = np.asarray(parent)
-        p = raw.astype(np.int64)
+        checked = raw.astype(np.int64)
     except (TypeError, ValueError) as error:
         raise InputError(f'parent must be an array of integers: {error}') from None
-    if raw.ndim != 1 or p.size == 0:
+    if raw.ndim != 1 or checked.size == 0:
         raise InputError('parent must be a non-empty vector')
-    if not np.array_equal(p, raw):
+    if not np.array_equal(checked, raw):
         raise InputError('parent must hold integers')
-    if p[0] != -1 or np.any(p[1:] < 0) or np.any(p[1:] >= np.arange(1, p.size)):
+    if (checked[0] != -1 or np.any(checked[1:] < 0)
+            or np.any(checked[1:] >= np.arange(1, checked.size))):
         raise InputError('parent must describe a preorder tree: parent[0] = -1 and '
                          '0 <= parent[i] < i')
-    return p
+    return checked
 
 
 class TreeKnapsack:
@@ -194,8 +204,9 @@ class TreeKnapsack:
 
     The object keeps the level structure and caches the Lagrangian tables, so solving several
     budgets on the same tree costs less. After a solve, ``stats`` holds ``'k0'`` (the deepest
-    level of the enumerated top tree), ``'dp_runs'`` (the scenario DPs run) and, when it was
-    computed, ``'ub'`` (the best scenario bound on the fine multiplier grid).
+    level of the top tree whose assignments were enumerated), ``'dp_runs'`` (the level DPs
+    run, one per top assignment and threshold) and, when it was computed, ``'ub'`` (the best
+    top-assignment bound on the fine multiplier grid).
 
     Parameters
     ----------
@@ -214,15 +225,16 @@ class TreeKnapsack:
 
     """
 
-    def __init__(self, cost, gain, parent):
-        p = _as_parent(parent)
-        self._tree = _Tree(_as_vector(cost, 'cost', p.size), _as_vector(gain, 'gain', p.size), p)
+    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> None:
+        checked = _as_parent(parent)
+        self._tree = Tree(_as_vector(cost, 'cost', checked.size),
+                          _as_vector(gain, 'gain', checked.size), checked)
         self.stats = {}
         self._best = None
-        self._ub = None
+        self._proven = None
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
-              rel_gap: float = 0.0, start=None) -> KnapsackResult:
+              rel_gap: float = 0.0, start: np.ndarray | None = None) -> KnapsackResult:
         """
         Solve the rate or the relevance form of the tree knapsack.
 
@@ -253,50 +265,52 @@ class TreeKnapsack:
         Raises
         ------
         InputError
-            If the form or the bound is invalid, or D_hat exceeds the total gain.
+            If the form, the bound, rel_gap or start is invalid, or D_hat exceeds the total
+            gain.
 
         """
         if form not in ('rate', 'relevance'):
             raise InputError(f"form must be 'rate' or 'relevance', not {form!r}")
         try:
-            B = float(bound)
+            budget = float(bound)
         except (TypeError, ValueError):
             raise InputError(f'bound must be a number, not {bound!r}') from None
-        if not math.isfinite(B) or B < 0:
+        if not math.isfinite(budget) or budget < 0:
             raise InputError(f'bound must be finite and non-negative, not {bound!r}')
         if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
             raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
         if start is not None:
-            start = _closed(self._tree, _as_mask(start, self._tree.n))
+            start = ancestor_closed(self._tree, _as_mask(start, self._tree.n))
         rate = form == 'rate'
-        if not rate and B > math.fsum(self._tree.gain):
-            raise InputError(f'D_hat = {B!r} exceeds the total gain '
+        if not rate and budget > math.fsum(self._tree.gain):
+            raise InputError(f'D_hat = {budget!r} exceeds the total gain '
                              f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
         self._best = None
-        self._ub = None
-        k = self._choose_k0()
+        self._proven = None
+        top_level = self._choose_top_level()
         try:
             while True:
                 try:
-                    chosen, value, proven = self._solve('rate' if rate else 'rel', B, k,
-                                                        deadline, _inside(rel_gap), start)
+                    chosen, value, proven = self._solve('rate' if rate else 'rel', budget,
+                                                        top_level, deadline, _inside(rel_gap),
+                                                        start)
                     proven = max(proven, value) if rate else min(proven, value)
                     return KnapsackResult(chosen=chosen, value=value, bound=float(proven),
                                           optimal=True)
-                except OverflowError:      # too many top scenarios: enumerate fewer levels
-                    if k <= 0:
+                except OverflowError:      # too many top assignments: enumerate fewer levels
+                    if top_level <= 0:
                         raise
-                    k -= 1
-        except _Timeout:
-            chosen, cost, gain = self._best
-            value = gain if rate else cost
-            ub = self._ub
-            if ub is None or not math.isfinite(ub):
-                ub = math.inf if rate else value
-            bound_value = float(max(ub, value) if rate else min(ub, value))
-            return KnapsackResult(chosen=chosen, value=value, bound=bound_value, optimal=False)
+                    top_level -= 1
+        except Timeout:
+            value = _value(self._best, rate)
+            proven = self._proven
+            if proven is None or not math.isfinite(proven):
+                proven = math.inf if rate else value
+            bound_value = float(max(proven, value) if rate else min(proven, value))
+            return KnapsackResult(chosen=self._best.chosen, value=value, bound=bound_value,
+                                  optimal=False)
 
-    def lagrangian_sets(self, prices) -> np.ndarray:
+    def lagrangian_sets(self, prices: np.ndarray) -> np.ndarray:
         """
         Return the sets that maximise gain - price cost, one column per price.
 
@@ -312,165 +326,192 @@ class TreeKnapsack:
             the children) is positive along their whole ancestor path.
 
         """
-        Qp = self._tree.q_plus(np.asarray(prices, np.float64).reshape(-1))
-        return _lagrangian_sets(self._tree, Qp)
+        q_plus = self._tree.q_plus(np.asarray(prices, np.float64).reshape(-1))
+        return lagrangian_sets(self._tree, q_plus)
 
-    def _ctx(self, form, B, lams, deadline):
-        Qp, Out = self._tree.lagrangian(lams)
-        return _Ctx(self._tree, form, B, lams, Qp, Out, deadline)
+    def _objective(self, form: str, budget: float, lams: np.ndarray,
+                   deadline: float | None) -> Objective:
+        """Return the objective of the multipliers lams, with their Q+ and Out tables."""
+        q_plus, outside = self._tree.lagrangian(lams)
+        return Objective(self._tree, form, budget, lams, q_plus, outside, deadline)
 
-    def _coarse_ctx(self, form, B, deadline):
-        """Return the context of the coarse multipliers: no outside tables, as it runs no DP."""
-        lams = _coarse_grid(self._tree)
-        return _Ctx(self._tree, form, B, lams, self._tree.q_plus(lams), None, deadline)
+    def _coarse_objective(self, form: str, budget: float, deadline: float | None) -> Objective:
+        """Return the objective of the coarse multipliers: no Out table, as it runs no DP."""
+        lams = coarse_grid(self._tree)
+        return Objective(self._tree, form, budget, lams, self._tree.q_plus(lams), None,
+                         deadline)
 
-    def _finish(self, chosen):
-        T = self._tree
-        chosen = _prune_zero(T, chosen)
-        return chosen, math.fsum(T.cost[chosen]), math.fsum(T.gain[chosen])
+    def _finish(self, chosen: np.ndarray) -> Solution:
+        """Return chosen without its gainless nodes, with its exactly rounded sums."""
+        tree = self._tree
+        chosen = _prune_zero(tree, chosen)
+        return Solution(chosen, math.fsum(tree.cost[chosen]), math.fsum(tree.gain[chosen]))
 
-    def _note(self, sol, rate):
-        """Keep sol as the timeout incumbent if it beats the current one."""
-        if self._best is None or _better(sol, self._best, rate):
-            self._best = sol
+    def _note(self, solution: Solution, rate: bool) -> None:
+        """Keep solution as the timeout incumbent if it beats the current one."""
+        if self._best is None or _better(solution, self._best, rate):
+            self._best = solution
 
-    def _note_bound(self, b, rate):
+    def _note_bound(self, bound: float | None, rate: bool) -> None:
         """Keep the tightest proven bound on the optimum."""
-        if b is not None and (self._ub is None or (b < self._ub if rate else b > self._ub)):
-            self._ub = b
+        if bound is not None and (self._proven is None
+                                  or (bound < self._proven if rate else bound > self._proven)):
+            self._proven = bound
 
-    def _choose_k0(self):
+    def _choose_top_level(self) -> int:
         """
-        Return the deepest level k0 with at most so many nodes at levels <= k0.
+        Return the deepest level with at most so many nodes at levels up to it.
 
         Enumerating a larger top tree costs more and tightens the bounds of a larger DP: the
         top may have one node per _CORE_PER_TOP nodes of the tree, within _TOP_NODES.
         """
-        lo, hi = _TOP_NODES
-        top = min(max(self._tree.n // _CORE_PER_TOP, lo), hi)
-        cnt = np.cumsum([lv.size for lv in self._tree.levels])
-        k = int(np.searchsorted(cnt, top, side='right')) - 1
-        return max(0, min(k, self._tree.nlev - 2))
+        least, most = _TOP_NODES
+        top = min(max(self._tree.n // _CORE_PER_TOP, least), most)
+        counts = np.cumsum([nodes.size for nodes in self._tree.levels])
+        top_level = int(np.searchsorted(counts, top, side='right')) - 1
+        return max(0, min(top_level, self._tree.level_count - 2))
 
-    def _solve(self, form, B, k0, deadline, rel_gap, start):
-        T = self._tree
+    def _solve(self, form: str, budget: float, top_level: int, deadline: float | None,
+               rel_gap: float, start: np.ndarray | None) -> tuple[np.ndarray, float, float]:
+        """Return the optimal set within rel_gap, its value and the proven bound."""
+        tree = self._tree
         rate = form == 'rate'
-        st = self.stats = {'dp_runs': 0, 'k0': k0}
-        ctx = self._coarse_ctx(form, B, deadline)
+        stats = self.stats = {'dp_runs': 0, 'k0': top_level}
+        objective = self._coarse_objective(form, budget, deadline)
         # Feasible Lagrangian incumbent.
-        take = _lagrangian_sets(T, ctx.Qp)
-        cs = T.cost @ take
-        gs = T.gain @ take
+        take = lagrangian_sets(tree, objective.q_plus)
+        set_costs = tree.cost @ take
+        set_gains = tree.gain @ take
         if rate:
-            f = np.flatnonzero(cs <= ctx.cap)
-            f = f[np.lexsort((cs[f], -gs[f]))]
+            fitting = np.flatnonzero(set_costs <= objective.cost_cap)
+            fitting = fitting[np.lexsort((set_costs[fitting], -set_gains[fitting]))]
         else:
-            f = np.flatnonzero(gs >= ctx.floor)
-            f = f[np.lexsort((-gs[f], cs[f]))]
-        inc = None
-        for kb in f[:16]:                      # exact (fsum) feasibility check
-            sol = self._finish(take[:, kb])
-            if _feasible(sol, B, rate):
-                inc = sol
+            fitting = np.flatnonzero(set_gains >= objective.gain_floor)
+            fitting = fitting[np.lexsort((-set_gains[fitting], set_costs[fitting]))]
+        incumbent = None
+        for column in fitting[:16]:              # exact (fsum) feasibility check
+            solution = self._finish(take[:, column])
+            if _feasible(solution, budget, rate):
+                incumbent = solution
                 break
-        if inc is None:
-            inc = self._finish(np.zeros(T.n, bool) if rate else np.ones(T.n, bool))
+        if incumbent is None:
+            incumbent = self._finish(np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
         started = False
-        for chosen in (inc[0],) if start is None else (inc[0], start):
-            filled = self._finish(_greedy(T, chosen, B, rate))
-            if _feasible(filled, B, rate) and _better(filled, inc, rate):
-                inc, started = filled, chosen is start
-        self._note(inc, rate)
-        self._note_bound(_bound(ctx, 0.0, 0.0, ctx.Qp[0]) - ctx.rounding, rate)
-        inc_val = _value(inc, rate)
-        tolv = 1e-11 * (ctx.gscale if rate else ctx.cscale)
+        for chosen in (incumbent.chosen,) if start is None else (incumbent.chosen, start):
+            filled = self._finish(_greedy(tree, chosen, budget, rate))
+            if _feasible(filled, budget, rate) and _better(filled, incumbent, rate):
+                incumbent, started = filled, chosen is start
+        self._note(incumbent, rate)
+        self._note_bound(top_bound(objective, 0.0, 0.0, objective.q_plus[0])
+                         - objective.rounding, rate)
+        incumbent_value = _value(incumbent, rate)
+        value_tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
 
-        def settled(bound, value):
+        def settled(bound: float, value: float) -> bool:
             """Whether the gap from the proven bound to the value is within tolerance."""
-            return (bound - value if rate else value - bound) <= max(rel_gap * abs(value), tolv)
+            return ((bound - value if rate else value - bound)
+                    <= max(rel_gap * abs(value), value_tolerance))
 
-        def certified(chosen, value, bound):
+        def certified(chosen: np.ndarray, value: float,
+                      bound: float) -> tuple[np.ndarray, float, float]:
             """Return the solution with its bound, the value itself if rounding is the gap."""
-            return chosen, value, value if abs(bound - value) <= tolv else bound
+            return chosen, value, value if abs(bound - value) <= value_tolerance else bound
 
-        def best_scenario(ctx, k0):
-            """Return k0, bound and mask of the best scenario, k0 lowered until it enumerates."""
+        def best_top(objective: Objective, top_level: int
+                     ) -> tuple[int, float | None, np.ndarray | None]:
+            """
+            Return the top level, bound and mask of the best top assignment.
+
+            The top level is lowered until the enumeration fits its limit.
+            """
             while True:
                 try:
-                    return (k0, *_enum_scenarios(ctx, k0, inc_val, best_only=True))
+                    return (top_level, *enumerate_top_assignments(
+                        objective, top_level, incumbent_value, best_only=True))
                 except OverflowError:
-                    if k0 == 0:
+                    if top_level == 0:
                         raise
-                    k0 -= 1
+                    top_level -= 1
 
-        # Best scenario on the coarse grid, then refine lambda and use the fine grid.
-        k0, bestb, bmask = best_scenario(ctx, k0)
-        if bestb is None or settled(bestb, inc_val):
-            return certified(inc[0], inc_val, inc_val if bestb is None else bestb)
-        self._note_bound(bestb, rate)
-        lstar = _refine_lambda(T, form, B, k0, bmask, ctx.lams, ctx.Qp)
-        ctx = take = None        # the coarse tables go before the fine ones are made
-        ctx = self._ctx(form, B, _fine_grid(T, lstar), deadline)
-        if ctx.ipos.size:
-            ctx.kscreen = int(ctx.ipos[np.argmin(np.abs(ctx.lams[ctx.ipos] - lstar))])
-        k0, bestb, bmask = best_scenario(ctx, k0)
-        st['k0'] = k0
-        if bestb is None:
-            return inc[0], inc_val, inc_val
-        st['ub'] = float(bestb)
-        self._note_bound(bestb, rate)
-        if settled(bestb, inc_val):
-            return certified(inc[0], inc_val, bestb)
-        # 1) Beam heuristic on the best scenarios: a feasible incumbent, often the optimum.
-        # A start that beats the Lagrangian incumbent is taken as the beam's would be.
-        best = inc if started else self._beam(ctx, k0, bestb, B, rate, inc)
-        # 2) Deeper top scenarios, enumerated against that incumbent (which prunes them hard),
-        # as long as they tighten the bound; the beam runs again where the best scenario
-        # disagrees with the incumbent.
-        tops = [(k0, bestb)]
-        deepen_limit = min(_DEEPEN_LIMIT, max(T.n // _NODES_PER_SCENARIO, _DEEPEN_LEAST))
-        while (k0 + 2 < T.nlev and T.levels_up_to(k0 + 1) <= _TOP_NODES_DEEPEST
-               and not settled(bestb, _value(best, rate))):
-            v = _value(best, rate)
+        # Best top assignment on the coarse grid, then refine lambda and use the fine grid.
+        top_level, best_bound, best_mask = best_top(objective, top_level)
+        if best_bound is None or settled(best_bound, incumbent_value):
+            return certified(incumbent.chosen, incumbent_value,
+                             incumbent_value if best_bound is None else best_bound)
+        self._note_bound(best_bound, rate)
+        centre = refine_multiplier(tree, form, budget, top_level, best_mask, objective.lams,
+                                   objective.q_plus)
+        objective = take = None        # the coarse tables go before the fine ones are made
+        objective = self._objective(form, budget, fine_grid(tree, centre), deadline)
+        if objective.positive.size:
+            objective.screen = int(objective.positive[
+                np.argmin(np.abs(objective.lams[objective.positive] - centre))])
+        top_level, best_bound, best_mask = best_top(objective, top_level)
+        stats['k0'] = top_level
+        if best_bound is None:
+            return incumbent.chosen, incumbent_value, incumbent_value
+        stats['ub'] = float(best_bound)
+        self._note_bound(best_bound, rate)
+        if settled(best_bound, incumbent_value):
+            return certified(incumbent.chosen, incumbent_value, best_bound)
+        # 1) Beam heuristic on the best top assignments: a feasible incumbent, often the
+        # optimum. A start that beats the Lagrangian incumbent is taken as the beam's would be.
+        best = incumbent if started else self._beam(objective, top_level, best_bound, budget,
+                                                    rate, incumbent)
+        # 2) Deeper top trees, their assignments enumerated against that incumbent (which
+        # prunes them hard), as long as they tighten the bound; the beam runs again where the
+        # best top assignment disagrees with the incumbent.
+        tops = [(top_level, best_bound)]
+        deepen_limit = min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT, _DEEPEN_LEAST))
+        while (top_level + 2 < tree.level_count
+               and tree.levels_up_to(top_level + 1) <= _TOP_NODES_DEEPEST
+               and not settled(best_bound, _value(best, rate))):
+            value = _value(best, rate)
             try:
-                deeper, mask = _enum_scenarios(ctx, k0 + 1, v, limit=deepen_limit,
-                                               best_only=True)
+                deeper, mask = enumerate_top_assignments(objective, top_level + 1, value,
+                                                         limit=deepen_limit, best_only=True)
             except OverflowError:
                 break
-            if deeper is None:           # no deeper scenario reaches the incumbent
-                return certified(best[0], v, v)
-            if not (deeper < bestb - tolv if rate else deeper > bestb + tolv):
+            if deeper is None:           # no deeper top assignment reaches the incumbent
+                return certified(best.chosen, value, value)
+            if not (deeper < best_bound - value_tolerance if rate
+                    else deeper > best_bound + value_tolerance):
                 break
-            k0, bestb = k0 + 1, deeper
-            tops.append((k0, bestb))
-            self._note_bound(bestb, rate)
-            if not np.array_equal(best[0][T.level <= k0], mask):
-                best = self._beam(ctx, k0, bestb, B, rate, best)
-        v = _value(best, rate)
-        if settled(bestb, v):
-            return certified(best[0], v, bestb)
-        # 3) Verification on the scenarios that reach the incumbent, from the deepest level
-        # whose scenarios can all be listed.
+            top_level, best_bound = top_level + 1, deeper
+            tops.append((top_level, best_bound))
+            self._note_bound(best_bound, rate)
+            if not np.array_equal(best.chosen[tree.level <= top_level], mask):
+                best = self._beam(objective, top_level, best_bound, budget, rate, best)
+        value = _value(best, rate)
+        if settled(best_bound, value):
+            return certified(best.chosen, value, best_bound)
+        # 3) Verification on the top assignments that reach the incumbent, from the deepest
+        # level whose assignments can all be listed.
         pool = None
-        for k0, bestb in reversed(tops):
+        for top_level, best_bound in reversed(tops):
             try:
-                pool = _enum_scenarios(ctx, k0, v)
+                pool = enumerate_top_assignments(objective, top_level, value)
                 break
             except OverflowError:
                 pass
-        st['k0'], st['ub'] = k0, float(bestb)
-        return certified(*self._verify(ctx, k0, B, rate, best, bestb, rel_gap, pool))
+        stats['k0'], stats['ub'] = top_level, float(best_bound)
+        return certified(*self._verify(objective, top_level, budget, rate, best, best_bound,
+                                       rel_gap, pool))
 
-    def _beam(self, ctx, k0, bestb, B, rate, best):
-        """Return the better of best and the beam's set on the best scenarios."""
-        ctx.beam = _BEAM
+    def _beam(self, objective: Objective, top_level: int, best_bound: float, budget: float,
+              rate: bool, best: Solution) -> Solution:
+        """Return the better of best and the beam's set on the best top assignments."""
+        objective.beam = _BEAM
         try:
-            sol = self._run(ctx, k0, bestb, B, rate, max_scen=_BEAM_SCENARIOS)
+            solution = self._run(objective, top_level, best_bound, budget, rate,
+                                 most_assignments=_BEAM_ASSIGNMENTS)
         finally:
-            ctx.beam = 0
-        return sol if sol is not None and _better(sol, best, rate) else best
+            objective.beam = 0
+        return solution if solution is not None and _better(solution, best, rate) else best
 
-    def _verify(self, ctx, k0, B, rate, best, bestb, rel_gap, pool):
+    def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
+                best: Solution, best_bound: float, rel_gap: float,
+                pool: list[RankedTop] | None) -> tuple[np.ndarray, float, float]:
         """
         Prove the incumbent optimal within rel_gap, or find the optimum.
 
@@ -480,92 +521,102 @@ class TreeKnapsack:
         whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
         ends the solve: it is tried between them, stopped after a budget that doubles each
         time, with at most _INCUMBENT_SHARE of the time of the runs inside. pool lists the
-        scenarios that reach the incumbent, or is None if there are too many: each run then
-        lists its own.
+        top assignments that reach the incumbent, or is None if there are too many: each run
+        then lists its own.
         """
-        v = _value(best, rate)
-        gap = bestb - v if rate else v - bestb
-        at_incumbent = v + rel_gap * abs(v) if rate else v - rel_gap * abs(v)
-        shares = [share for share in _THRESHOLD_SHARES if share * gap < abs(at_incumbent - bestb)]
+        value = _value(best, rate)
+        gap = best_bound - value if rate else value - best_bound
+        at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
+        shares = [share for share in _THRESHOLD_SHARES
+                  if share * gap < abs(at_incumbent - best_bound)]
         times = []
-        spent_incumbent = budget = 0.0
+        spent_incumbent = time_budget = 0.0
         while True:
             incumbent = not shares or (
                 len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[-2]
                 and spent_incumbent <= _INCUMBENT_SHARE * sum(times))
-            start = time.monotonic()
+            started = time.monotonic()
             if incumbent:
-                thr = at_incumbent
-                budget = max(2.0 * budget, 3.0 * times[-1]) if shares else math.inf
-                sol = self._attempt(ctx, budget, k0, thr, B, rate, pool)
-                spent_incumbent += time.monotonic() - start
-                if sol is False:
+                threshold = at_incumbent
+                time_budget = max(2.0 * time_budget, 3.0 * times[-1]) if shares else math.inf
+                solution = self._attempt(objective, time_budget, top_level, threshold, budget,
+                                         rate, pool)
+                spent_incumbent += time.monotonic() - started
+                if solution is False:
                     continue
             else:
                 share = shares.pop(0)
-                thr = bestb - share * gap if rate else bestb + share * gap
-                sol = self._run(ctx, k0, thr, B, rate, pool=pool)
-                times.append(time.monotonic() - start)
-            if sol is not None:
-                if _better(sol, best, rate):
-                    best = sol
-                value = _value(best, rate)
-                return best[0], value, value
-            self._note_bound(thr, rate)
-            if incumbent or abs(v - thr) <= rel_gap * abs(v):
-                return best[0], v, thr
+                threshold = best_bound - share * gap if rate else best_bound + share * gap
+                solution = self._run(objective, top_level, threshold, budget, rate, pool=pool)
+                times.append(time.monotonic() - started)
+            if solution is not None:
+                if _better(solution, best, rate):
+                    best = solution
+                found = _value(best, rate)
+                return best.chosen, found, found
+            self._note_bound(threshold, rate)
+            if incumbent or abs(value - threshold) <= rel_gap * abs(value):
+                return best.chosen, value, threshold
 
-    def _attempt(self, ctx, budget, k0, thr, B, rate, pool):
+    def _attempt(self, objective: Objective, time_budget: float, top_level: int,
+                 threshold: float, budget: float, rate: bool,
+                 pool: list[RankedTop] | None) -> Solution | None | bool:
         """Return the result of a run, or False if it ran out of its time budget first."""
-        deadline = ctx.deadline
-        ctx.deadline = min(math.inf if deadline is None else deadline,
-                           time.monotonic() + budget)
+        deadline = objective.deadline
+        objective.deadline = min(math.inf if deadline is None else deadline,
+                                 time.monotonic() + time_budget)
         try:
-            return self._run(ctx, k0, thr, B, rate, pool=pool)
-        except _Timeout:
+            return self._run(objective, top_level, threshold, budget, rate, pool=pool)
+        except Timeout:
             if deadline is not None and time.monotonic() > deadline:
                 raise
             return False
         finally:
-            ctx.deadline = deadline
+            objective.deadline = deadline
 
-    def _run(self, ctx, k0, thr, B, rate, max_scen=None, pool=None):
+    def _run(self, objective: Objective, top_level: int, threshold: float, budget: float,
+             rate: bool, most_assignments: int | None = None,
+             pool: list[RankedTop] | None = None) -> Solution | None:
         """
-        Run the pruned DP over the scenarios whose bound reaches thr; return the best.
+        Run the level DP of each top assignment whose bound reaches threshold; return the best.
 
-        pool, if given, is an enumeration at a threshold no tighter than thr.
+        pool, if given, is an enumeration at a threshold no tighter than threshold.
         """
-        T = self._tree
-        tolv = ctx.tol
-        scen = _enum_scenarios(ctx, k0, thr) if pool is None else pool
+        tree = self._tree
+        tolerance = objective.tolerance
+        ranked = (enumerate_top_assignments(objective, top_level, threshold) if pool is None
+                  else pool)
         found = None
-        for b, mask, _, _ in scen[:max_scen]:
-            _check_deadline(ctx.deadline)
-            if (rate and b < thr - tolv) or (not rate and b > thr + tolv):
+        for top_bound_value, mask, _, _ in ranked[:most_assignments]:
+            check_deadline(objective.deadline)
+            if ((rate and top_bound_value < threshold - tolerance)
+                    or (not rate and top_bound_value > threshold + tolerance)):
                 break
-            ctx.thr = thr
-            sc = _Scenario(ctx, k0, mask)
+            objective.threshold = threshold
+            assignment = TopAssignment(objective, top_level, mask)
             self.stats['dp_runs'] += 1
-            res = _dp(ctx, sc)
-            if res is None:
+            frontier = level_dp(objective, assignment)
+            if frontier is None:
                 continue
-            C, G, store = res
+            root_cost, root_gain, traces = frontier
             if rate:
-                cand = np.flatnonzero(C <= ctx.cap)
-                cand = cand[np.lexsort((C[cand], -G[cand]))]
+                candidates = np.flatnonzero(root_cost <= objective.cost_cap)
+                candidates = candidates[np.lexsort((root_cost[candidates],
+                                                    -root_gain[candidates]))]
             else:
-                cand = np.flatnonzero(G >= ctx.floor)
-                cand = cand[np.lexsort((-G[cand], C[cand]))]
-            for p in cand[:8]:
-                sol = self._finish(_reconstruct(T, store, p))
-                if _feasible(sol, B, rate):
+                candidates = np.flatnonzero(root_gain >= objective.gain_floor)
+                candidates = candidates[np.lexsort((-root_gain[candidates],
+                                                    root_cost[candidates]))]
+            for point in candidates[:8]:
+                solution = self._finish(reconstruct(tree, traces, point))
+                if _feasible(solution, budget, rate):
                     break
             else:
                 continue
-            if found is None or _better(sol, found, rate):
-                found = sol
+            if found is None or _better(solution, found, rate):
+                found = solution
             self._note(found, rate)
-            v = _value(found, rate)
-            if not ctx.beam:
-                thr = max(thr, v) if rate else min(thr, v)
+            value = _value(found, rate)
+            if not objective.beam:
+                threshold = max(threshold, value) if rate else min(threshold, value)
         return found

@@ -12,160 +12,192 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Top assignments: the chosen nodes of the top tree and their enumeration."""
+
+"""Top assignments: the chosen nodes of the top tree, and their enumeration by DFS."""
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from .bounds import _bound, _check_deadline
+from .bounds import check_deadline, Objective, top_bound
 
-_SCENARIO_LIMIT = 3000
+# The most top assignments an enumeration lists (it visits at most twice as many).
+_ASSIGNMENT_LIMIT = 3000
 
 
-class _Scenario:
-    """The decisions a scenario fixes: which nodes of the top tree {level <= k0} are chosen."""
+class TopAssignment:
+    """
+    The decisions a top assignment fixes: which nodes of the top tree {level <= top_level}.
 
-    def __init__(self, ctx, k0, chosen_top):
-        T = ctx.t
-        self.k0 = k0
-        n = T.n
-        top = np.flatnonzero(T.level <= k0)
-        ch = np.zeros(n, bool)
-        ch[top[chosen_top]] = True
-        self.forced = ch
-        CS = float(T.cost[ch].sum())
-        r = T.subtree_root_at(k0 + 1)
-        act = ch.copy()
-        if k0 + 1 < T.nlev:
-            deep = T.level > k0
-            act[deep] = ch[T.parent[r[deep]]]
-        self.active = act
-        K = ctx.lams.size
-        lam = ctx.lams
-        # Q^sigma and the subtree cost on the chosen top nodes, bottom-up.
-        Qsig = {}
-        Csub = {}
-        for t in top[::-1]:
-            if ch[t]:
-                Qsig[t] = T.gain[t] - lam * T.cost[t]
-                Csub[t] = T.cost[t]
-        roots = T.levels[k0 + 1] if k0 + 1 < T.nlev else np.zeros(0, np.int64)
-        froots = roots[ch[T.parent[roots]]] if roots.size else roots
-        for a in froots:
-            p = T.parent[a]
-            Qsig[p] = Qsig[p] + ctx.Qp[a]
-        for t in top[::-1]:      # reverse preorder: children complete before their parent
-            if ch[t] and t != 0:
-                p = T.parent[t]
-                Qsig[p] = Qsig[p] + Qsig[t]
-                Csub[p] += Csub[t]
-        Osig = {0: np.zeros(K)} if ch[0] else {}
-        for t in top:
-            if ch[t] and t != 0:
-                p = T.parent[t]
-                Osig[t] = Osig[p] + Qsig[p] - Qsig[t]
-        self.topout = Osig
-        self.topval = Qsig
-        self.topfc = {t: CS - Csub[t] for t in Csub}
+    Attributes
+    ----------
+    top_level : int
+        The deepest level of the top tree.
+    forced : numpy.ndarray
+        Boolean mask over the nodes: the chosen top nodes.
+    active : numpy.ndarray
+        Boolean mask over the nodes: the chosen top nodes and the subtrees below them, the
+        nodes the DP runs on.
+
+    """
+
+    def __init__(self, objective: Objective, top_level: int, chosen_top: np.ndarray) -> None:
+        tree = objective.tree
+        self.top_level = top_level
+        n = tree.n
+        top = np.flatnonzero(tree.level <= top_level)
+        forced = np.zeros(n, bool)
+        forced[top[chosen_top]] = True
+        self.forced = forced
+        chosen_cost = float(tree.cost[forced].sum())
+        root_at = tree.subtree_root_at(top_level + 1)
+        active = forced.copy()
+        if top_level + 1 < tree.level_count:
+            deep = tree.level > top_level
+            active[deep] = forced[tree.parent[root_at[deep]]]
+        self.active = active
+        count = objective.lams.size
+        lams = objective.lams
+        # The Lagrangian value and the subtree cost of the chosen top nodes, bottom-up.
+        top_values = {}
+        subtree_cost = {}
+        for node in top[::-1]:
+            if forced[node]:
+                top_values[node] = tree.gain[node] - lams * tree.cost[node]
+                subtree_cost[node] = tree.cost[node]
+        roots = (tree.levels[top_level + 1] if top_level + 1 < tree.level_count
+                 else np.zeros(0, np.int64))
+        forest_roots = roots[forced[tree.parent[roots]]] if roots.size else roots
+        for root in forest_roots:
+            parent = tree.parent[root]
+            top_values[parent] = top_values[parent] + objective.q_plus[root]
+        for node in top[::-1]:      # reverse preorder: children complete before their parent
+            if forced[node] and node != 0:
+                parent = tree.parent[node]
+                top_values[parent] = top_values[parent] + top_values[node]
+                subtree_cost[parent] += subtree_cost[node]
+        top_outside = {0: np.zeros(count)} if forced[0] else {}
+        for node in top:
+            if forced[node] and node != 0:
+                parent = tree.parent[node]
+                top_outside[node] = top_outside[parent] + top_values[parent] - top_values[node]
+        self._top_outside = top_outside
+        self._top_values = top_values
+        self._top_forced_cost = {node: chosen_cost - subtree_cost[node]
+                                 for node in subtree_cost}
         # The outside correction of each forest root, a row per root.
         slot = np.full(n, -1, np.int64)
-        slot[froots] = np.arange(froots.size)
-        delta = np.zeros((froots.size, K))
-        eps = np.zeros(n)
-        for i, a in enumerate(froots):
-            p = T.parent[a]
-            delta[i] = Osig[p] + Qsig[p] - ctx.Qp[a] - ctx.Out[a]
-            eps[a] = CS - T.anccost[a]
-        self._r = r
+        slot[forest_roots] = np.arange(forest_roots.size)
+        correction = np.zeros((forest_roots.size, count))
+        forced_outside = np.zeros(n)
+        for row, root in enumerate(forest_roots):
+            parent = tree.parent[root]
+            correction[row] = (top_outside[parent] + top_values[parent] - objective.q_plus[root]
+                               - objective.outside[root])
+            forced_outside[root] = chosen_cost - tree.ancestor_cost[root]
+        self._root_at = root_at
         self._slot = slot
-        self._delta = delta
-        self._eps = eps
-        self._ctx = ctx
+        self._correction = correction
+        self._forced_outside = forced_outside
+        self._objective = objective
 
-    def outside(self, nodes):
-        """Return the outside Lagrangian values of nodes of one level."""
-        ctx = self._ctx
-        if ctx.t.level[nodes[0]] <= self.k0:
-            return np.array([self.topout[t] for t in nodes])
-        return ctx.Out[nodes] + self._delta[self._slot[self._r[nodes]]]
+    def outside(self, nodes: np.ndarray) -> np.ndarray:
+        """Return the outside values of nodes of one level, shape (nodes, K)."""
+        objective = self._objective
+        if objective.tree.level[nodes[0]] <= self.top_level:
+            return np.array([self._top_outside[node] for node in nodes])
+        return objective.outside[nodes] + self._correction[self._slot[self._root_at[nodes]]]
 
-    def val(self, nodes):
-        """Return the Lagrangian subtree values of nodes of one level."""
-        ctx = self._ctx
-        if ctx.t.level[nodes[0]] <= self.k0:
-            return np.array([self.topval[t] for t in nodes])
-        return ctx.Qp[nodes]
+    def values(self, nodes: np.ndarray) -> np.ndarray:
+        """Return the Lagrangian subtree values Q+ of nodes of one level, shape (nodes, K)."""
+        objective = self._objective
+        if objective.tree.level[nodes[0]] <= self.top_level:
+            return np.array([self._top_values[node] for node in nodes])
+        return objective.q_plus[nodes]
 
-    def fc(self, nodes):
+    def forced_cost(self, nodes: np.ndarray) -> np.ndarray:
         """Return the forced outside cost of nodes of one level."""
-        ctx = self._ctx
-        if ctx.t.level[nodes[0]] <= self.k0:
-            return np.array([self.topfc[t] for t in nodes])
-        return ctx.t.anccost[nodes] + self._eps[self._r[nodes]]
+        objective = self._objective
+        if objective.tree.level[nodes[0]] <= self.top_level:
+            return np.array([self._top_forced_cost[node] for node in nodes])
+        return (objective.tree.ancestor_cost[nodes]
+                + self._forced_outside[self._root_at[nodes]])
 
 
-def _enum_scenarios(ctx, k0, thr, limit=_SCENARIO_LIMIT, best_only=False):
+class RankedTop(NamedTuple):
+    """A top assignment listed by the enumeration, with its bound and its totals."""
+
+    bound: float
+    mask: np.ndarray
+    cost: float
+    gain: float
+
+
+def enumerate_top_assignments(objective: Objective, top_level: int, threshold: float | None,
+                              limit: int = _ASSIGNMENT_LIMIT, best_only: bool = False
+                              ) -> list[RankedTop] | tuple[float | None, np.ndarray | None]:
     """
-    Enumerate the scenarios whose bound can reach thr, by DFS over the top tree.
+    Enumerate the top assignments whose bound can reach threshold, by DFS over the top tree.
 
-    The scenarios are the ancestor-closed subsets of {level <= k0}. Returns the list of
-    (bound, mask, C, G), best first, or with best_only the pair (bound, mask) of the best
-    one, (None, None) if none. Raises OverflowError if the DFS grows beyond limit.
+    The top assignments are the ancestor-closed subsets of {level <= top_level}. Returns the
+    list of RankedTop, best first, or with best_only the pair (bound, mask) of the best one,
+    (None, None) if none. Raises OverflowError if the DFS grows beyond limit.
     """
-    T = ctx.t
-    top = np.flatnonzero(T.level <= k0)
-    nt = top.size
-    idx = {int(t): i for i, t in enumerate(top)}
-    chl = [[] for _ in range(nt)]
-    for L in range(1, min(k0 + 2, T.nlev)):
-        nd = T.levels[L]
-        for s, p in zip(nd.tolist(), T.parent[nd].tolist()):
-            chl[idx[p]].append(s)
-    par_i = np.array([idx[int(T.parent[t])] if t != 0 else -1 for t in top])
-    Qp = ctx.Qp
-    rate = ctx.form == 'rate'
-    tol = ctx.tol
-    out = []
-    chosen = np.zeros(nt, bool)
-    state = {'thr': thr, 'visits': 0}
+    tree = objective.tree
+    top = np.flatnonzero(tree.level <= top_level)
+    top_size = top.size
+    index_of = {int(node): index for index, node in enumerate(top)}
+    children = [[] for _ in range(top_size)]
+    for depth in range(1, min(top_level + 2, tree.level_count)):
+        nodes = tree.levels[depth]
+        for child, parent in zip(nodes.tolist(), tree.parent[nodes].tolist()):
+            children[index_of[parent]].append(child)
+    parent_index = np.array([index_of[int(tree.parent[node])] if node != 0 else -1
+                             for node in top])
+    q_plus = objective.q_plus
+    rate = objective.form == 'rate'
+    tolerance = objective.tolerance
+    found = []
+    chosen = np.zeros(top_size, bool)
+    visits = 0
 
-    def ok(b):
-        t_ = state['thr']
-        if t_ is None:
-            return b > -math.inf if rate else b < math.inf
-        return b >= t_ - tol if rate else b <= t_ + tol
+    def reaches(bound: float) -> bool:
+        if threshold is None:
+            return bound > -math.inf if rate else bound < math.inf
+        return bound >= threshold - tolerance if rate else bound <= threshold + tolerance
 
-    def rec(j, C, G, V):
-        state['visits'] += 1
-        if len(out) > limit or state['visits'] > 2 * limit:
+    def descend(index: int, cost: float, gain: float, roots_value: np.ndarray) -> None:
+        nonlocal threshold, visits
+        visits += 1
+        if len(found) > limit or visits > 2 * limit:
             raise OverflowError
-        _check_deadline(ctx.deadline)
-        while j < nt and not (j == 0 or chosen[par_i[j]]):
-            j += 1
-        if j == nt:
+        check_deadline(objective.deadline)
+        while index < top_size and not (index == 0 or chosen[parent_index[index]]):
+            index += 1
+        if index == top_size:
             # Bounds as proofs: a relevance bound less the rounding it may carry.
-            b = _bound(ctx, C, G, V) - ctx.rounding
-            out.append((b, chosen.copy(), C, G))
-            if best_only and (state['thr'] is None
-                              or (b > state['thr'] if rate else b < state['thr'])):
-                state['thr'] = b
+            bound = top_bound(objective, cost, gain, roots_value) - objective.rounding
+            found.append(RankedTop(bound, chosen.copy(), cost, gain))
+            if best_only and (threshold is None
+                              or (bound > threshold if rate else bound < threshold)):
+                threshold = bound
             return
-        t = int(top[j])
-        V1 = V - Qp[t] + sum(Qp[s] for s in chl[j]) if chl[j] else V - Qp[t]
-        C1, G1 = C + T.cost[t], G + T.gain[t]
-        b1 = _bound(ctx, C1, G1, V1)
-        if ok(b1):
-            chosen[j] = True
-            rec(j + 1, C1, G1, V1)
-            chosen[j] = False
-        V0 = V - Qp[t]
-        b0 = _bound(ctx, C, G, V0)
-        if ok(b0):
-            rec(j + 1, C, G, V0)
+        node = int(top[index])
+        with_value = (roots_value - q_plus[node]
+                      + sum(q_plus[child] for child in children[index])
+                      if children[index] else roots_value - q_plus[node])
+        with_cost, with_gain = cost + tree.cost[node], gain + tree.gain[node]
+        if reaches(top_bound(objective, with_cost, with_gain, with_value)):
+            chosen[index] = True
+            descend(index + 1, with_cost, with_gain, with_value)
+            chosen[index] = False
+        without_value = roots_value - q_plus[node]
+        if reaches(top_bound(objective, cost, gain, without_value)):
+            descend(index + 1, cost, gain, without_value)
 
-    rec(0, 0.0, 0.0, Qp[0].copy())
-    out.sort(key=lambda x: -x[0] if rate else x[0])
+    descend(0, 0.0, 0.0, q_plus[0].copy())
+    found.sort(key=lambda ranked: -ranked.bound if rate else ranked.bound)
     if best_only:
-        return (out[0][0], out[0][1]) if out else (None, None)
-    return out
+        return (found[0].bound, found[0].mask) if found else (None, None)
+    return found
