@@ -330,7 +330,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     Solve the rate or the relevance form of the MILP exactly.
 
     ``milp`` works on the informative core. An exact combinatorial solver
-    (:class:`~ib_abstraction_ros.frontier.TreeKnapsack`: Lagrangian bounds, enumeration of the
+    (:class:`~ib_abstraction_ros.tree_knapsack.TreeKnapsack`: Lagrangian bounds, enumeration of the
     top levels and a bounded Pareto DP) proves the optimum within ``mip_rel_gap``, and its
     bound is the dual bound reported. On a core of up to 5,000 nodes it has half the time
     limit, and HiGHS solves the core MILP from its incumbent if that runs out; on a larger

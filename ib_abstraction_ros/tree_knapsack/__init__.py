@@ -12,6 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
+
 """
 An exact solver for the tree knapsack of the informative core.
 
@@ -29,27 +30,68 @@ The algorithm:
    ``Q_t = g_t - lam c_t + sum_ch max(0, Q_ch)`` and top-down
    ``Out_t = Out_p + Q_p - max(0, Q_t)``. For any set containing t, the (gain - lam cost) of
    its part outside subtree(t) is at most ``Out_t``.
-2. Top scenarios. Much of the Lagrangian gap comes from a few big, low-ratio nodes at the
+2. Top assignments. Much of the Lagrangian gap comes from a few big, low-ratio nodes at the
    top of the quadtree. A DFS with bound pruning enumerates the ancestor-closed subsets sigma
    of the top tree ``T0 = {level <= k0}``; each sigma fixes those nodes, and the forest below
    has a tighter Lagrangian bound. Once an incumbent is known, the top tree grows a level at a
    time while the enumeration against the incumbent stays small and tightens the bound.
-3. Per scenario, an exact bottom-up Pareto DP over subtree frontiers, level by level and
-   vectorised over all nodes of a level (ragged numpy arrays). Every frontier point, partial
-   sums included, is pruned with ``g + min_k [lam_k (D - c) + Out_k] < LB`` (rate) or the
-   analogous cost bound (relevance), plus the cost cap from forced ancestors. Two frontiers
-   are merged by refining their grid of pairs in blocks: a block goes whole when a pair
-   already made dominates its cheapest corner or its best corner misses the bound of one
+3. Per top assignment, an exact bottom-up Pareto DP over subtree frontiers, level by level
+   and vectorised over all nodes of a level (ragged numpy arrays). Every frontier point,
+   partial sums included, is pruned with ``g + min_k [lam_k (D - c) + Out_k] < LB`` (rate) or
+   the analogous cost bound (relevance), plus the cost cap from forced ancestors. Two
+   frontiers are merged by refining their grid of pairs in blocks: a block goes whole when a
+   pair already made dominates its cheapest corner or its best corner misses the bound of one
    multiplier, linear in the pair; pairs are made only in the small blocks left.
 4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
-   trimmed (relevance), a given start, and a beam run on the best scenarios give a feasible
-   incumbent. An exact run at a threshold t prunes every point whose bound misses t, so it
-   finds the optimum if the optimum reaches t and proves that it does not otherwise. Runs at
-   thresholds from just inside the bound out towards the incumbent (a threshold near the bound
-   prunes far more) end with the first that finds a set; runs at the incumbent itself, less
-   the relative gap allowed, are tried between them where the runs cost alike.
+   trimmed (relevance), a given start, and a beam run on the best top assignments give a
+   feasible incumbent. An exact run at a threshold t prunes every point whose bound misses t,
+   so it finds the optimum if the optimum reaches t and proves that it does not otherwise.
+   Runs at thresholds from just inside the bound out towards the incumbent (a threshold near
+   the bound prunes far more) end with the first that finds a set; runs at the incumbent
+   itself, less the relative gap allowed, are tried between them where the runs cost alike.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
+
+Glossary
+--------
+cost c, gain g
+    Per node, or the totals of a set or of a frontier point (c, g of the points).
+budget B
+    D in the rate form (the cost allowed), D_hat in the relevance form (the gain needed).
+multiplier lam
+    A Lagrange multiplier (price of cost); ``lams`` is the grid, K multipliers.
+Q, Q+
+    ``Q_t``: the best gain - lam cost of a rooted part of subtree(t); ``Q+ = max(Q, 0)``, the
+    value of subtree(t) to its parent. One column per multiplier.
+outside value Out
+    The bound on the gain - lam cost of the part of a set outside subtree(t); the outside of
+    a partial point also counts the node's children not yet merged.
+forced cost
+    The cost outside a node's subtree that every set through it pays: its chosen top nodes.
+top tree, top level, top assignment
+    The top tree is {level <= k0} (``top_level`` in the code, ``'k0'`` in the stats); a top
+    assignment fixes which of its nodes are chosen (an ancestor-closed subset), and the DP
+    runs on the forest below its chosen nodes.
+frontier
+    The Pareto frontier of a subtree: its (c, g) points, none dominated, sorted by cost.
+staircase
+    The strict Pareto staircase of some points (cost and gain both rising): a frontier. A
+    merge keeps the staircase of the pairs it has made so far, to drop the blocks it beats.
+segment
+    The points of one node in a ragged array of many nodes' points.
+round
+    A level's merges: round r merges the child r of every node with more than r children.
+threshold run
+    A DP run that prunes every point whose bound misses a threshold t.
+incumbent
+    The best feasible set found so far; the threshold runs only need to beat it.
+beam
+    The heuristic mode of a run: each node also keeps its best few points past the bound.
+
+Modules: :mod:`.levels` (the level structure and the tables Q+, Out), :mod:`.bounds` (the
+objective, its bounds, the multiplier grids), :mod:`.pareto` (staircases and the merge),
+:mod:`.top` (top assignments), :mod:`.dp` (the level DP and the reconstruction),
+:mod:`.search` (:class:`TreeKnapsack`: the solve schedule).
 """
 
 from .search import KnapsackResult, TreeKnapsack
