@@ -25,16 +25,16 @@ from ib_abstraction_ros.solvers import greedy_tree, informative_core, METHODS, s
 from ib_abstraction_ros.tree_knapsack.greedy import fractional_bound, greedy_order, ratio_greedy
 import numpy as np
 import pytest
-from test_frontier import brute_force, closed_sets, random_instance
+from test_tree_knapsack import brute_force, closed_sets, random_instance
 
 
-def best_first(cost, gain, parent, form, bound):
+def best_first(cost, gain, parent, form, bound, start=None):
     """
     Walk the tree best first with a heap, one node at a time: the greedy's definition.
 
     The heap holds the nodes whose parent is chosen, keyed by their bottleneck ratio (highest
     first) and then by index. Rate: a node that does not fit is skipped with its subtree.
-    Relevance: nodes are taken until the gain reaches the floor.
+    Relevance: nodes are taken until the gain reaches the floor. A start is chosen first.
     """
     n = len(parent)
     children = [[] for _ in range(n)]
@@ -44,14 +44,16 @@ def best_first(cost, gain, parent, form, bound):
     for node in range(n):
         ratio = gain[node] / cost[node] if cost[node] > 0 else math.inf
         bottleneck[node] = ratio if parent[node] < 0 else min(ratio, bottleneck[parent[node]])
-    chosen = np.zeros(n, dtype=bool)
-    heap = [(-bottleneck[node], node) for node in range(n) if parent[node] < 0]
-    used = []
+    chosen = np.zeros(n, dtype=bool) if start is None else start.copy()
+    heap = [(-bottleneck[node], node) for node in range(n)
+            if not chosen[node] and (parent[node] < 0 or chosen[parent[node]])]
+    heapq.heapify(heap)
+    used = list(cost[chosen])
     while heap:
         if form == 'relevance' and math.fsum(gain[chosen]) >= bound:
             break
         _, node = heapq.heappop(heap)
-        if form == 'rate' and math.fsum(used + [cost[node]]) > bound * (1 - 1e-12):
+        if form == 'rate' and cost[node] > (bound - math.fsum(used)) * (1 - 1e-12):
             continue
         chosen[node] = True
         used.append(cost[node])
@@ -69,6 +71,23 @@ def test_greedy_is_the_best_first_walk(form):
         bound = float(rng.random() * total)
         chosen = ratio_greedy(cost, gain, parent, form, bound)
         np.testing.assert_array_equal(chosen, best_first(cost, gain, parent, form, bound),
+                                      err_msg=f'trial {trial}')
+
+
+@pytest.mark.parametrize('form', ['rate', 'relevance'])
+def test_greedy_walks_on_from_a_start(form):
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        cost, gain, parent = random_instance(rng, trial)
+        sets = closed_sets(parent)
+        start = sets[rng.integers(len(sets))]
+        total = math.fsum(cost if form == 'rate' else gain)
+        bound = float(rng.random() * total)
+        if form == 'rate':
+            bound = max(bound, math.fsum(cost[start]))
+        chosen = ratio_greedy(cost, gain, parent, form, bound, start=start)
+        assert np.all(chosen[start])
+        np.testing.assert_array_equal(chosen, best_first(cost, gain, parent, form, bound, start),
                                       err_msg=f'trial {trial}')
 
 

@@ -89,7 +89,8 @@ def _with_subtrees(dropped: np.ndarray, parent: np.ndarray, order: np.ndarray) -
 
 
 def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
-                 bound: float) -> np.ndarray:
+                 bound: float, start: np.ndarray | None = None,
+                 order: np.ndarray | None = None) -> np.ndarray:
     """
     Return the greedy ratio tree of a budget: an ancestor-closed set of nodes.
 
@@ -103,23 +104,31 @@ def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
         ``'rate'`` (cost at most ``bound``) or ``'relevance'`` (gain at least ``bound``).
     bound : float
         The budget D or the floor D_hat.
+    start : numpy.ndarray, optional
+        An ancestor-closed set to walk on from (within the budget, for the rate form): the
+        walk starts with it chosen. Empty by default.
+    order : numpy.ndarray, optional
+        :func:`greedy_order` of the tree, if it is at hand.
 
     Returns
     -------
     numpy.ndarray
         Boolean mask of the chosen nodes. Rate: within the budget by an exactly rounded sum.
-        Relevance: the shortest prefix of the order that reaches the floor, every node if
-        none does.
+        Relevance: the start and the shortest prefix of the order after it that reaches the
+        floor, every node if none does.
 
     """
-    order = greedy_order(cost, gain, parent)
-    chosen = np.zeros(parent.size, bool)
+    if order is None:
+        order = greedy_order(cost, gain, parent)
+    chosen = np.zeros(parent.size, bool) if start is None else start.copy()
     if form != 'rate':
-        if bound <= 0:
+        missing = bound - math.fsum(gain[chosen])
+        if missing <= 0:
             return chosen
-        reached = np.cumsum(gain[order]) >= bound * (1.0 + 1e-12)
-        last = int(np.argmax(reached)) if reached.any() else order.size - 1
-        chosen[order[:last + 1]] = True
+        left = order[~chosen[order]]
+        reached = np.cumsum(gain[left]) >= missing * (1.0 + 1e-12)
+        last = int(np.argmax(reached)) if reached.any() else left.size - 1
+        chosen[left[:last + 1]] = True
         if math.fsum(gain[chosen]) < bound:
             chosen[:] = True
         return chosen

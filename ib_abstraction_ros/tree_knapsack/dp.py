@@ -1,0 +1,230 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The level DP of a top assignment, and the reconstruction of its chosen set."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bounds import check_deadline, Objective
+from .levels import Tree
+from .pareto import merge_child, ragged_range, segment_sums
+from .top import TopAssignment
+
+
+@dataclass(frozen=True, slots=True)
+class PointLinks:
+    """The back-pointers of one merge round: the accumulated point and the child point."""
+
+    previous: np.ndarray
+    child: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class MergeRound:
+    """The points of one merge round of a level, ragged per node, and their back-pointers."""
+
+    links: PointLinks
+    offset: np.ndarray
+    length: np.ndarray
+    cost: np.ndarray
+    gain: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class LevelFrontier:
+    """The frontiers of the active nodes of a level, ragged per node and sorted by cost."""
+
+    nodes: np.ndarray
+    offset: np.ndarray
+    length: np.ndarray
+    cost: np.ndarray
+    gain: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class LevelTrace:
+    """
+    What the reconstruction needs of a level.
+
+    Attributes
+    ----------
+    nodes : numpy.ndarray
+        The active nodes of the level; the traces index them by row.
+    rounds : tuple of PointLinks
+        The back-pointers of each merge round: round r merged the child r of every node with
+        more than r children.
+    source : numpy.ndarray
+        Per frontier point, its point in the round of its node's last child, -1 if none.
+    empty : numpy.ndarray
+        Per frontier point, whether it is the empty point (the node not chosen).
+    child_count, child_start : numpy.ndarray
+        Per node row, its active children and the row of the first in the level below.
+
+    """
+
+    nodes: np.ndarray
+    rounds: tuple[PointLinks, ...]
+    source: np.ndarray
+    empty: np.ndarray
+    child_count: np.ndarray
+    child_start: np.ndarray
+
+
+def level_dp(objective: Objective, assignment: TopAssignment
+             ) -> tuple[np.ndarray, np.ndarray, list[LevelTrace | None]] | None:
+    """
+    Run the exact pruned Pareto DP of a top assignment.
+
+    Returns (cost, gain, traces), the root frontier and the back-pointers of every level, or
+    None if nothing survives.
+    """
+    tree = objective.tree
+    cost, gain = tree.cost, tree.gain
+    active, forced = assignment.active, assignment.forced
+    traces = [None] * tree.level_count
+    below = None
+    for depth in range(tree.level_count - 1, -1, -1):
+        check_deadline(objective.deadline)
+        nodes = tree.levels[depth]
+        nodes = nodes[active[nodes]]
+        count = nodes.size
+        if count == 0:
+            if depth == 0:
+                return None
+            below = None
+            traces[depth] = None
+            continue
+        node_cost, node_gain = cost[nodes], gain[nodes]
+        node_outside = assignment.outside(nodes)
+        forced_cost = assignment.forced_cost(nodes)
+        is_forced = forced[nodes]
+        if below is not None:
+            child_nodes = below.nodes
+            row_of = np.full(tree.levels[depth].size, -1, np.int64)
+            row_of[tree.position[nodes]] = np.arange(count)
+            child_row = row_of[tree.position[tree.parent[child_nodes]]]
+            child_count = np.bincount(child_row, minlength=count)
+            child_start = np.cumsum(child_count) - child_count
+            child_values = assignment.values(child_nodes)
+        else:
+            child_count = np.zeros(count, np.int64)
+            child_start = np.zeros(count, np.int64)
+        most_children = int(child_count.max())
+        rounds = []
+        acc_offset = np.arange(count, dtype=np.int64)
+        acc_length = np.ones(count, np.int64)
+        acc_cost = np.zeros(count)
+        acc_gain = np.zeros(count)
+        if most_children:
+            # The outside of a partial point: the node's outside and its unmerged children.
+            outside = segment_sums(child_values, child_row, count)
+            outside += node_outside
+            for merged in range(most_children):
+                check_deadline(objective.deadline)
+                merging = np.flatnonzero(child_count > merged)
+                child = child_start[merging] + merged
+                outside[merging] -= child_values[child]
+                segment, acc_point, child_point, c, g = merge_child(
+                    objective, merging, acc_offset[merging], acc_length[merging], acc_cost,
+                    acc_gain, below.offset[child], below.length[child], below.cost,
+                    below.gain, node_cost, node_gain, outside, forced_cost)
+                new_length = np.bincount(segment, minlength=merging.size)
+                acc_offset = np.zeros(count, np.int64)
+                acc_offset[merging] = np.cumsum(new_length) - new_length
+                acc_length = np.zeros(count, np.int64)
+                acc_length[merging] = new_length
+                acc_cost, acc_gain = c, g
+                rounds.append(MergeRound(PointLinks(acc_point, child_point), acc_offset,
+                                         acc_length, acc_cost, acc_gain))
+        # Candidate points: a node with j children uses round j - 1, a leaf (0, 0); the empty
+        # points of the free nodes come first.
+        point_node = [np.flatnonzero(~is_forced)]
+        point_cost = [np.zeros(point_node[0].size)]
+        point_gain = [np.zeros(point_node[0].size)]
+        point_source = [np.full(point_node[0].size, -1, np.int64)]
+        empty_count = point_node[0].size
+        leaf = np.flatnonzero(child_count == 0)
+        point_node.append(leaf)
+        point_cost.append(np.zeros(leaf.size))
+        point_gain.append(np.zeros(leaf.size))
+        point_source.append(np.full(leaf.size, -1, np.int64))
+        for children in range(1, most_children + 1):
+            parents = np.flatnonzero(child_count == children)
+            if parents.size == 0:
+                continue
+            last_round = rounds[children - 1]
+            points = ragged_range(last_round.offset[parents], last_round.length[parents])
+            point_node.append(np.repeat(parents, last_round.length[parents]))
+            point_cost.append(last_round.cost[points])
+            point_gain.append(last_round.gain[points])
+            point_source.append(points)
+        point_node = np.concatenate(point_node)
+        point_cost = np.concatenate(point_cost)
+        point_gain = np.concatenate(point_gain)
+        point_source = np.concatenate(point_source)
+        point_empty = np.zeros(point_node.size, bool)
+        point_empty[:empty_count] = True
+        taken = ~point_empty
+        point_cost[taken] += node_cost[point_node[taken]]
+        point_gain[taken] += node_gain[point_node[taken]]
+        kept = np.ones(point_node.size, bool)
+        kept[taken] = (objective.keep(point_cost[taken], point_gain[taken], node_outside,
+                                      forced_cost, point_node[taken])
+                       & ((point_gain[taken] > 0) | is_forced[point_node[taken]]))
+        point_node, point_cost, point_gain = point_node[kept], point_cost[kept], point_gain[kept]
+        point_source, point_empty = point_source[kept], point_empty[kept]
+        order = np.argsort(point_node, kind='stable')
+        point_node, point_cost = point_node[order], point_cost[order]
+        point_gain = point_gain[order]
+        point_source, point_empty = point_source[order], point_empty[order]
+        length = np.bincount(point_node, minlength=count).astype(np.int64)
+        if (length == 0).any():
+            return None     # a forced node lost all its points: the top assignment is dead
+        offset = np.cumsum(length) - length
+        traces[depth] = LevelTrace(nodes, tuple(merge_round.links for merge_round in rounds),
+                                   point_source, point_empty, child_count, child_start)
+        below = LevelFrontier(nodes, offset, length, point_cost, point_gain)
+    return below.cost, below.gain, traces
+
+
+def reconstruct(tree: Tree, traces: list[LevelTrace | None], root_point: int) -> np.ndarray:
+    """Return the chosen mask of a flat point index of the root frontier."""
+    chosen = np.zeros(tree.n, bool)
+    rows = np.array([0], np.int64)
+    points = np.array([int(root_point)], np.int64)
+    for depth in range(tree.level_count):
+        trace = traces[depth]
+        taken = ~trace.empty[points]
+        rows, points = rows[taken], points[taken]
+        if rows.size == 0:
+            break
+        chosen[trace.nodes[rows]] = True
+        child_count = trace.child_count[rows]
+        if depth + 1 >= tree.level_count or child_count.max() == 0:
+            break
+        source = trace.source[points].copy()
+        child_rows, child_points = [], []
+        for merged in range(int(child_count.max()), 0, -1):
+            merging = np.flatnonzero(child_count >= merged)
+            links = trace.rounds[merged - 1]
+            at = source[merging]
+            child_rows.append(trace.child_start[rows[merging]] + merged - 1)
+            child_points.append(links.child[at])
+            source[merging] = links.previous[at]
+        rows = np.concatenate(child_rows)
+        points = np.concatenate(child_points)
+    return chosen

@@ -1,0 +1,278 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Pareto staircases of subtree frontiers, and the block-refined merge of two frontiers."""
+
+import numpy as np
+
+from .bounds import check_deadline, Objective
+
+# Pairs of a merge's grid taken at once, and the most pairs a block has when they are made.
+_PAIR_CHUNK = 1 << 20
+_LEAF_PAIRS = 16
+# Grids of at most this many pairs are made whole: refining them costs more than it saves.
+_DIRECT_PAIRS = 1 << 16
+# The staircase keys: bits of a double dropped, and where the segment starts (a group of
+# rows spans fewer than 2^(63 - _SEG_SHIFT) segments).
+_KEY_BITS = 23
+_KEY_ROUND = (1 << _KEY_BITS) - 1
+_SEG_SHIFT = 64 - 1 - _KEY_BITS
+_LOW_MASK = (1 << _SEG_SHIFT) - 1
+
+# The blocks of a pair grid: segment, first and last + 1 row, first and last + 1 column.
+Blocks = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+# Merged points: segment, accumulated point, child point, cost and gain.
+MergedPoints = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def ragged_range(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Return the concatenation of arange(s, s + n) over the pairs (s, n)."""
+    lengths = np.asarray(lengths, np.int64)
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    ends = np.cumsum(lengths)
+    owner = np.repeat(np.arange(lengths.size), lengths)
+    return (np.arange(total, dtype=np.int64) - (ends - lengths)[owner]
+            + np.asarray(starts, np.int64)[owner])
+
+
+def dense_ranks(values: np.ndarray) -> tuple[np.ndarray, int]:
+    """Return the dense ranks of values (equal values share a rank) and how many there are."""
+    order = np.argsort(values)
+    ordered = values[order]
+    step = np.empty(values.size, bool)
+    step[0] = True
+    step[1:] = ordered[1:] != ordered[:-1]
+    ranks = np.empty(values.size, np.int64)
+    ranks[order] = np.cumsum(step) - 1
+    return ranks, int(ranks[order[-1]]) + 1
+
+
+def segment_pareto(segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """
+    Return the indices of the strict Pareto staircase of each segment.
+
+    The indices are sorted by (segment, cost); cost and gain strictly increase within a
+    segment, and among equal (c, g) the first in input order wins. Costs and gains are
+    replaced by their dense ranks, so one integer sort orders the points exactly.
+    """
+    if segment.size == 0:
+        return np.zeros(0, np.int64)
+    c_rank, c_count = dense_ranks(c)
+    g_rank, g_count = dense_ranks(g)
+    segments = int(segment.max()) + 1
+    if segments * c_count * g_count < 2 ** 62:
+        order = np.argsort((segment * c_count + c_rank) * g_count + (g_count - 1 - g_rank),
+                           kind='stable')
+    else:
+        order = np.lexsort((-g_rank, c_rank, segment))
+    # A point is on the staircase if its gain beats every earlier point of its segment.
+    key = segment[order] * g_count + g_rank[order]
+    best = np.maximum.accumulate(key)
+    keep = np.empty(order.size, bool)
+    keep[0] = True
+    keep[1:] = key[1:] > best[:-1]
+    return order[keep]
+
+
+class Staircase:
+    """
+    The best gain found so far at each cost, per segment, over pairs already made.
+
+    Non-negative doubles order as their bit patterns, so a pair is keyed by an int64: the
+    segment in the high bits and the cost's bits less the _KEY_BITS lowest. Costs are rounded
+    up and gains down where they are stored, and queried costs rounded down, so every answer is
+    an existing pair's (within about 2e-9 of its cost), never a better one. The keys are kept
+    sorted with the running maximum of the gain in each segment; dominated pairs are dropped
+    as they come.
+    """
+
+    def __init__(self) -> None:
+        self.key = np.zeros(0, np.int64)
+        self.best = np.zeros(0, np.int64)
+        self.base = 0
+
+    def rebase(self, base: int) -> None:
+        """Forget the segments below base and key the others from it, so keys stay small."""
+        shift = base - self.base
+        keep = self.key >= shift << _SEG_SHIFT
+        self.key = self.key[keep] - (shift << _SEG_SHIFT)
+        self.best = self.best[keep] - (shift << _SEG_SHIFT)
+        self.base = base
+
+    def _keys(self, segment: np.ndarray, value: np.ndarray, round_up: bool) -> np.ndarray:
+        bits = (value + 0.0).view(np.int64)          # + 0.0 turns -0.0 into 0.0
+        bits = (bits + _KEY_ROUND) >> _KEY_BITS if round_up else bits >> _KEY_BITS
+        return ((segment - self.base).astype(np.int64) << _SEG_SHIFT) | bits
+
+    def add(self, segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> None:
+        """Add the pairs (segment, c, g)."""
+        key = np.concatenate([self.key, self._keys(segment, c, True)])
+        best = np.concatenate([self.best, self._keys(segment, g, False)])
+        order = np.argsort(key)
+        key, best = key[order], np.maximum.accumulate(best[order])
+        changed = np.empty(key.size, bool)
+        changed[:1] = True
+        changed[1:] = best[1:] != best[:-1]
+        self.key, self.best = key[changed], best[changed]
+
+    def beats(self, segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """Return where a pair already made has cost <= c and gain > g in the same segment."""
+        if self.key.size == 0:
+            return np.zeros(np.shape(segment), bool)
+        position = np.searchsorted(self.key, self._keys(segment, c, False), side='right') - 1
+        best = self.best[np.maximum(position, 0)]
+        gain = ((best & _LOW_MASK) << _KEY_BITS).view(np.float64)
+        return ((position >= 0) & ((best >> _SEG_SHIFT) == segment - self.base)
+                & (gain > g))
+
+
+def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarray,
+                acc_length: np.ndarray, acc_cost: np.ndarray, acc_gain: np.ndarray,
+                child_offset: np.ndarray, child_length: np.ndarray, child_cost: np.ndarray,
+                child_gain: np.ndarray, node_cost: np.ndarray, node_gain: np.ndarray,
+                outside: np.ndarray, forced_cost: np.ndarray) -> MergedPoints:
+    """
+    Merge one child into the accumulated frontiers of the nodes merging: the kept pairs.
+
+    Returns segment, acc_point, child_point, c, g: the segment (index into merging), the
+    accumulated point and the child point of every kept pair, and its cost and gain without
+    the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
+    Pareto staircase and passes the bounds.
+
+    Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
+    rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
+    at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in four, and a block is dropped when
+    a pair already made beats that corner (its corners are the pairs made), or when, with a
+    threshold, the corner misses the bound of one multiplier, linear in the pair. Pairs are
+    made only in the blocks of at most _LEAF_PAIRS that remain, so the work follows the
+    staircase rather than the grid. Rows are taken in groups of at most about _PAIR_CHUNK
+    pairs, so memory stays bounded and the deadline is checked between them.
+    """
+    made = Staircase()
+    screen = objective.threshold is not None and not objective.beam
+    if screen:
+        screen_index = objective.screen
+        lam = objective.lams[screen_index]
+        own = (node_gain[merging] - lam * node_cost[merging]
+               + outside[merging, screen_index])
+        slack = 1e-10 * (objective.gain_scale + lam * objective.cost_scale)
+        if objective.form == 'rate':
+            floor = objective.threshold - lam * objective.budget - own - slack
+        else:
+            floor = objective.budget - lam * objective.threshold - own - slack
+
+    def passes(segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
+        return ~made.beats(segment, c, g) & ((g - lam * c >= floor[segment]) if screen else True)
+
+    row_start = np.cumsum(acc_length) - acc_length
+    acc_segment = np.repeat(np.arange(merging.size), acc_length)
+    ends = np.cumsum(child_length[acc_segment])
+    cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
+                                           _PAIR_CHUNK), side='right')
+    parts = []
+    for low, high in zip(np.r_[0, cuts], np.r_[cuts, acc_segment.size]):
+        check_deadline(objective.deadline)
+        if high <= low:
+            continue
+        segment = np.unique(acc_segment[low:high])
+        segment = segment[child_length[segment] > 0]
+        made.rebase(int(acc_segment[low]))
+        blocks = (segment, np.maximum(low - row_start[segment], 0),
+                  np.minimum(high - row_start[segment], acc_length[segment]),
+                  np.zeros(segment.size, np.int64), child_length[segment].astype(np.int64))
+        leaves = []
+        if int(np.sum((blocks[2] - blocks[1]) * blocks[4])) <= _DIRECT_PAIRS:
+            leaves, blocks = [blocks], ()
+        while blocks and blocks[0].size:
+            check_deadline(objective.deadline)
+            segment, row_lo, row_hi, col_lo, col_hi = blocks
+            leaf = (row_hi - row_lo) * (col_hi - col_lo) <= _LEAF_PAIRS
+            leaves.append(tuple(column[leaf] for column in blocks))
+            blocks = split_blocks(*(column[~leaf] for column in blocks))
+            segment, row_lo, row_hi, col_lo, col_hi = blocks
+            acc_first = acc_offset[segment] + row_lo
+            acc_last = acc_offset[segment] + row_hi - 1
+            child_first = child_offset[segment] + col_lo
+            child_last = child_offset[segment] + col_hi - 1
+            made.add(np.r_[segment, segment],
+                     np.r_[acc_cost[acc_first] + child_cost[child_last],
+                           acc_cost[acc_last] + child_cost[child_first]],
+                     np.r_[acc_gain[acc_first] + child_gain[child_last],
+                           acc_gain[acc_last] + child_gain[child_first]])
+            alive = passes(segment, acc_cost[acc_first] + child_cost[child_first],
+                           acc_gain[acc_last] + child_gain[child_last])
+            blocks = tuple(column[alive] for column in blocks)
+        if not leaves:
+            continue
+        segment, row_lo, row_hi, col_lo, col_hi = (np.concatenate(column)
+                                                   for column in zip(*leaves))
+        width = col_hi - col_lo
+        size = (row_hi - row_lo) * width
+        block = np.repeat(np.arange(segment.size), size)
+        in_block = np.arange(block.size) - np.repeat(np.cumsum(size) - size, size)
+        pair_segment = segment[block]
+        acc_point = acc_offset[pair_segment] + row_lo[block] + in_block // width[block]
+        child_column = col_lo[block] + in_block % width[block]
+        child_point = child_offset[pair_segment] + child_column
+        c = acc_cost[acc_point] + child_cost[child_point]
+        g = acc_gain[acc_point] + child_gain[child_point]
+        # Row-major order, as if every pair were made: equal pairs resolve the same way.
+        selected = np.flatnonzero(passes(pair_segment, c, g))
+        selected = selected[np.argsort(acc_point[selected] * (int(child_length.max()) + 1)
+                                       + child_column[selected], kind='stable')]
+        selected = selected[segment_pareto(pair_segment[selected], c[selected], g[selected])]
+        nodes = merging[pair_segment[selected]]
+        selected = selected[objective.keep(c[selected] + node_cost[nodes],
+                                           g[selected] + node_gain[nodes],
+                                           outside, forced_cost, nodes)]
+        parts.append((pair_segment[selected], acc_point[selected], child_point[selected],
+                      c[selected], g[selected]))
+    if not parts:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, empty, np.zeros(0), np.zeros(0)
+    segment, acc_point, child_point, c, g = (np.concatenate(column) for column in zip(*parts))
+    if len(parts) > 1:
+        selected = segment_pareto(segment, c, g)
+        segment, acc_point, child_point, c, g = (segment[selected], acc_point[selected],
+                                                 child_point[selected], c[selected],
+                                                 g[selected])
+    return segment, acc_point, child_point, c, g
+
+
+def split_blocks(segment: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray,
+                 col_lo: np.ndarray, col_hi: np.ndarray) -> Blocks:
+    """Split each block of the pair grid in two along each side longer than 1."""
+    row_mid, col_mid = (row_lo + row_hi) // 2, (col_lo + col_hi) // 2
+    cut_rows, cut_cols = row_hi - row_lo > 1, col_hi - col_lo > 1
+    lower = (segment, row_lo, np.where(cut_rows, row_mid, row_hi), col_lo,
+             np.where(cut_cols, col_mid, col_hi))
+    right = tuple(column[cut_cols] for column in
+                  (segment, row_lo, np.where(cut_rows, row_mid, row_hi), col_mid, col_hi))
+    upper = tuple(column[cut_rows] for column in
+                  (segment, row_mid, row_hi, col_lo, np.where(cut_cols, col_mid, col_hi)))
+    corner = cut_rows & cut_cols
+    far = tuple(column[corner] for column in (segment, row_mid, row_hi, col_mid, col_hi))
+    return tuple(np.concatenate(column) for column in zip(lower, right, upper, far))
+
+
+def segment_sums(values: np.ndarray, segment: np.ndarray, count: int) -> np.ndarray:
+    """Return the sums of the rows of values per sorted segment id, shape (count, ...)."""
+    sums = np.zeros((count,) + values.shape[1:])
+    if segment.size:
+        starts = np.flatnonzero(np.r_[True, segment[1:] != segment[:-1]])
+        sums[segment[starts]] = np.add.reduceat(values, starts, axis=0)
+    return sums

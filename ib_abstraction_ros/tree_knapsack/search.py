@@ -1,0 +1,689 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The solve schedule of TreeKnapsack: incumbents, the beam, verification, the input checks."""
+
+from dataclasses import dataclass
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from .bounds import check_deadline, coarse_grid, fine_grid, Objective, refine_multiplier
+from .bounds import Timeout, top_bound
+from .dp import level_dp, reconstruct
+from .greedy import greedy_order, ratio_greedy
+from .levels import ancestor_closed, lagrangian_sets, Tree
+from .top import enumerate_top_assignments, RankedTop, TopAssignment
+from ..errors import InputError
+
+# Negative costs or gains of at most this relative size are rounding noise, read as 0.
+_NOISE = 1e-9
+# The least and most nodes of the enumerated top tree, and the tree nodes per top node.
+_TOP_NODES = (40, 100)
+_CORE_PER_TOP = 100
+# The limit of the enumerations that try one more level of the top tree (one per so many
+# nodes of the tree, as the DFS can cost more than a small tree's DP, but at least the
+# least), and the most nodes the top tree may then have (the DFS recurses once per node).
+_DEEPEN_LIMIT = 1000
+_NODES_PER_ASSIGNMENT = 8
+_DEEPEN_LEAST = 500
+_TOP_NODES_DEEPEST = 400
+# The points the beam keeps per node beyond the bound, and the top assignments it runs on.
+_BEAM = 4
+_BEAM_ASSIGNMENTS = 2
+# The best top assignments whose Lagrangian sets are walked on greedily, the most the DFS
+# lists for them, and the sets walked on per assignment and side of the budget.
+_LAGRANGIAN_ASSIGNMENTS = 4
+_LAGRANGIAN_LIMIT = 300
+_LAGRANGIAN_STARTS = 2
+# Where, as shares of the gap from the bound to the incumbent, the first verification
+# thresholds lie.
+_THRESHOLD_SHARES = tuple(2.0 ** (-step / 2) for step in range(12, 0, -1))
+# A run inside the bound that takes at most this multiple of the one before costs about the
+# same.
+_FLAT_RUNS = 1.3
+# Runs at the incumbent may take at most this share of the time of the runs inside.
+_INCUMBENT_SHARE = 0.5
+
+
+@dataclass(frozen=True)
+class KnapsackResult:
+    """
+    The result of a tree-knapsack solve.
+
+    Attributes
+    ----------
+    chosen : numpy.ndarray
+        Boolean mask over the nodes: the chosen ancestor-closed set.
+    value : float
+        The objective of ``chosen``: its gain (rate form) or its cost (relevance form),
+        exactly rounded with ``math.fsum``.
+    bound : float
+        A proven bound on the optimum: an upper bound on the gain (rate form) or a lower
+        bound on the cost (relevance form), up to a rounding tolerance of about 1e-11 of the
+        total gain or cost, never on the wrong side of ``value``. When ``optimal``, within
+        ``rel_gap * |value|`` of ``value`` (equal to it at ``rel_gap = 0``); otherwise the
+        tightest bound proven before the deadline (if none is finite, inf in the rate form
+        and ``value`` in the relevance form).
+    optimal : bool
+        Whether ``chosen`` is proven optimal within the solve's ``rel_gap``; False when the
+        deadline stopped the solve.
+
+    """
+
+    chosen: np.ndarray
+    value: float
+    bound: float
+    optimal: bool
+
+
+class Solution(NamedTuple):
+    """A feasible candidate set with its exactly rounded (``math.fsum``) cost and gain."""
+
+    chosen: np.ndarray
+    cost: float
+    gain: float
+
+
+def _greedy(tree: Tree, chosen: np.ndarray, budget: float, rate: bool) -> np.ndarray:
+    """
+    Improve a feasible set greedily, a round of nodes at a time.
+
+    Rate: add, best gain per cost first, the unchosen children of chosen nodes that still fit
+    in the budget. Relevance: drop, most cost per gain first, the chosen nodes without chosen
+    children that the gain floor can spare.
+    """
+    chosen = chosen.copy()
+    has_parent = tree.parent >= 0
+    parent = np.maximum(tree.parent, 0)
+    for _ in range(2 * tree.level_count):
+        if rate:
+            spare = budget - math.fsum(tree.cost[chosen])
+            open_ = np.flatnonzero(~chosen & (~has_parent | chosen[parent]) & (tree.gain > 0)
+                                   & (tree.cost <= spare))
+            order = open_[np.argsort(-tree.gain[open_] / np.maximum(tree.cost[open_], 1e-300))]
+            pick = order[np.cumsum(tree.cost[order]) <= spare]
+        else:
+            spare = math.fsum(tree.gain[chosen]) - budget
+            inner = np.zeros(tree.n, bool)
+            inner[tree.parent[chosen & has_parent]] = True
+            ends = np.flatnonzero(chosen & ~inner & (tree.gain <= spare))
+            order = ends[np.argsort(-tree.cost[ends] / np.maximum(tree.gain[ends], 1e-300))]
+            pick = order[np.cumsum(tree.gain[order]) <= spare]
+        if pick.size == 0:
+            break
+        chosen[pick] = rate
+    return chosen
+
+
+def _prune_zero(tree: Tree, chosen: np.ndarray) -> np.ndarray:
+    """Remove the chosen nodes whose chosen subtree has total gain exactly 0."""
+    has_gain = chosen & (tree.gain > 0)
+    for depth in range(tree.level_count - 1, 0, -1):
+        nodes = tree.levels[depth]
+        gaining = nodes[has_gain[nodes]]
+        has_gain[tree.parent[gaining]] = True
+    return chosen & has_gain
+
+
+def _value(solution: Solution, rate: bool) -> float:
+    """Return the objective of a solution: its gain (rate) or its cost (relevance)."""
+    return solution.gain if rate else solution.cost
+
+
+def _feasible(solution: Solution, budget: float, rate: bool) -> bool:
+    """Whether a solution meets the budget, by its exactly rounded sums."""
+    return solution.cost <= budget if rate else solution.gain >= budget
+
+
+def _better(first: Solution, second: Solution, rate: bool) -> bool:
+    """Whether first beats second, with the tie rule of the form."""
+    if rate:
+        return first.gain > second.gain or (
+            first.gain == second.gain and first.cost < second.cost)
+    return first.cost < second.cost or (first.cost == second.cost and first.gain > second.gain)
+
+
+def _as_mask(values: np.ndarray, n: int) -> np.ndarray:
+    """Return values as a boolean vector of length n, or raise InputError."""
+    mask = np.asarray(values)
+    if mask.dtype != bool or mask.shape != (n,):
+        raise InputError(f'start must be a boolean vector with one entry per node ({n})')
+    return mask
+
+
+def _inside(rel_gap: float) -> float:
+    """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
+    return float(rel_gap) * (1.0 - 1e-9)
+
+
+def _as_vector(values: np.ndarray, name: str, n: int) -> np.ndarray:
+    """Return values as a float64 vector of length n, or raise InputError."""
+    try:
+        vector = np.array(values, dtype=np.float64).reshape(-1) + 0.0
+    except (TypeError, ValueError) as error:
+        raise InputError(f'{name} must be an array of numbers: {error}') from None
+    if np.ndim(values) != 1 or vector.size != n:
+        raise InputError(f'{name} must be a vector with one entry per node ({n})')
+    if not np.all(np.isfinite(vector)):
+        raise InputError(f'{name} must be finite')
+    if np.any(vector < -_NOISE * max(1.0, float(np.abs(vector).max()))):
+        raise InputError(f'{name} must be non-negative')
+    return np.maximum(vector, 0.0) + 0.0
+
+
+def _as_parent(parent: np.ndarray) -> np.ndarray:
+    """Return parent as an int64 preorder parent vector, or raise InputError."""
+    try:
+        raw = np.asarray(parent)
+        checked = raw.astype(np.int64)
+    except (TypeError, ValueError) as error:
+        raise InputError(f'parent must be an array of integers: {error}') from None
+    if raw.ndim != 1 or checked.size == 0:
+        raise InputError('parent must be a non-empty vector')
+    if not np.array_equal(checked, raw):
+        raise InputError('parent must hold integers')
+    if (checked[0] != -1 or np.any(checked[1:] < 0)
+            or np.any(checked[1:] >= np.arange(1, checked.size))):
+        raise InputError('parent must describe a preorder tree: parent[0] = -1 and '
+                         '0 <= parent[i] < i')
+    return checked
+
+
+class TreeKnapsack:
+    """
+    The exact tree-knapsack solver of one tree.
+
+    The object keeps the level structure and caches the Lagrangian tables, so solving several
+    budgets on the same tree costs less. After a solve, ``stats`` holds ``'k0'`` (the deepest
+    level of the top tree whose assignments were enumerated), ``'dp_runs'`` (the level DPs
+    run, one per top assignment and threshold) and, when it was computed, ``'ub'`` (the best
+    top-assignment bound on the fine multiplier grid).
+
+    Parameters
+    ----------
+    cost : array_like
+        Cost per node, finite and non-negative; rounding noise down to -1e-9 of the largest
+        magnitude is read as 0.
+    gain : array_like
+        Gain per node, finite and non-negative; rounding noise as for the cost.
+    parent : array_like of int
+        Parent per node in preorder: ``parent[0] = -1`` and ``0 <= parent[i] < i``.
+
+    Raises
+    ------
+    InputError
+        If the arrays are malformed.
+
+    """
+
+    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> None:
+        checked = _as_parent(parent)
+        self._tree = Tree(_as_vector(cost, 'cost', checked.size),
+                          _as_vector(gain, 'gain', checked.size), checked)
+        self.stats = {}
+        self._best = None
+        self._proven = None
+        self._greedy_order = None
+
+    def solve(self, form: str, bound: float, deadline: float | None = None,
+              rel_gap: float = 0.0, start: np.ndarray | None = None) -> KnapsackResult:
+        """
+        Solve the rate or the relevance form of the tree knapsack.
+
+        Parameters
+        ----------
+        form : str
+            ``'rate'``: maximise the gain subject to cost <= bound; ``'relevance'``: minimise
+            the cost subject to gain >= bound.
+        bound : float
+            The budget D (rate) or the target D_hat (relevance), finite and non-negative.
+        deadline : float or None
+            A ``time.monotonic()`` instant. Once it has passed the solve stops and returns its
+            best feasible incumbent with ``optimal=False``.
+        rel_gap : float
+            The relative optimality gap at which the solve stops, as HiGHS's ``mip_rel_gap``:
+            the set is returned as optimal once its value is within ``rel_gap * |value|`` of
+            the proven bound. 0 (the default) proves the exact optimum.
+        start : array_like of bool, optional
+            A set to start from, e.g. the solution of a slightly different tree: closed under
+            ancestors and filled (rate) or trimmed (relevance) greedily, it is an incumbent if
+            it is feasible, and it is ignored otherwise.
+
+        Returns
+        -------
+        KnapsackResult
+            The chosen set, its value and a proven bound on the optimum.
+
+        Raises
+        ------
+        InputError
+            If the form, the bound, rel_gap or start is invalid, or D_hat exceeds the total
+            gain.
+
+        """
+        if form not in ('rate', 'relevance'):
+            raise InputError(f"form must be 'rate' or 'relevance', not {form!r}")
+        try:
+            budget = float(bound)
+        except (TypeError, ValueError):
+            raise InputError(f'bound must be a number, not {bound!r}') from None
+        if not math.isfinite(budget) or budget < 0:
+            raise InputError(f'bound must be finite and non-negative, not {bound!r}')
+        if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
+            raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
+        if start is not None:
+            start = ancestor_closed(self._tree, _as_mask(start, self._tree.n))
+        rate = form == 'rate'
+        if not rate and budget > math.fsum(self._tree.gain):
+            raise InputError(f'D_hat = {budget!r} exceeds the total gain '
+                             f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
+        self._best = None
+        self._proven = None
+        top_level = self._choose_top_level()
+        try:
+            while True:
+                try:
+                    chosen, value, proven = self._solve('rate' if rate else 'rel', budget,
+                                                        top_level, deadline, _inside(rel_gap),
+                                                        start)
+                    proven = max(proven, value) if rate else min(proven, value)
+                    return KnapsackResult(chosen=chosen, value=value, bound=float(proven),
+                                          optimal=True)
+                except OverflowError:      # too many top assignments: enumerate fewer levels
+                    if top_level <= 0:
+                        raise
+                    top_level -= 1
+        except Timeout:
+            value = _value(self._best, rate)
+            proven = self._proven
+            if proven is None or not math.isfinite(proven):
+                proven = math.inf if rate else value
+            bound_value = float(max(proven, value) if rate else min(proven, value))
+            return KnapsackResult(chosen=self._best.chosen, value=value, bound=bound_value,
+                                  optimal=False)
+
+    def lagrangian_sets(self, prices: np.ndarray) -> np.ndarray:
+        """
+        Return the sets that maximise gain - price cost, one column per price.
+
+        Parameters
+        ----------
+        prices : array_like of float
+            The multipliers, >= 0.
+
+        Returns
+        -------
+        numpy.ndarray
+            Boolean (n, K): column k holds the nodes whose Q = g - price c + sum max(0, Q of
+            the children) is positive along their whole ancestor path.
+
+        """
+        q_plus = self._tree.q_plus(np.asarray(prices, np.float64).reshape(-1))
+        return lagrangian_sets(self._tree, q_plus)
+
+    def _objective(self, form: str, budget: float, lams: np.ndarray,
+                   deadline: float | None) -> Objective:
+        """Return the objective of the multipliers lams, with their Q+ and Out tables."""
+        q_plus, outside = self._tree.lagrangian(lams)
+        return Objective(self._tree, form, budget, lams, q_plus, outside, deadline)
+
+    def _coarse_objective(self, form: str, budget: float, deadline: float | None) -> Objective:
+        """Return the objective of the coarse multipliers: no Out table, as it runs no DP."""
+        lams = coarse_grid(self._tree)
+        return Objective(self._tree, form, budget, lams, self._tree.q_plus(lams), None,
+                         deadline)
+
+    def _finish(self, chosen: np.ndarray) -> Solution:
+        """Return chosen without its gainless nodes, with its exactly rounded sums."""
+        tree = self._tree
+        chosen = _prune_zero(tree, chosen)
+        return Solution(chosen, math.fsum(tree.cost[chosen]), math.fsum(tree.gain[chosen]))
+
+    def _note(self, solution: Solution, rate: bool) -> None:
+        """Keep solution as the timeout incumbent if it beats the current one."""
+        if self._best is None or _better(solution, self._best, rate):
+            self._best = solution
+
+    def _note_bound(self, bound: float | None, rate: bool) -> None:
+        """Keep the tightest proven bound on the optimum."""
+        if bound is not None and (self._proven is None
+                                  or (bound < self._proven if rate else bound > self._proven)):
+            self._proven = bound
+
+    def _choose_top_level(self) -> int:
+        """
+        Return the deepest level with at most so many nodes at levels up to it.
+
+        Enumerating a larger top tree costs more and tightens the bounds of a larger DP: the
+        top may have one node per _CORE_PER_TOP nodes of the tree, within _TOP_NODES.
+        """
+        least, most = _TOP_NODES
+        top = min(max(self._tree.n // _CORE_PER_TOP, least), most)
+        counts = np.cumsum([nodes.size for nodes in self._tree.levels])
+        top_level = int(np.searchsorted(counts, top, side='right')) - 1
+        return max(0, min(top_level, self._tree.level_count - 2))
+
+    def _solve(self, form: str, budget: float, top_level: int, deadline: float | None,
+               rel_gap: float, start: np.ndarray | None) -> tuple[np.ndarray, float, float]:
+        """Return the optimal set within rel_gap, its value and the proven bound."""
+        tree = self._tree
+        rate = form == 'rate'
+        stats = self.stats = {'dp_runs': 0, 'k0': top_level}
+        objective = self._coarse_objective(form, budget, deadline)
+        # Feasible Lagrangian incumbent.
+        take = lagrangian_sets(tree, objective.q_plus)
+        set_costs = tree.cost @ take
+        set_gains = tree.gain @ take
+        if rate:
+            fitting = np.flatnonzero(set_costs <= objective.cost_cap)
+            fitting = fitting[np.lexsort((set_costs[fitting], -set_gains[fitting]))]
+        else:
+            fitting = np.flatnonzero(set_gains >= objective.gain_floor)
+            fitting = fitting[np.lexsort((-set_gains[fitting], set_costs[fitting]))]
+        incumbent = None
+        for column in fitting[:16]:              # exact (fsum) feasibility check
+            solution = self._finish(take[:, column])
+            if _feasible(solution, budget, rate):
+                incumbent = solution
+                break
+        if incumbent is None:
+            incumbent = self._finish(np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
+        ratio_tree = self._finish(ratio_greedy(tree.cost, tree.gain, tree.parent,
+                                               'rate' if rate else 'relevance', budget,
+                                               order=self._order()))
+        if _feasible(ratio_tree, budget, rate) and _better(ratio_tree, incumbent, rate):
+            incumbent = ratio_tree
+        started = False
+        for chosen in (incumbent.chosen,) if start is None else (incumbent.chosen, start):
+            filled = self._finish(_greedy(tree, chosen, budget, rate))
+            if _feasible(filled, budget, rate) and _better(filled, incumbent, rate):
+                incumbent, started = filled, chosen is start
+        self._note(incumbent, rate)
+        self._note_bound(top_bound(objective, 0.0, 0.0, objective.q_plus[0])
+                         - objective.rounding, rate)
+        incumbent_value = _value(incumbent, rate)
+        value_tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
+
+        def settled(bound: float, value: float) -> bool:
+            """Whether the gap from the proven bound to the value is within tolerance."""
+            return ((bound - value if rate else value - bound)
+                    <= max(rel_gap * abs(value), value_tolerance))
+
+        def certified(chosen: np.ndarray, value: float,
+                      bound: float) -> tuple[np.ndarray, float, float]:
+            """Return the solution with its bound, the value itself if rounding is the gap."""
+            return chosen, value, value if abs(bound - value) <= value_tolerance else bound
+
+        def best_top(objective: Objective, top_level: int
+                     ) -> tuple[int, float | None, np.ndarray | None]:
+            """
+            Return the top level, bound and mask of the best top assignment.
+
+            The top level is lowered until the enumeration fits its limit.
+            """
+            while True:
+                try:
+                    return (top_level, *enumerate_top_assignments(
+                        objective, top_level, incumbent_value, best_only=True))
+                except OverflowError:
+                    if top_level == 0:
+                        raise
+                    top_level -= 1
+
+        # Best top assignment on the coarse grid, then refine lambda and use the fine grid.
+        top_level, best_bound, best_mask = best_top(objective, top_level)
+        if best_bound is None or settled(best_bound, incumbent_value):
+            return certified(incumbent.chosen, incumbent_value,
+                             incumbent_value if best_bound is None else best_bound)
+        self._note_bound(best_bound, rate)
+        centre = refine_multiplier(tree, form, budget, top_level, best_mask, objective.lams,
+                                   objective.q_plus)
+        objective = take = None        # the coarse tables go before the fine ones are made
+        objective = self._objective(form, budget, fine_grid(tree, centre), deadline)
+        if objective.positive.size:
+            objective.screen = int(objective.positive[
+                np.argmin(np.abs(objective.lams[objective.positive] - centre))])
+        top_level, best_bound, best_mask = best_top(objective, top_level)
+        stats['k0'] = top_level
+        if best_bound is None:
+            return incumbent.chosen, incumbent_value, incumbent_value
+        stats['ub'] = float(best_bound)
+        self._note_bound(best_bound, rate)
+        if settled(best_bound, incumbent_value):
+            return certified(incumbent.chosen, incumbent_value, best_bound)
+        # 1) Beam heuristic on the best top assignments: a feasible incumbent, often the
+        # optimum. A start that beats the Lagrangian incumbent is taken as the beam's would be.
+        best = incumbent if started else self._beam(objective, top_level, best_bound, budget,
+                                                    rate, incumbent)
+        # 2) Deeper top trees, their assignments enumerated against that incumbent (which
+        # prunes them hard), as long as they tighten the bound; the beam runs again where the
+        # best top assignment disagrees with the incumbent.
+        tops = [(top_level, best_bound)]
+        deepen_limit = min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT, _DEEPEN_LEAST))
+        while (top_level + 2 < tree.level_count
+               and tree.levels_up_to(top_level + 1) <= _TOP_NODES_DEEPEST
+               and not settled(best_bound, _value(best, rate))):
+            value = _value(best, rate)
+            try:
+                deeper, mask = enumerate_top_assignments(objective, top_level + 1, value,
+                                                         limit=deepen_limit, best_only=True)
+            except OverflowError:
+                break
+            if deeper is None:           # no deeper top assignment reaches the incumbent
+                return certified(best.chosen, value, value)
+            if not (deeper < best_bound - value_tolerance if rate
+                    else deeper > best_bound + value_tolerance):
+                break
+            top_level, best_bound = top_level + 1, deeper
+            tops.append((top_level, best_bound))
+            self._note_bound(best_bound, rate)
+            if not np.array_equal(best.chosen[tree.level <= top_level], mask):
+                best = self._beam(objective, top_level, best_bound, budget, rate, best)
+        value = _value(best, rate)
+        if settled(best_bound, value):
+            return certified(best.chosen, value, best_bound)
+        # 3) Verification on the top assignments that reach the incumbent, from the deepest
+        # level whose assignments can all be listed.
+        pool = None
+        for top_level, best_bound in reversed(tops):
+            try:
+                pool = enumerate_top_assignments(objective, top_level, value)
+                break
+            except OverflowError:
+                pass
+        stats['k0'], stats['ub'] = top_level, float(best_bound)
+        return certified(*self._verify(objective, top_level, budget, rate, best, best_bound,
+                                       rel_gap, pool))
+
+    def _order(self) -> np.ndarray:
+        """Return the greedy order of the tree, made once."""
+        if self._greedy_order is None:
+            tree = self._tree
+            self._greedy_order = greedy_order(tree.cost, tree.gain, tree.parent)
+        return self._greedy_order
+
+    def _top_lagrangian(self, objective: Objective, top_level: int, budget: float,
+                        rate: bool, best: Solution) -> Solution:
+        """
+        Return the better of best and the greedy walks on from the best top assignments.
+
+        A top assignment fixes the top tree; below it, each multiplier's Lagrangian set is the
+        closure of Q > 0 under the chosen top nodes. Those sets lie far closer to the budget
+        than the Lagrangian sets of the whole tree, whose big, low-ratio top nodes make them
+        jump over it. The sets within the budget that gain most (rate), or below the floor
+        that gain most (relevance), are walked on by the greedy ratio tree; in the relevance
+        form the cheapest sets above the floor are also trimmed greedily.
+        """
+        tree = self._tree
+        value = _value(best, rate)
+        try:
+            masks = [ranked.mask for ranked in enumerate_top_assignments(
+                objective, top_level, value, limit=_LAGRANGIAN_LIMIT)[:_LAGRANGIAN_ASSIGNMENTS]]
+        except OverflowError:
+            masks = [enumerate_top_assignments(objective, top_level, value, best_only=True)[1]]
+        top = np.flatnonzero(tree.level <= top_level)
+        below = (objective.q_plus > 0) & (tree.level > top_level)[:, None]
+        form_name = 'rate' if rate else 'relevance'
+        for mask in (mask for mask in masks if mask is not None):
+            candidates = below.copy()
+            candidates[top[mask]] = True
+            sets = ancestor_closed(tree, candidates)
+            set_costs, set_gains = tree.cost @ sets, tree.gain @ sets
+            if rate:
+                walked = np.flatnonzero(set_costs <= budget)
+                walked = walked[np.argsort(-set_gains[walked])][:_LAGRANGIAN_STARTS]
+                trimmed = walked[:0]
+            else:
+                walked = np.flatnonzero(set_gains < budget)
+                walked = walked[np.argsort(-set_gains[walked])][:_LAGRANGIAN_STARTS]
+                trimmed = np.flatnonzero(set_gains >= budget)
+                trimmed = trimmed[np.argsort(set_costs[trimmed])][:_LAGRANGIAN_STARTS]
+            improved = [ratio_greedy(tree.cost, tree.gain, tree.parent, form_name, budget,
+                                     start=sets[:, column], order=self._order())
+                        for column in walked]
+            improved += [sets[:, column] for column in trimmed]
+            for chosen in improved:
+                solution = self._finish(_greedy(tree, chosen, budget, rate))
+                if _feasible(solution, budget, rate) and _better(solution, best, rate):
+                    best = solution
+        self._note(best, rate)
+        return best
+
+    def _beam(self, objective: Objective, top_level: int, best_bound: float, budget: float,
+              rate: bool, best: Solution) -> Solution:
+        """Return the best of best, the top assignments' greedy walks and the beam's set."""
+        best = self._top_lagrangian(objective, top_level, budget, rate, best)
+        objective.beam = _BEAM
+        try:
+            solution = self._run(objective, top_level, best_bound, budget, rate,
+                                 most_assignments=_BEAM_ASSIGNMENTS)
+        finally:
+            objective.beam = 0
+        return solution if solution is not None and _better(solution, best, rate) else best
+
+    def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
+                best: Solution, best_bound: float, rel_gap: float,
+                pool: list[RankedTop] | None) -> tuple[np.ndarray, float, float]:
+        """
+        Prove the incumbent optimal within rel_gap, or find the optimum.
+
+        A run at a threshold t finds the optimum if it reaches t, and proves that it does not
+        otherwise. Runs at thresholds near the bound prune far more, so the thresholds go from
+        just inside the bound out towards the incumbent. Where the runs cost about the same
+        whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
+        ends the solve: it is tried between them, stopped after a budget that doubles each
+        time, with at most _INCUMBENT_SHARE of the time of the runs inside. pool lists the
+        top assignments that reach the incumbent, or is None if there are too many: each run
+        then lists its own.
+        """
+        value = _value(best, rate)
+        gap = best_bound - value if rate else value - best_bound
+        at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
+        shares = [share for share in _THRESHOLD_SHARES
+                  if share * gap < abs(at_incumbent - best_bound)]
+        times = []
+        spent_incumbent = time_budget = 0.0
+        while True:
+            incumbent = not shares or (
+                len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[-2]
+                and spent_incumbent <= _INCUMBENT_SHARE * sum(times))
+            started = time.monotonic()
+            if incumbent:
+                threshold = at_incumbent
+                time_budget = max(2.0 * time_budget, 3.0 * times[-1]) if shares else math.inf
+                solution = self._attempt(objective, time_budget, top_level, threshold, budget,
+                                         rate, pool)
+                spent_incumbent += time.monotonic() - started
+                if solution is False:
+                    continue
+            else:
+                share = shares.pop(0)
+                threshold = best_bound - share * gap if rate else best_bound + share * gap
+                solution = self._run(objective, top_level, threshold, budget, rate, pool=pool)
+                times.append(time.monotonic() - started)
+            if solution is not None:
+                if _better(solution, best, rate):
+                    best = solution
+                found = _value(best, rate)
+                return best.chosen, found, found
+            self._note_bound(threshold, rate)
+            if incumbent or abs(value - threshold) <= rel_gap * abs(value):
+                return best.chosen, value, threshold
+
+    def _attempt(self, objective: Objective, time_budget: float, top_level: int,
+                 threshold: float, budget: float, rate: bool,
+                 pool: list[RankedTop] | None) -> Solution | None | bool:
+        """Return the result of a run, or False if it ran out of its time budget first."""
+        deadline = objective.deadline
+        objective.deadline = min(math.inf if deadline is None else deadline,
+                                 time.monotonic() + time_budget)
+        try:
+            return self._run(objective, top_level, threshold, budget, rate, pool=pool)
+        except Timeout:
+            if deadline is not None and time.monotonic() > deadline:
+                raise
+            return False
+        finally:
+            objective.deadline = deadline
+
+    def _run(self, objective: Objective, top_level: int, threshold: float, budget: float,
+             rate: bool, most_assignments: int | None = None,
+             pool: list[RankedTop] | None = None) -> Solution | None:
+        """
+        Run the level DP of each top assignment whose bound reaches threshold; return the best.
+
+        pool, if given, is an enumeration at a threshold no tighter than threshold.
+        """
+        tree = self._tree
+        tolerance = objective.tolerance
+        ranked = (enumerate_top_assignments(objective, top_level, threshold) if pool is None
+                  else pool)
+        found = None
+        for top_bound_value, mask, _, _ in ranked[:most_assignments]:
+            check_deadline(objective.deadline)
+            if ((rate and top_bound_value < threshold - tolerance)
+                    or (not rate and top_bound_value > threshold + tolerance)):
+                break
+            objective.threshold = threshold
+            assignment = TopAssignment(objective, top_level, mask)
+            self.stats['dp_runs'] += 1
+            frontier = level_dp(objective, assignment)
+            if frontier is None:
+                continue
+            root_cost, root_gain, traces = frontier
+            if rate:
+                candidates = np.flatnonzero(root_cost <= objective.cost_cap)
+                candidates = candidates[np.lexsort((root_cost[candidates],
+                                                    -root_gain[candidates]))]
+            else:
+                candidates = np.flatnonzero(root_gain >= objective.gain_floor)
+                candidates = candidates[np.lexsort((-root_gain[candidates],
+                                                    root_cost[candidates]))]
+            for point in candidates[:8]:
+                solution = self._finish(reconstruct(tree, traces, point))
+                if _feasible(solution, budget, rate):
+                    break
+            else:
+                continue
+            if found is None or _better(solution, found, rate):
+                found = solution
+            self._note(found, rate)
+            value = _value(found, rate)
+            if not objective.beam:
+                threshold = max(threshold, value) if rate else min(threshold, value)
+        return found
