@@ -33,7 +33,7 @@ def best_first(cost, gain, parent, form, bound, start=None):
     Walk the tree best first with a heap, one node at a time: the greedy's definition.
 
     The heap holds the nodes whose parent is chosen, keyed by their bottleneck ratio (highest
-    first) and then by index. Rate: a node that does not fit is skipped with its subtree.
+    first; the nodes of the start count as of infinite ratio) and then by index. Rate: a node that does not fit is skipped with its subtree.
     Relevance: nodes are taken until the gain reaches the floor. A start is chosen first.
     """
     n = len(parent)
@@ -42,7 +42,8 @@ def best_first(cost, gain, parent, form, bound, start=None):
         children[parent[node]].append(node)
     bottleneck = [0.0] * n
     for node in range(n):
-        ratio = gain[node] / cost[node] if cost[node] > 0 else math.inf
+        free = start is not None and start[node]
+        ratio = gain[node] / cost[node] if cost[node] > 0 and not free else math.inf
         bottleneck[node] = ratio if parent[node] < 0 else min(ratio, bottleneck[parent[node]])
     chosen = np.zeros(n, dtype=bool) if start is None else start.copy()
     heap = [(-bottleneck[node], node) for node in range(n)

@@ -50,7 +50,8 @@ def _ratios(cost: np.ndarray, gain: np.ndarray) -> np.ndarray:
         return np.where(cost > 0, gain / np.where(cost > 0, cost, 1.0), np.inf)
 
 
-def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> np.ndarray:
+def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray,
+                 start: np.ndarray | None = None) -> np.ndarray:
     """
     Return the nodes in the greedy's order: bottleneck ratio down, then index.
 
@@ -60,6 +61,8 @@ def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> np.n
         Non-negative cost and gain per node.
     parent : numpy.ndarray
         Parent per node, ``parent[i] < i``, -1 at a root.
+    start : numpy.ndarray, optional
+        An ancestor-closed set already chosen: its nodes count as free, of infinite ratio.
 
     Returns
     -------
@@ -69,6 +72,8 @@ def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> np.n
     """
     depth = _depths(parent)
     bottleneck = _ratios(cost, gain)
+    if start is not None:
+        bottleneck[start] = np.inf
     by_depth = np.argsort(depth, kind='stable')
     starts = np.searchsorted(depth[by_depth], np.arange(int(depth.max(initial=0)) + 2))
     for level in range(1, starts.size - 1):
@@ -89,8 +94,7 @@ def _with_subtrees(dropped: np.ndarray, parent: np.ndarray, order: np.ndarray) -
 
 
 def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
-                 bound: float, start: np.ndarray | None = None,
-                 order: np.ndarray | None = None) -> np.ndarray:
+                 bound: float, start: np.ndarray | None = None) -> np.ndarray:
     """
     Return the greedy ratio tree of a budget: an ancestor-closed set of nodes.
 
@@ -106,9 +110,7 @@ def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
         The budget D or the floor D_hat.
     start : numpy.ndarray, optional
         An ancestor-closed set to walk on from (within the budget, for the rate form): the
-        walk starts with it chosen. Empty by default.
-    order : numpy.ndarray, optional
-        :func:`greedy_order` of the tree, if it is at hand.
+        walk starts with it chosen, the children of its nodes open. Empty by default.
 
     Returns
     -------
@@ -118,8 +120,7 @@ def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
         floor, every node if none does.
 
     """
-    if order is None:
-        order = greedy_order(cost, gain, parent)
+    order = greedy_order(cost, gain, parent, start)
     chosen = np.zeros(parent.size, bool) if start is None else start.copy()
     if form != 'rate':
         missing = bound - math.fsum(gain[chosen])

@@ -25,7 +25,7 @@ import numpy as np
 from .bounds import check_deadline, coarse_grid, fine_grid, Objective, refine_multiplier
 from .bounds import Timeout, top_bound
 from .dp import level_dp, reconstruct
-from .greedy import greedy_order, ratio_greedy
+from .greedy import ratio_greedy
 from .levels import ancestor_closed, lagrangian_sets, Tree
 from .top import enumerate_top_assignments, RankedTop, TopAssignment
 from ..errors import InputError
@@ -238,7 +238,6 @@ class TreeKnapsack:
         self.stats = {}
         self._best = None
         self._proven = None
-        self._greedy_order = None
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
               rel_gap: float = 0.0, start: np.ndarray | None = None) -> KnapsackResult:
@@ -404,8 +403,7 @@ class TreeKnapsack:
         if incumbent is None:
             incumbent = self._finish(np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
         ratio_tree = self._finish(ratio_greedy(tree.cost, tree.gain, tree.parent,
-                                               'rate' if rate else 'relevance', budget,
-                                               order=self._order()))
+                                               'rate' if rate else 'relevance', budget))
         if _feasible(ratio_tree, budget, rate) and _better(ratio_tree, incumbent, rate):
             incumbent = ratio_tree
         started = False
@@ -510,13 +508,6 @@ class TreeKnapsack:
         return certified(*self._verify(objective, top_level, budget, rate, best, best_bound,
                                        rel_gap, pool))
 
-    def _order(self) -> np.ndarray:
-        """Return the greedy order of the tree, made once."""
-        if self._greedy_order is None:
-            tree = self._tree
-            self._greedy_order = greedy_order(tree.cost, tree.gain, tree.parent)
-        return self._greedy_order
-
     def _top_lagrangian(self, objective: Objective, top_level: int, budget: float,
                         rate: bool, best: Solution) -> Solution:
         """
@@ -554,8 +545,7 @@ class TreeKnapsack:
                 trimmed = np.flatnonzero(set_gains >= budget)
                 trimmed = trimmed[np.argsort(set_costs[trimmed])][:_LAGRANGIAN_STARTS]
             improved = [ratio_greedy(tree.cost, tree.gain, tree.parent, form_name, budget,
-                                     start=sets[:, column], order=self._order())
-                        for column in walked]
+                                     start=sets[:, column]) for column in walked]
             improved += [sets[:, column] for column in trimmed]
             for chosen in improved:
                 solution = self._finish(_greedy(tree, chosen, budget, rate))
