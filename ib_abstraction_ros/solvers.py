@@ -408,14 +408,10 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
                 rel_gap=mip_rel_gap, start=None if start is None else np.asarray(start)[ids])
             if exact.optimal:
                 chosen, dual_bound = exact.chosen, exact.bound
+            elif share < 1.0:
+                warm_start, fast_bound = exact.chosen, exact.bound
             else:
-                incumbent = _better_tree(
-                    exact.chosen, _coarsening_incumbent(tree, ids, parent, form, bound),
-                    cost, gain, form)
-                if share < 1.0:
-                    warm_start, fast_bound = incumbent, exact.bound
-                else:
-                    status, chosen, dual_bound = 'time_limit', incumbent, exact.bound
+                status, chosen, dual_bound = 'time_limit', exact.chosen, exact.bound
         if dual_bound is None:
             remaining = max(time_limit - (time.perf_counter() - started), _MIN_HIGHS_SECONDS)
             status, chosen, dual_bound = _solve_highs(cost, gain, parent, form, bound,
@@ -431,47 +427,6 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
         dual_bound = math.fsum(gain[chosen]) if form == 'rate' else math.fsum(cost[chosen])
     return _finish(tree, expanded, method=method, status=status, form=form,
                    dual_bound=dual_bound, seconds=time.perf_counter() - started)
-
-
-def _better_tree(first: np.ndarray, second: np.ndarray, cost: np.ndarray, gain: np.ndarray,
-                 form: str) -> np.ndarray:
-    """Return the better of two feasible trees in the solved form's objective."""
-    if form == 'rate':
-        return second if math.fsum(gain[second]) > math.fsum(gain[first]) else first
-    return second if math.fsum(cost[second]) < math.fsum(cost[first]) else first
-
-
-def _coarsening_incumbent(tree: QuadTree, ids: np.ndarray, parent: np.ndarray, form: str,
-                          bound: float) -> np.ndarray:
-    """
-    Return a feasible tree: the core cut at the best level, then filled greedily.
-
-    The core expanded down to one level is what uniform coarsening keeps; when the
-    Lagrangian trees jump over the budget (large, low-gain nodes at the top), it is still a
-    good tree. The rate form then adds, round by round, the children with the best gain per
-    cost that still fit.
-    """
-    cost, gain = tree.dIx[ids], tree.dIy[ids]
-    level = tree.coordinates(ids)[0]
-    cut_cost = np.array([math.fsum(cost[level < k]) for k in range(tree.depth + 1)])
-    cut_gain = np.array([math.fsum(gain[level < k]) for k in range(tree.depth + 1)])
-    if form == 'relevance':
-        return level < int(np.flatnonzero(cut_gain >= bound)[0])
-    chosen = level < int(np.flatnonzero(cut_cost <= bound)[-1])
-    spare = bound - math.fsum(cost[chosen])
-    for _ in range(tree.depth):
-        open_ = ~chosen & ((parent < 0) | chosen[np.maximum(parent, 0)]) & (gain > 0)
-        candidates = np.flatnonzero(open_ & (cost <= spare))
-        if candidates.size == 0:
-            break
-        candidates = candidates[np.argsort(-gain[candidates] / np.maximum(cost[candidates],
-                                                                          1e-300))]
-        fits = candidates[np.cumsum(cost[candidates]) <= spare]
-        if fits.size == 0:
-            break
-        chosen[fits] = True
-        spare = bound - math.fsum(cost[chosen])
-    return _repair(cost, gain, parent, chosen, form, bound)
 
 
 def _solve_highs(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,

@@ -33,8 +33,9 @@ def best_first(cost, gain, parent, form, bound, start=None):
     Walk the tree best first with a heap, one node at a time: the greedy's definition.
 
     The heap holds the nodes whose parent is chosen, keyed by their bottleneck ratio (highest
-    first; the nodes of the start count as of infinite ratio) and then by index. Rate: a node that does not fit is skipped with its subtree.
-    Relevance: nodes are taken until the gain reaches the floor. A start is chosen first.
+    first; the nodes of the start count as of infinite ratio) and then by index. Rate: a node
+    that does not fit is skipped with its subtree. Relevance: nodes are taken until the gain
+    reaches the floor. A start is chosen first.
     """
     n = len(parent)
     children = [[] for _ in range(n)]
