@@ -17,7 +17,8 @@
 Occupancy maps: map_server files and occupancy-to-probability conversion.
 
 :func:`load_map` reads a map_server map (a YAML file naming a PGM or PNG image) the way
-nav2's ``map_io`` does, and :func:`save_map` writes one that :func:`load_map` reads back.
+nav2's ``map_io`` does since navigation2 1.3.7 (Jazzy; the Eigen loader of #5071), and
+:func:`save_map` writes one that :func:`load_map` reads back.
 Arrays follow the ``nav_msgs/OccupancyGrid`` convention: ``int8`` values in -1..100
 (-1 unknown, 0 free, 100 occupied), row index = y, so row 0 is the bottom of the map.
 :func:`occupancy_to_probability` turns such an array into the occupancy probabilities and the
@@ -29,6 +30,7 @@ import math
 from numbers import Integral
 from numbers import Real
 from pathlib import Path
+import re
 
 import numpy as np
 from PIL import Image
@@ -49,11 +51,21 @@ __all__ = [
 UNKNOWN_POLICIES = ('probability', 'ignore')
 MAP_MODES = ('trinary', 'scale', 'raw')
 
-# GraphicsMagick, which nav2's map_io reads images with, holds a channel as a 16-bit quantum:
-# an 8-bit value v is the quantum 257 * v.  Computing with the same quanta gives the same
-# doubles as map_io, so thresholds tie the same way.
-_MAX_QUANTUM = 65535.0
+# nav2's map_io (navigation2 1.3.7 and later, #5071) reads a pixel as one 8-bit gray level:
+# colour by the luma 0.299 R + 0.587 G + 0.114 B rounded down (weights in thousandths here, so
+# the sum is exact), a 16-bit level by integer division by 257, as GraphicsMagick scales.
+_LUMA_WEIGHTS = np.array([299, 587, 114], dtype=np.int64)
+_LUMA_SCALE = 1000
+_SIXTEEN_TO_EIGHT = 257
+_OPAQUE = 255
 _SIXTEEN_BIT_MODES = ('I;16', 'I;16L', 'I;16B', 'I;16N', 'I')
+# A number as yaml-cpp reads a quoted scalar: decimal, with an optional exponent.
+_NUMBER_TEXT = re.compile(r'[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?')
+_INTEGER_TEXT = re.compile(r'[-+]?[0-9]+')
+# The words yaml-cpp reads as a boolean.
+_BOOLEAN_WORDS = {word: value for value, words in ((True, ('y', 'yes', 'true', 'on')),
+                                                   (False, ('n', 'no', 'false', 'off')))
+                  for base in words for word in (base, base.capitalize(), base.upper())}
 
 # Trinary pixels written by map_saver, and the thresholds that read them back unchanged:
 # 1 - 205 / 255 = 0.196078... lies between free_thresh and occupied_thresh, so 205 is unknown.
@@ -116,20 +128,23 @@ class MapData:
 
 def load_map(yaml_path: str | Path) -> MapData:
     """
-    Read a map_server map as nav2's ``map_io`` does.
+    Read a map_server map as nav2's ``map_io`` does (navigation2 1.3.7 and later).
 
     The YAML file gives ``image`` (a PGM or PNG path, relative to the YAML file's folder unless
     absolute), ``resolution``, ``origin`` [x, y, yaw], ``negate``, ``occupied_thresh``,
     ``free_thresh`` and optionally ``mode`` (``trinary``, the default, ``scale`` or ``raw``).
-    A pixel's shade is the mean of its colour channels on 0..1 (in trinary mode an alpha
-    channel is averaged in too) and its occupancy p is ``1 - shade``, or ``shade`` when
-    ``negate`` is set. Then, per mode:
+    As with nav2's yaml-cpp, a number may be quoted (``resolution: "0.1"``) and ``negate``
+    is an integer or a boolean word (``true``, ``yes``, ``on`` and their negations).
+    A pixel's gray level g is its luma ``floor(0.299 R + 0.587 G + 0.114 B)`` on 0..255
+    (its value for a gray image; a 16-bit level is divided by 257, rounded down). Then, per
+    mode, with the occupancy ``p = 1 - g / 255`` (``g / 255`` when ``negate`` is set) in
+    float32, as nav2 computes it:
 
-    - trinary: p > occupied_thresh gives 100, p < free_thresh gives 0, anything else -1;
-    - scale: a pixel that is not opaque gives -1, p > occupied_thresh gives 100,
-      p < free_thresh gives 0, and otherwise ``rint(100 (p - free) / (occupied - free))``;
-    - raw: the shade times 255, rounded, if it lies in 0..100, else -1 (``negate`` is
-      ignored).
+    - trinary: p >= occupied_thresh gives 100, p <= free_thresh gives 0, anything else -1;
+    - scale: the same, and in between ``round(100 (p - free) / (occupied - free))``, half
+      away from zero, in float32;
+    - trinary and scale: a pixel whose alpha is below 255 gives -1;
+    - raw: g if it lies in 0..100, else -1 (``negate`` and alpha are ignored).
 
     The image's top row is the map's highest y, so rows are flipped.
 
@@ -147,7 +162,8 @@ def load_map(yaml_path: str | Path) -> MapData:
     ------
     MapFileError
         If a file is missing or unreadable, the YAML is malformed, a key is missing or has a
-        bad value, the mode is unknown or the image cannot be decoded.
+        bad value (resolution <= 0, or thresholds outside 0 <= free_thresh < occupied_thresh
+        <= 1, among others), the mode is unknown or the image cannot be decoded.
 
     """
     path = Path(yaml_path).expanduser()
@@ -169,14 +185,14 @@ def load_map(yaml_path: str | Path) -> MapData:
     if resolution <= 0.0:
         raise MapFileError(f'Map file {path}: resolution must be positive, not {resolution}.')
     origin = _yaml_value(document, 'origin', path)
-    if not isinstance(origin, list) or len(origin) != 3 \
-            or not all(_is_finite_number(value) for value in origin):
+    origin_values = [_number(value) for value in origin] if isinstance(origin, list) else []
+    if len(origin_values) != 3 or None in origin_values:
         raise MapFileError(f'Map file {path}: origin must be a list of three numbers '
                            f'[x, y, yaw], not {origin!r}.')
-    negate = _yaml_value(document, 'negate', path)
-    if not isinstance(negate, Integral):
+    negate = _flag(_yaml_value(document, 'negate', path))
+    if negate is None:
         raise MapFileError(f'Map file {path}: negate must be 0, 1, true or false, '
-                           f'not {negate!r}.')
+                           f'not {document["negate"]!r}.')
     occupied_thresh = _yaml_number(document, 'occupied_thresh', path)
     free_thresh = _yaml_number(document, 'free_thresh', path)
     if not 0.0 <= free_thresh < occupied_thresh <= 1.0:
@@ -190,13 +206,13 @@ def load_map(yaml_path: str | Path) -> MapData:
     image_path = Path(image_name)
     if not image_path.is_absolute():
         image_path = path.parent / image_path
-    quanta, alpha = _read_image(image_path, path)
-    occupancy = _occupancy_from_quanta(
-        quanta, alpha, mode.lower(), bool(negate), occupied_thresh, free_thresh)
+    gray, alpha = _read_image(image_path, path)
+    occupancy = _occupancy_from_gray(
+        gray, alpha, mode.lower(), negate, occupied_thresh, free_thresh)
     return MapData(
         occupancy=occupancy[::-1].copy(),
         resolution=resolution,
-        origin=origin,
+        origin=origin_values,
         source=str(path),
     )
 
@@ -370,7 +386,7 @@ def _checked_occupancy(occupancy: np.ndarray) -> np.ndarray:
 
 def _read_image(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """
-    Read an image's pixels as GraphicsMagick 16-bit quanta.
+    Read an image's pixels as nav2's 8-bit gray levels and alpha.
 
     Parameters
     ----------
@@ -381,12 +397,12 @@ def _read_image(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarr
 
     Returns
     -------
-    quanta : numpy.ndarray
-        ``float64`` array (H, W, C): the colour channels (C = 1 for gray, 3 for colour) on
-        0..65535.
+    gray : numpy.ndarray
+        ``int64`` array (H, W) of gray levels on 0..255: the luma of a colour pixel,
+        rounded down.
     alpha : numpy.ndarray or None
-        ``float64`` array (H, W) of opacity on 0..65535 (65535 opaque), or ``None`` when the
-        image has no alpha channel.
+        ``int64`` array (H, W) of opacity on 0..255 (255 opaque), or ``None`` when the image
+        has no alpha channel.
 
     Raises
     ------
@@ -408,7 +424,7 @@ def _read_image(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarr
             elif image.mode not in ('L', 'LA', 'RGB', 'RGBA') + _SIXTEEN_BIT_MODES:
                 image = image.convert('RGB')
             mode = image.mode
-            pixels = np.asarray(image)
+            pixels = np.asarray(image).astype(np.int64)
     except (OSError, Image.DecompressionBombError, ValueError) as error:
         raise MapFileError(f'Map image {image_path} named by map file {yaml_path} cannot be '
                            f'read: {_reason(error)}.') from error
@@ -416,17 +432,17 @@ def _read_image(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarr
         raise MapFileError(f'Map image {image_path} named by map file {yaml_path} has no '
                            f'pixels.')
     if mode in _SIXTEEN_BIT_MODES:
-        return pixels.astype(np.float64)[:, :, np.newaxis], None
-    quanta = pixels.astype(np.float64) * 257.0
-    if quanta.ndim == 2:
-        return quanta[:, :, np.newaxis], None
-    if mode in ('LA', 'RGBA'):
-        return quanta[:, :, :-1], quanta[:, :, -1]
-    return quanta, None
+        return np.clip(pixels, 0, 65535) // _SIXTEEN_TO_EIGHT, None
+    if pixels.ndim == 2:
+        return pixels, None
+    alpha = pixels[:, :, -1] if mode in ('LA', 'RGBA') else None
+    if mode in ('L', 'LA'):
+        return pixels[:, :, 0], alpha
+    return (pixels[:, :, :3] @ _LUMA_WEIGHTS) // _LUMA_SCALE, alpha
 
 
-def _occupancy_from_quanta(
-    quanta: np.ndarray,
+def _occupancy_from_gray(
+    gray: np.ndarray,
     alpha: np.ndarray | None,
     mode: str,
     negate: bool,
@@ -438,18 +454,18 @@ def _occupancy_from_quanta(
 
     Parameters
     ----------
-    quanta : numpy.ndarray
-        Colour channels (H, W, C) on 0..65535, as :func:`_read_image` returns them.
+    gray : numpy.ndarray
+        Gray levels (H, W) on 0..255, as :func:`_read_image` returns them.
     alpha : numpy.ndarray or None
-        Opacity (H, W) on 0..65535, or ``None``.
+        Opacity (H, W) on 0..255, or ``None``.
     mode : str
         ``'trinary'``, ``'scale'`` or ``'raw'``.
     negate : bool
         Whether dark pixels are free.
     occupied_thresh : float
-        Occupancy above which a cell is occupied.
+        Occupancy from which a cell is occupied.
     free_thresh : float
-        Occupancy below which a cell is free.
+        Occupancy up to which a cell is free.
 
     Returns
     -------
@@ -457,27 +473,20 @@ def _occupancy_from_quanta(
         ``int8`` occupancy (H, W), image row order (row 0 is the top).
 
     """
-    # map_io averages red, green and blue; a gray image has the three equal.
-    channel_sum = quanta.sum(axis=2) * (3.0 / quanta.shape[2])
-    channel_count = 3.0
-    if mode == 'trinary' and alpha is not None:
-        channel_sum = channel_sum + alpha
-        channel_count = 4.0
-    shade = (channel_sum / channel_count) / _MAX_QUANTUM
     if mode == 'raw':
-        scaled = shade * 255.0
-        floor = np.floor(scaled)
-        rounded = np.where(scaled - floor >= 0.5, floor + 1.0, floor)
-        in_range = (rounded >= 0.0) & (rounded <= 100.0)
-        return np.where(in_range, rounded, -1.0).astype(np.int8)
-    occ = shade if negate else 1.0 - shade
-    if mode == 'trinary':
-        middle = np.full(occ.shape, -1.0)
-    else:
-        middle = np.rint((occ - free_thresh) / (occupied_thresh - free_thresh) * 100.0)
-    cells = np.where(occupied_thresh < occ, 100.0, np.where(occ < free_thresh, 0.0, middle))
-    if mode == 'scale' and alpha is not None:
-        cells = np.where(alpha != _MAX_QUANTUM, -1.0, cells)
+        return np.where(gray <= 100, gray, -1).astype(np.int8)
+    # map_io works in float32, thresholds included, as Eigen casts them to the array's type.
+    shade = gray.astype(np.float32) / np.float32(255.0)
+    occ = shade if negate else np.float32(1.0) - shade
+    occupied, free = np.float32(occupied_thresh), np.float32(free_thresh)
+    cells = np.where(occ <= free, 0, np.where(occ >= occupied, 100, -1))
+    if mode == 'scale':
+        scaled = (occ - free) / np.float32(occupied_thresh - free_thresh) * np.float32(100.0)
+        whole = np.floor(scaled)
+        rounded = np.where(scaled - whole >= np.float32(0.5), whole + 1, whole)
+        cells = np.where((occ > free) & (occ < occupied), rounded, cells)
+    if alpha is not None:
+        cells = np.where(alpha < _OPAQUE, -1, cells)
     return cells.astype(np.int8)
 
 
@@ -534,10 +543,54 @@ def _yaml_number(document: dict, key: str, path: Path) -> float:
         If the key is missing or its value is not a finite number.
 
     """
-    value = _yaml_value(document, key, path)
-    if not _is_finite_number(value):
-        raise MapFileError(f'Map file {path}: {key} must be a finite number, not {value!r}.')
-    return float(value)
+    value = _number(_yaml_value(document, key, path))
+    if value is None:
+        raise MapFileError(f'Map file {path}: {key} must be a finite number, '
+                           f'not {document[key]!r}.')
+    return value
+
+
+def _number(value: object) -> float | None:
+    """
+    Read a finite number as yaml-cpp does: a YAML number, or one in quotes.
+
+    Parameters
+    ----------
+    value : object
+        A parsed YAML value.
+
+    Returns
+    -------
+    float or None
+        The number, or None if the value is not a finite number (booleans are not).
+
+    """
+    if isinstance(value, str) and _NUMBER_TEXT.fullmatch(value.strip()):
+        value = float(value)
+    return float(value) if _is_finite_number(value) else None
+
+
+def _flag(value: object) -> bool | None:
+    """
+    Read ``negate`` as nav2 does: an integer (nonzero is set), else a boolean word.
+
+    Parameters
+    ----------
+    value : object
+        A parsed YAML value.
+
+    Returns
+    -------
+    bool or None
+        Whether the flag is set, or None if the value is neither.
+
+    """
+    if isinstance(value, str):
+        text = value.strip()
+        if _INTEGER_TEXT.fullmatch(text):
+            return int(text) != 0
+        return _BOOLEAN_WORDS.get(text)
+    return bool(value) if isinstance(value, Integral) else None
 
 
 def _is_finite_number(value: object) -> bool:

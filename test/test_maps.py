@@ -96,13 +96,21 @@ def test_negate(tmp_path):
         load_pixels(tmp_path, PIXELS).occupancy)
 
 
-def test_trinary_thresholds_are_strict(tmp_path):
-    # Thresholds equal to a pixel's p: that pixel is neither occupied nor free.
-    occupied_thresh = 1.0 - 51 / 255
-    free_thresh = 1.0 - 204 / 255
-    result = load_pixels(tmp_path, [[50, 51, 204, 205]], occupied_thresh=repr(occupied_thresh),
-                         free_thresh=repr(free_thresh))
-    np.testing.assert_array_equal(result.occupancy, [[100, -1, -1, 0]])
+def test_trinary_thresholds_are_inclusive(tmp_path):
+    # nav2 compares in float32: p >= occupied_thresh is occupied, p <= free_thresh free.
+    # The thresholds are the float32 p of pixels 51 (0.8) and 204 (0.2), so those tie.
+    occupied_thresh = float(np.float32(1.0) - np.float32(51) / np.float32(255))
+    free_thresh = float(np.float32(1.0) - np.float32(204) / np.float32(255))
+    result = load_pixels(tmp_path, [[50, 51, 52, 203, 204, 205]],
+                         occupied_thresh=repr(occupied_thresh), free_thresh=repr(free_thresh))
+    np.testing.assert_array_equal(result.occupancy, [[100, 100, -1, -1, 0, 0]])
+
+
+def test_trinary_thresholds_compare_in_float32(tmp_path):
+    # float32(1 - 51 / 255) is float32(0.8), so occupied_thresh 0.8 ties with pixel 51 although
+    # the double 1 - 51 / 255 = 0.79999999999999993 lies below 0.8.
+    result = load_pixels(tmp_path, [[51, 52]], occupied_thresh=0.8, free_thresh=0.2)
+    np.testing.assert_array_equal(result.occupancy, [[100, -1]])
 
 
 def test_scale_mode(tmp_path):
@@ -124,6 +132,15 @@ def test_scale_mode_negate(tmp_path):
     np.testing.assert_array_equal(result.occupancy, [[0, 100, 50, 67]])
 
 
+def test_scale_mode_rounds_in_float32(tmp_path):
+    # free 0.1, occupied 0.9: pixel 102 scales to 62.5 exactly in float32 and rounds half away
+    # from zero to 63 (rint of the double gave 62); pixel 153 scales to 37.499996 in float32
+    # and rounds to 37 (the double 37.50000000000001 gave 38).
+    result = load_pixels(tmp_path, [[102, 153]], mode='scale', occupied_thresh=0.9,
+                         free_thresh=0.1)
+    np.testing.assert_array_equal(result.occupancy, [[63, 37]])
+
+
 def test_raw_mode_ignores_negate(tmp_path):
     pixels = [[0, 7, 50, 100, 101, 255]]
     expected = [[0, 7, 50, 100, -1, -1]]
@@ -140,30 +157,40 @@ def test_mode_is_case_insensitive(tmp_path):
     assert MAP_MODES == ('trinary', 'scale', 'raw')
 
 
-def test_rgb_png_averages_channels(tmp_path):
-    # Means: (255, 0, 0) -> 85, p 0.667 -> 100; (0, 255, 255) -> 170, p 0.333 -> -1;
-    # (255, 255, 252) -> 254 -> 0; (0, 0, 3) -> 1 -> 100.
-    rgb = np.array([[[255, 0, 0], [0, 255, 255]],
-                    [[255, 255, 252], [0, 0, 3]]], dtype=np.uint8)
+def test_rgb_png_gray_is_luma_rounded_down(tmp_path):
+    # floor(0.299 R + 0.587 G + 0.114 B): (255, 0, 0) -> 76, p 0.702 -> 100;
+    # (0, 255, 0) -> 149, p 0.416 -> -1; (0, 255, 255) -> 178, p 0.302 -> -1;
+    # (255, 255, 252) -> 254 -> 0; (0, 0, 3) -> 0 -> 100; (100, 100, 100) -> 100 -> -1.
+    rgb = np.array([[[255, 0, 0], [0, 255, 0], [0, 255, 255]],
+                    [[255, 255, 252], [0, 0, 3], [100, 100, 100]]], dtype=np.uint8)
     Image.fromarray(rgb, mode='RGB').save(tmp_path / 'map.png')
     result = load_map(write_yaml(tmp_path / 'map.yaml', image='map.png'))
-    np.testing.assert_array_equal(result.occupancy, [[0, 100],
-                                                     [100, -1]])
+    np.testing.assert_array_equal(result.occupancy, [[0, 100, -1],
+                                                     [100, -1, -1]])
 
 
-def test_rgba_png_trinary_averages_alpha(tmp_path):
-    # Trinary mode averages alpha with the colours: white with alpha 0 -> mean 191.25,
-    # p 0.25 -> unknown; white opaque -> free; black opaque -> occupied; black with alpha 0
-    # -> mean 0 -> occupied.
-    rgba = np.array([[[255, 255, 255, 0], [255, 255, 255, 255],
-                      [0, 0, 0, 255], [0, 0, 0, 0]]], dtype=np.uint8)
+def test_rgb_png_raw_mode_is_luma(tmp_path):
+    # Raw gray levels: red 76, green 149 (over 100: -1), blue 29, (0, 100, 0) 58.7 -> 58,
+    # gray 100 -> 100, (1, 1, 1) -> 1.
+    rgb = np.array([[[255, 0, 0], [0, 255, 0], [0, 0, 255],
+                     [0, 100, 0], [100, 100, 100], [1, 1, 1]]], dtype=np.uint8)
+    Image.fromarray(rgb, mode='RGB').save(tmp_path / 'map.png')
+    result = load_map(write_yaml(tmp_path / 'map.yaml', image='map.png', mode='raw'))
+    np.testing.assert_array_equal(result.occupancy, [[76, -1, 29, 58, 100, 1]])
+
+
+def test_rgba_png_trinary_transparent_is_unknown(tmp_path):
+    # Any alpha below 255 is unknown: white and black with alpha 0, black with alpha 128
+    # (half transparent) and black with alpha 254; opaque pixels keep their shade.
+    rgba = np.array([[[255, 255, 255, 0], [255, 255, 255, 255], [0, 0, 0, 255],
+                      [0, 0, 0, 0], [0, 0, 0, 128], [0, 0, 0, 254]]], dtype=np.uint8)
     Image.fromarray(rgba, mode='RGBA').save(tmp_path / 'map.png')
     result = load_map(write_yaml(tmp_path / 'map.yaml', image='map.png'))
-    np.testing.assert_array_equal(result.occupancy, [[-1, 0, 100, 100]])
+    np.testing.assert_array_equal(result.occupancy, [[-1, 0, 100, -1, -1, -1]])
 
 
 def test_rgba_png_scale_mode_transparent_is_unknown(tmp_path):
-    # Scale mode ignores alpha in the shade, but any pixel not fully opaque is unknown.
+    # Scale mode: any pixel not fully opaque is unknown; gray 127 -> p 0.502 -> 50.
     rgba = np.array([[[255, 255, 255, 254], [255, 255, 255, 255],
                       [127, 127, 127, 255], [0, 0, 0, 0]]], dtype=np.uint8)
     Image.fromarray(rgba, mode='RGBA').save(tmp_path / 'map.png')
@@ -172,12 +199,19 @@ def test_rgba_png_scale_mode_transparent_is_unknown(tmp_path):
     np.testing.assert_array_equal(result.occupancy, [[-1, 0, 50, -1]])
 
 
+def test_rgba_png_raw_mode_ignores_alpha(tmp_path):
+    rgba = np.array([[[7, 7, 7, 0], [50, 50, 50, 128], [255, 255, 255, 0]]], dtype=np.uint8)
+    Image.fromarray(rgba, mode='RGBA').save(tmp_path / 'map.png')
+    result = load_map(write_yaml(tmp_path / 'map.yaml', image='map.png', mode='raw'))
+    np.testing.assert_array_equal(result.occupancy, [[7, 50, -1]])
+
+
 def test_gray_alpha_png(tmp_path):
-    # LA: mean of gray three times and alpha; gray 255, alpha 0 -> 191.25 -> unknown.
-    la = np.array([[[255, 0], [255, 255], [0, 255]]], dtype=np.uint8)
+    # LA: gray 255 with alpha 0 and gray 0 with alpha 100 are unknown.
+    la = np.array([[[255, 0], [255, 255], [0, 255], [0, 100]]], dtype=np.uint8)
     Image.fromarray(la, mode='LA').save(tmp_path / 'map.png')
     result = load_map(write_yaml(tmp_path / 'map.yaml', image='map.png'))
-    np.testing.assert_array_equal(result.occupancy, [[-1, 0, 100]])
+    np.testing.assert_array_equal(result.occupancy, [[-1, 0, 100, -1]])
 
 
 def test_palette_png(tmp_path):
@@ -195,6 +229,19 @@ def test_sixteen_bit_png(tmp_path):
     np.testing.assert_array_equal(trinary.occupancy, [[100, 0, 100, -1]])
     raw = load_map(write_yaml(tmp_path / 'map.yaml', image='map.png', mode='raw'))
     np.testing.assert_array_equal(raw.occupancy, [[0, -1, 50, -1]])
+
+
+def test_quoted_numbers_load_as_in_nav2(tmp_path):
+    # yaml-cpp converts a quoted scalar as it would the bare one.
+    result = load_pixels(tmp_path, PIXELS, resolution='"0.05"', negate='"0"',
+                         occupied_thresh="'0.65'", free_thresh='"1.96e-1"',
+                         origin='["-1.5", "2.25", 0.5]')
+    np.testing.assert_array_equal(result.occupancy, load_pixels(tmp_path, PIXELS).occupancy)
+    assert result.resolution == 0.05 and result.origin == (-1.5, 2.25, 0.5)
+    negated = load_pixels(tmp_path, PIXELS, negate=1).occupancy
+    for negate in ('"1"', '"true"', 'yes', 'On', 'Y', '"TRUE"'):
+        np.testing.assert_array_equal(load_pixels(tmp_path, PIXELS, negate=negate).occupancy,
+                                      negated)
 
 
 def test_image_path_relative_to_yaml_folder(tmp_path, monkeypatch):
@@ -319,15 +366,22 @@ def test_load_map_missing_key(tmp_path, key):
     ({'resolution': 'fine'}, 'resolution must be a finite number'),
     ({'resolution': '.nan'}, 'resolution must be a finite number'),
     ({'resolution': 'true'}, 'resolution must be a finite number'),
+    ({'resolution': '"0.1 m"'}, 'resolution must be a finite number'),
+    ({'resolution': '"nan"'}, 'resolution must be a finite number'),
+    ({'resolution': '"-0.1"'}, 'resolution must be positive'),
+    ({'resolution': '"0"'}, 'resolution must be positive'),
     ({'origin': '[0.0, 0.0]'}, 'origin must be a list of three numbers'),
     ({'origin': '[0.0, x, 0.0]'}, 'origin must be a list of three numbers'),
     ({'origin': '0.0'}, 'origin must be a list of three numbers'),
+    ({'origin': '["0.0", "x", 0.0]'}, 'origin must be a list of three numbers'),
     ({'negate': 0.5}, 'negate must be 0, 1, true or false'),
     ({'negate': 'maybe'}, 'negate must be 0, 1, true or false'),
+    ({'negate': '"0.5"'}, 'negate must be 0, 1, true or false'),
     ({'occupied_thresh': 1.5}, 'thresholds must satisfy'),
     ({'free_thresh': -0.1}, 'thresholds must satisfy'),
     ({'free_thresh': 0.7}, 'thresholds must satisfy'),
     ({'free_thresh': 0.65}, 'thresholds must satisfy'),
+    ({'free_thresh': '"0.65"'}, 'thresholds must satisfy'),
     ({'occupied_thresh': '.inf'}, 'occupied_thresh must be a finite number'),
     ({'mode': 'fancy'}, 'mode must be one of trinary, scale, raw'),
     ({'mode': 3}, 'mode must be one of trinary, scale, raw'),
@@ -353,6 +407,77 @@ def test_load_map_bad_image(tmp_path, content):
         load_map(path)
     message = str(error.value)
     assert str(tmp_path / 'map.pgm') in message and str(path) in message
+
+
+# nav2's test map: nav2_map_server/test/testmap.pgm, .png and .bmp of ros-navigation/
+# navigation2 (Apache-2.0), 10 x 10 pixels, black occupied and white free. Its expected
+# content, g_valid_image_content of test/test_constants.cpp, lower-left cell first.
+NAV2_TESTMAP_CONTENT = np.array([
+    [0, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+    [100, 100, 100, 100, 0, 0, 100, 100, 100, 0],
+    [100, 100, 100, 100, 0, 0, 100, 100, 100, 0],
+    [100, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+    [100, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+    [100, 0, 0, 0, 0, 0, 100, 100, 0, 0],
+    [100, 0, 0, 0, 0, 0, 100, 100, 0, 0],
+    [100, 0, 0, 0, 0, 0, 100, 100, 0, 0],
+    [100, 0, 0, 0, 0, 0, 100, 100, 0, 0],
+    [100, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+], dtype=np.int8)
+# nav2's test/testmap.yaml, as written there.
+NAV2_TESTMAP_YAML = """image: "testmap.png"
+resolution: 0.1
+origin: [2.0, 3.0, 1.0]
+occupied_thresh: 0.65
+free_thresh: 0.196
+negate: 0
+mode: "trinary"
+"""
+
+
+def write_nav2_testmap(folder, suffix):
+    """Write nav2's test map as its files have it: PGM gray 0/254, PNG and BMP RGB 0/255."""
+    image_rows = NAV2_TESTMAP_CONTENT[::-1] == 100
+    if suffix == 'pgm':
+        write_pgm(folder / 'testmap.pgm', np.where(image_rows, 0, 254))
+    else:
+        rgb = np.repeat(np.where(image_rows, 0, 255).astype(np.uint8)[:, :, np.newaxis], 3, 2)
+        Image.fromarray(rgb, mode='RGB').save(folder / f'testmap.{suffix}')
+    text = NAV2_TESTMAP_YAML.replace('testmap.png', f'testmap.{suffix}')
+    (folder / 'testmap.yaml').write_text(text)
+    return folder / 'testmap.yaml'
+
+
+@pytest.mark.parametrize('suffix', ['pgm', 'png', 'bmp'])
+def test_nav2_testmap(tmp_path, suffix):
+    # nav2's loadSaveValidPGM, PNG and BMP, and loadValidYAML: content, size, resolution,
+    # origin; then saved and loaded again, in trinary and raw mode (loadSaveMapModes).
+    loaded = load_map(write_nav2_testmap(tmp_path, suffix))
+    np.testing.assert_array_equal(loaded.occupancy, NAV2_TESTMAP_CONTENT)
+    assert loaded.resolution == 0.1 and loaded.origin == (2.0, 3.0, 1.0)
+    for mode in ('trinary', 'raw'):
+        save_map(tmp_path / f'saved_{mode}.yaml', loaded, mode=mode)
+        again = load_map(tmp_path / f'saved_{mode}.yaml')
+        np.testing.assert_array_equal(again.occupancy, NAV2_TESTMAP_CONTENT)
+        assert again.resolution == 0.1 and again.origin == (2.0, 3.0, 1.0)
+
+
+def test_nav2_testmap_in_scale_mode_and_negated(tmp_path):
+    # Black and white only: scale mode gives the same cells, negate swaps them.
+    path = write_nav2_testmap(tmp_path, 'png')
+    path.write_text(NAV2_TESTMAP_YAML.replace('"trinary"', '"scale"'))
+    np.testing.assert_array_equal(load_map(path).occupancy, NAV2_TESTMAP_CONTENT)
+    path.write_text(NAV2_TESTMAP_YAML.replace('negate: 0', 'negate: 1'))
+    np.testing.assert_array_equal(load_map(path).occupancy, 100 - NAV2_TESTMAP_CONTENT)
+
+
+def test_nav2_invalid_file(tmp_path):
+    # loadInvalidFile: no image named foo, no YAML foo.yaml.
+    with pytest.raises(MapFileError, match='cannot be read'):
+        load_map(tmp_path / 'foo.yaml')
+    (tmp_path / 'bad.yaml').write_text(NAV2_TESTMAP_YAML.replace('testmap.png', 'foo'))
+    with pytest.raises(MapFileError, match='foo'):
+        load_map(tmp_path / 'bad.yaml')
 
 
 def test_probability_policy():
