@@ -116,6 +116,7 @@ __all__ = [
     'DIAGNOSTICS_QOS',
     'FOCUS_QOS',
     'MAP_QOS',
+    'NO_DEFAULT_MAP',
     'PLANE_POINTS',
     'PRIORS',
     'main',
@@ -140,7 +141,8 @@ FOCUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 # The most points of a map's tradeoff curve on information_plane.
 PLANE_POINTS = 128
 
-# The built-in map served when no map publisher appears.
+# The built-in map served when no map publisher appears, if default_map names one.
+NO_DEFAULT_MAP = 'none'
 DEFAULT_MAP_SIZE = 128
 DEFAULT_MAP_RESOLUTION = SCENARIO_RESOLUTION
 DEFAULT_MAP_FRAME = 'map'
@@ -250,11 +252,11 @@ def _budget_lists(budgets, names) -> str | None:
     return None
 
 
-def _scenario_or_empty(name: str, value: str) -> str | None:
-    """Return why a value is neither '' nor a scenario name, or None."""
-    if value and value not in SCENARIOS:
-        return (f'{name} must be empty or one of {", ".join(sorted(SCENARIOS))}, '
-                f'got {value!r}')
+def _scenario_or_none(name: str, value: str) -> str | None:
+    """Return why a value is neither 'none' nor a scenario name, or None."""
+    if value != NO_DEFAULT_MAP and value not in SCENARIOS:
+        return (f"{name} must be '{NO_DEFAULT_MAP}' (no built-in map) or one of "
+                f'{", ".join(sorted(SCENARIOS))}, got {value!r}')
     return None
 
 
@@ -317,12 +319,13 @@ _PARAMETERS = {
     'focus_resolve_distance': _Spec(1.0, 'Metres the focus_pose must move from the focus of '
                                     'the last solve to have the map solved again (prior '
                                     'focus).', 'finite, >= 0', _finite_at_least_zero),
-    'default_map': _Spec('floorplan', f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
+    'default_map': _Spec(NO_DEFAULT_MAP, f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
                          f'{DEFAULT_MAP_SIZE} x {DEFAULT_MAP_SIZE} cells of '
                          f'{DEFAULT_MAP_RESOLUTION} m in frame {DEFAULT_MAP_FRAME}) abstracted '
-                         'when no map publisher appears within default_map_delay; empty to '
-                         'disable.', "'' or one of: " + ', '.join(sorted(SCENARIOS)),
-                         _scenario_or_empty, read_only=True),
+                         'when no map publisher appears within default_map_delay; '
+                         f"'{NO_DEFAULT_MAP}' (the default) for no built-in map.",
+                         f"'{NO_DEFAULT_MAP}' or one of: " + ', '.join(sorted(SCENARIOS)),
+                         _scenario_or_none, read_only=True),
     'default_map_delay': _Spec(2.0, 'Seconds to wait for a map publisher before serving '
                                'default_map.', 'finite, >= 0', _finite_at_least_zero,
                                read_only=True),
@@ -907,7 +910,7 @@ class AbstractionNode(Node):
         self._map_service = self.create_service(GetMap, 'get_abstract_map',
                                                 self._get_abstract_map)
         self._default_timer = None
-        if self.get_parameter('default_map').value:
+        if self.get_parameter('default_map').value != NO_DEFAULT_MAP:
             self._default_timer = self.create_timer(
                 self.get_parameter('default_map_delay').value, self._serve_default_map)
 
@@ -1106,7 +1109,7 @@ class AbstractionNode(Node):
             f'No publisher on {topic} after {self.get_parameter("default_map_delay").value} s: '
             f'abstracting the built-in {name!r} map ({msg.info.width} x {msg.info.height} '
             f'cells of {DEFAULT_MAP_RESOLUTION} m, frame {DEFAULT_MAP_FRAME!r}); '
-            "set default_map:='' to turn this off")
+            f'set default_map:={NO_DEFAULT_MAP} to turn this off')
         self._offer(msg)
 
     # The worker thread.

@@ -1087,7 +1087,7 @@ def run(domain_id: int, seed: int = 0, quick: bool = False,
     namespace = '/soak_' + uuid.uuid4().hex[:10]
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(namespace, domain_id, {'D': SOAK_D, 'default_map': ''}, command)
+    node = NodeProcess(namespace, domain_id, {'D': SOAK_D}, command)
     client = SoakClient(context, namespace)
     try:
         if not client.parameters.wait_for_services(timeout_sec=TIMEOUT):

@@ -77,12 +77,11 @@ class NodeHarness:
         self.client = None
 
     def start(self, **parameters):
-        """Create the node under test with parameter overrides; no built-in map by default."""
-        overrides = {'default_map': '', **parameters}
+        """Create the node under test with parameter overrides (no built-in map: the default)."""
         self.node = AbstractionNode(
             context=self.context, namespace=self.namespace,
             parameter_overrides=[Parameter(name, value=value)
-                                 for name, value in overrides.items()],
+                                 for name, value in parameters.items()],
             cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
         self.executor.add_node(self.node)
         self.client = AsyncParameterClient(self.tester, self.node.get_fully_qualified_name())

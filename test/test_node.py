@@ -38,6 +38,7 @@ from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
+from rclpy.exceptions import InvalidParameterValueException
 from reference import expected_values
 from ros_harness import harnessed
 from ros_harness import NodeHarness
@@ -395,6 +396,24 @@ def test_default_map_is_served_without_a_publisher(ros):
     assert math.isclose(grid.info.resolution, 0.05, rel_tol=1e-6)
     assert status_of(diagnostics)[0].level == DiagnosticStatus.OK
     assert ros.get_parameters('default_map') == ['floorplan']
+
+
+def test_no_built_in_map_by_default(ros):
+    # default_map is 'none': without a map publisher nothing is ever published.
+    ros.tester.destroy_publisher(ros.map_publisher)
+    ros.start(default_map_delay=0.1)
+    ros.spin_for(0.8)
+    assert not ros.grids and not ros.markers and not ros.diagnostics
+    assert ros.get_parameters('default_map') == ['none']
+    descriptor = ros.node.describe_parameter('default_map')
+    assert descriptor.read_only and "'none'" in descriptor.additional_constraints
+    assert "'none'" in descriptor.description
+
+
+@pytest.mark.parametrize('value', ['', 'None', 'off', 'lab'])
+def test_default_map_refuses_other_values_naming_none(ros, value):
+    with pytest.raises(InvalidParameterValueException, match="'none'"):
+        ros.start(default_map=value)
 
 
 def test_default_map_waits_for_a_publisher(ros):

@@ -541,8 +541,7 @@ class AbstractionHarness:
         self.namespace = '/ib_player_' + uuid.uuid4().hex[:12]
         self.node = AbstractionNode(
             context=context, namespace=self.namespace,
-            parameter_overrides=[Parameter('default_map', value=''),
-                                 Parameter('D', value=2.0)],
+            parameter_overrides=[Parameter('D', value=2.0)],
             cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
         self.abstractions = Collector(f'{self.namespace}/abstract_map', context=context)
         self.abstractions.executor.add_node(self.node)

@@ -62,7 +62,7 @@ class Harness:
 
     def start(self, **parameters):
         """Create the node with parameter overrides and return the client."""
-        overrides = {'default_map': '', 'D': D, **parameters}
+        overrides = {'D': D, **parameters}
         self.node = AbstractionNode(
             context=self.context, namespace=self.namespace,
             parameter_overrides=[Parameter(name, value=value)
@@ -367,7 +367,7 @@ def test_maps_during_a_long_solve_are_coalesced_and_the_newest_is_solved(ros):
 
 def node_process(namespace, session=False, **parameters):
     """Start the node as a process of its own, on this module's domain id."""
-    return soak.NodeProcess(namespace, DOMAIN_ID, {'D': D, 'default_map': '', **parameters},
+    return soak.NodeProcess(namespace, DOMAIN_ID, {'D': D, **parameters},
                             session=session)
 
 

@@ -175,7 +175,6 @@ def test_ros2_run_abstracts_a_published_map(install, ros, monkeypatch, tmp_path)
     process, _, err = run_node(path, install[1], tmp_path, '-p', 'D:=2.0',
                                '-r', f'__ns:={namespace}', '-r', f'map:={namespace}/grid')
 
-    # Discovery may take longer than default_map_delay: then the built-in map comes first.
     def answered():
         return [grid for grid in grids if grid.header.stamp.sec == 3], [
             d for d in diagnostics if {kv.key: kv.value for kv in d.status[0].values}.get(
@@ -207,7 +206,7 @@ def test_ctrl_c_during_a_long_solve_exits_promptly(install, ros, monkeypatch, tm
     grids = []
     node.create_subscription(OccupancyGrid, f'{namespace}/abstract_map', grids.append, MAP_QOS)
     process, _, err = run_node(path, install[1], tmp_path, '-p', 'D:=6.0',
-                               '-p', 'time_limit:=20.0', '-p', "default_map:=''",
+                               '-p', 'time_limit:=20.0',
                                '-r', f'__ns:={namespace}')
     try:
         assert spin_until(executor, lambda: grids, process), err.read_text()
