@@ -71,6 +71,7 @@ setup(
         'console_scripts': [
             'ib-abstraction = ib_abstraction_ros.cli:main',
             'abstraction_node = ib_abstraction_ros.node:main',
+            'abstraction_lifecycle_node = ib_abstraction_ros.lifecycle_node:main',
             'publish_test_grids = ib_abstraction_ros.player:main',
         ],
     },

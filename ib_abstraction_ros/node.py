@@ -120,6 +120,7 @@ __all__ = [
     'PLANE_POINTS',
     'PRIORS',
     'main',
+    'run',
 ]
 
 BUDGET_MODES = ('rate', 'relevance')
@@ -860,9 +861,11 @@ class AbstractionNode(Node):
         # The solver process of the last finished solve, waiting for the next map; only the
         # worker thread touches it.
         self._idle_worker: _Worker | None = None
+        self._worker: threading.Thread | None = None
         self._resolve = False
         self._refocus = False
         self._stopping = False
+        self._parameters_declared = False
         self._latest_digest: bytes | None = None
         self._map_received = False
         # The frame of the last map taken, the last focus pose taken and the focus of the
@@ -877,9 +880,33 @@ class AbstractionNode(Node):
         self._outputs_lock = threading.Lock()
         self._outputs: dict[str, tuple[Publisher, Publisher]] = {}
         self._served: OccupancyGrid | None = None
+        # The node's topics, service and timer, None while they are not open.
+        self._grid_publisher = self._marker_publisher = None
+        self._plane_publisher = self._diagnostic_publisher = None
+        self._map_subscription = self._pose_subscription = None
+        self._map_service = self._default_timer = None
+        self._bring_up()
 
-        self.add_on_set_parameters_callback(self._check_parameters)
+    def _bring_up(self) -> None:
+        """Declare the parameters, open the topics and start abstracting."""
+        self._declare_parameters()
+        self._open()
+        self._start_worker()
+
+    def destroy_node(self) -> None:
+        """Stop the running solves and the worker, and destroy the node."""
+        self._stop_worker()
+        super().destroy_node()
+
+    # The stages of the node's life, which the lifecycle node takes one by one.
+
+    def _declare_parameters(self) -> None:
+        """Declare the parameters not declared yet, checking their values, and read them."""
+        if not self._parameters_declared:
+            self.add_on_set_parameters_callback(self._check_parameters)
         for name, spec in _PARAMETERS.items():
+            if self.has_parameter(name):
+                continue
             descriptor = ParameterDescriptor(description=spec.description,
                                              additional_constraints=spec.constraints,
                                              read_only=spec.read_only)
@@ -893,15 +920,27 @@ class AbstractionNode(Node):
                 # An empty list has no type of its own: declare the type, then set the list.
                 self.set_parameters([Parameter(name, spec.array, list(spec.default))])
         self._settings = self._read_settings()
-        self.add_post_set_parameters_callback(self._parameters_set)
+        if not self._parameters_declared:
+            self.add_post_set_parameters_callback(self._parameters_set)
+            self._parameters_declared = True
 
-        self._grid_publisher = self.create_publisher(OccupancyGrid, 'abstract_map', MAP_QOS)
-        self._marker_publisher = self.create_publisher(MarkerArray, 'abstract_map_markers',
-                                                       MAP_QOS)
-        self._plane_publisher = self.create_publisher(Float64MultiArray, 'information_plane',
-                                                      MAP_QOS)
-        self._diagnostic_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                                           DIAGNOSTICS_QOS)
+    def _create_output(self, msg_type: type, topic: str, qos: QoSProfile) -> Publisher:
+        """Create one of the node's publishers."""
+        return self.create_publisher(msg_type, topic, qos)
+
+    def _destroy_output(self, publisher: Publisher) -> None:
+        """Destroy one of the node's publishers."""
+        self.destroy_publisher(publisher)
+
+    def _open(self) -> None:
+        """Create the publishers, subscriptions, service and default map timer."""
+        self._grid_publisher = self._create_output(OccupancyGrid, 'abstract_map', MAP_QOS)
+        self._marker_publisher = self._create_output(MarkerArray, 'abstract_map_markers',
+                                                     MAP_QOS)
+        self._plane_publisher = self._create_output(Float64MultiArray, 'information_plane',
+                                                    MAP_QOS)
+        self._diagnostic_publisher = self._create_output(DiagnosticArray, '/diagnostics',
+                                                         DIAGNOSTICS_QOS)
         self._update_outputs(self._settings)
         self._map_subscription = self.create_subscription(OccupancyGrid, 'map', self._on_map,
                                                           MAP_QOS)
@@ -909,14 +948,9 @@ class AbstractionNode(Node):
                                                            self._on_pose, FOCUS_QOS)
         self._map_service = self.create_service(GetMap, 'get_abstract_map',
                                                 self._get_abstract_map)
-        self._default_timer = None
         if self.get_parameter('default_map').value != NO_DEFAULT_MAP:
             self._default_timer = self.create_timer(
                 self.get_parameter('default_map_delay').value, self._serve_default_map)
-
-        self._worker = threading.Thread(target=self._work, name='ib_abstraction_solver',
-                                        daemon=True)
-        self._worker.start()
         outputs = [self._grid_publisher.topic_name, self._marker_publisher.topic_name]
         with self._outputs_lock:
             for grid, markers in self._outputs.values():
@@ -929,13 +963,48 @@ class AbstractionNode(Node):
             f'({self._budget_text(self._settings)}{focus}, time limit '
             f'{self._settings.time_limit} s)')
 
-    def destroy_node(self) -> None:
-        """Stop the running solves and the worker, and destroy the node."""
+    def _close(self) -> None:
+        """Destroy what :meth:`_open` created and forget the maps; the worker must be stopped."""
+        if self._default_timer is not None:
+            self.destroy_timer(self._default_timer)
+        if self._map_service is not None:
+            self.destroy_service(self._map_service)
+        for subscription in (self._map_subscription, self._pose_subscription):
+            if subscription is not None:
+                self.destroy_subscription(subscription)
+        with self._outputs_lock:
+            publishers = [publisher for pair in self._outputs.values() for publisher in pair]
+            publishers += [self._grid_publisher, self._marker_publisher, self._plane_publisher,
+                           self._diagnostic_publisher]
+            self._outputs = {}
+            self._grid_publisher = self._marker_publisher = None
+            self._plane_publisher = self._diagnostic_publisher = None
+        for publisher in publishers:
+            if publisher is not None:
+                self._destroy_output(publisher)
+        self._map_subscription = self._pose_subscription = None
+        self._map_service = self._default_timer = None
+        with self._condition:
+            self._pending, self._resolve, self._refocus = None, False, False
+            self._map_frame = self._latest_pose = self._focus = None
+        self._latest_digest, self._map_received, self._served = None, False, None
+
+    def _start_worker(self) -> None:
+        """Start the worker thread, which solves the maps and publishes the abstractions."""
+        with self._condition:
+            self._stopping = False
+        self._worker = threading.Thread(target=self._work, name='ib_abstraction_solver',
+                                        daemon=True)
+        self._worker.start()
+
+    def _stop_worker(self) -> None:
+        """Stop the running solves, the solver processes and the worker thread."""
         with self._condition:
             self._stopping = True
             self._condition.notify_all()
-        self._worker.join(_JOIN_TIMEOUT)
-        super().destroy_node()
+        if self._worker is not None:
+            self._worker.join(_JOIN_TIMEOUT)
+            self._worker = None
 
     # Parameters (executor thread).
 
@@ -976,7 +1045,8 @@ class AbstractionNode(Node):
     def _parameters_set(self, parameters: list[Parameter]) -> None:
         """Take the new values and have the current map solved again, if they differ."""
         settings = self._read_settings()
-        self._update_outputs(settings)
+        if self._grid_publisher is not None:
+            self._update_outputs(settings)
         with self._condition:
             if settings == self._settings:
                 return
@@ -995,12 +1065,12 @@ class AbstractionNode(Node):
             old, outputs = dict(self._outputs), {}
             for name in names:
                 outputs[name] = old.pop(name, None) or (
-                    self.create_publisher(OccupancyGrid, f'abstract_map/{name}', MAP_QOS),
-                    self.create_publisher(MarkerArray, f'abstract_map_markers/{name}', MAP_QOS))
+                    self._create_output(OccupancyGrid, f'abstract_map/{name}', MAP_QOS),
+                    self._create_output(MarkerArray, f'abstract_map_markers/{name}', MAP_QOS))
             self._outputs = outputs
             for publishers in old.values():
                 for publisher in publishers:
-                    self.destroy_publisher(publisher)
+                    self._destroy_output(publisher)
 
     # Maps, poses and requests (executor thread).
 
@@ -1153,6 +1223,10 @@ class AbstractionNode(Node):
             self._stop_all(solves)
             if self._idle_worker is not None:
                 self._idle_worker.stop()
+                self._idle_worker = None
+            # The last map waits for the next start of the worker (a lifecycle activation).
+            with self._condition:
+                self._pending = self._pending or current
             if running:
                 # After Ctrl-C the context is shut down: log without /rosout.
                 logger = (self.get_logger() if self.context.ok()
@@ -1398,6 +1472,48 @@ def _ignore_interrupts() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def run(node_class: type[AbstractionNode], program: str, args: list[str] | None = None) -> int:
+    """
+    Run a node of ``node_class`` until Ctrl-C or an external shutdown.
+
+    Parameters
+    ----------
+    node_class : type
+        :class:`AbstractionNode` or a subclass.
+    program : str
+        The executable's name, which starts error messages.
+    args : list of str, optional
+        Command line arguments, ``sys.argv`` by default.
+
+    Returns
+    -------
+    int
+        0, or 1 when a parameter given at startup is invalid.
+
+    """
+    _start_fork_server()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        _spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except InvalidParameterTypeException as error:
+        print(f'{program}: {error} (write a double with a point, e.g. 3.0)', file=sys.stderr)
+        return 1
+    except InvalidParameterValueException as error:
+        print(f'{program}: {error}', file=sys.stderr)
+        return 1
+    finally:
+        _ignore_interrupts()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        _ignore_interrupts()  # rclpy's shutdown puts the Python handler back
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
     """
     Run the node until Ctrl-C or an external shutdown.
@@ -1413,28 +1529,7 @@ def main(args: list[str] | None = None) -> int:
         0, or 1 when a parameter given at startup is invalid.
 
     """
-    _start_fork_server()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = AbstractionNode()
-        _spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except InvalidParameterTypeException as error:
-        print(f'abstraction_node: {error} (write a double with a point, e.g. 3.0)',
-              file=sys.stderr)
-        return 1
-    except InvalidParameterValueException as error:
-        print(f'abstraction_node: {error}', file=sys.stderr)
-        return 1
-    finally:
-        _ignore_interrupts()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        _ignore_interrupts()  # rclpy's shutdown puts the Python handler back
-    return 0
+    return run(AbstractionNode, 'abstraction_node', args)
 
 
 if __name__ == '__main__':

@@ -40,6 +40,8 @@ from ib_abstraction_ros.node import MAP_QOS
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import solve
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import pytest
@@ -234,3 +236,31 @@ def test_bad_startup_parameter_exits_with_a_message(install, monkeypatch, tmp_pa
     stderr = err.read_text()
     assert code == 1, stderr
     assert reason in stderr and 'Traceback' not in stderr, stderr
+
+
+def test_lifecycle_node_runs_from_the_install(install, ros, monkeypatch, tmp_path):
+    path = executable(install, monkeypatch).with_name('abstraction_lifecycle_node')
+    assert os.access(path, os.X_OK)
+    node, executor = ros
+    namespace = '/ros2_run_' + uuid.uuid4().hex[:12]
+    publisher = node.create_publisher(OccupancyGrid, f'{namespace}/map', MAP_QOS)
+    publisher.publish(grid_msg(make_scenario('terrain', 32), sec=5))
+    grids = []
+    node.create_subscription(OccupancyGrid, f'{namespace}/abstract_map', grids.append, MAP_QOS)
+    change = node.create_client(ChangeState, f'{namespace}/ib_abstraction/change_state')
+    process, _, err = run_node(path, install[1], tmp_path, '-p', 'D:=2.0',
+                               '-r', f'__ns:={namespace}')
+    try:
+        assert change.wait_for_service(timeout_sec=TIMEOUT), err.read_text()
+        spin_until(executor, lambda: False, process, timeout=0.5)
+        assert not grids
+        for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            future = change.call_async(ChangeState.Request(transition=Transition(id=transition)))
+            executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+            assert future.done() and future.result().success, err.read_text()
+        assert spin_until(executor, lambda: grids, process), err.read_text()
+    finally:
+        code, stderr = stop(process, err)
+    assert code == 0, stderr
+    assert 'Traceback' not in stderr, stderr
+    assert grids[0].header.stamp.sec == 5
