@@ -86,7 +86,8 @@ def grid_point(point, origin_position, origin_orientation) -> tuple[float, float
     Raises
     ------
     InputError
-        If a value is not finite or the quaternion is zero.
+        If a value is not finite, the quaternion is zero or the point, in the grid's axes,
+        is beyond the range of doubles.
 
     """
     point = np.asarray(tuple(point) + (0.0,) * (3 - len(point)), dtype=np.float64)[:3]
@@ -105,14 +106,18 @@ def grid_point(point, origin_position, origin_orientation) -> tuple[float, float
         [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
         [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)],
     ])
-    local = rotation.T @ (point - origin)
+    with np.errstate(over='ignore', invalid='ignore'):
+        local = rotation.T @ (point - origin)
+    if not np.isfinite(local[:2]).all():
+        raise InputError(f'the point {tuple(point)} lies beyond the range of doubles in the '
+                         'grid axes')
     return float(local[0]), float(local[1])
 
 
 def focus_weights(shape, resolution: float, focus, sigma: float,
                   floor: float) -> np.ndarray:
     """
-    Return the focus weight of every cell of a grid.
+    Return the focus weight of every cell of a grid, the largest 1.
 
     Parameters
     ----------
@@ -130,14 +135,17 @@ def focus_weights(shape, resolution: float, focus, sigma: float,
     Returns
     -------
     numpy.ndarray
-        ``float64`` (H, W): ``exp(-d^2 / (2 sigma^2)) + floor``, d the distance in metres
-        from the cell's centre, ``((col + 0.5) res, (row + 0.5) res)``, to the focus.
+        ``float64`` (H, W): ``w = exp(-d^2 / (2 sigma^2)) + floor`` divided by its largest
+        value, d the distance in metres from the cell's centre,
+        ``((col + 0.5) res, (row + 0.5) res)``, to the focus. Only the ratios of the weights
+        matter (:func:`focus_tree` normalises them), and they are computed from the cell
+        nearest the focus, so that no focus however far and no floor however small (0
+        included) makes them all vanish: with floor 0, the Gaussian as seen from that cell.
 
     Raises
     ------
     InputError
-        If an argument is out of range, or every weight is zero (floor 0 and a focus so far
-        from the grid that the Gaussian vanishes on every cell).
+        If an argument is out of range.
 
     """
     height, width = (int(side) for side in shape)
@@ -153,15 +161,41 @@ def focus_weights(shape, resolution: float, focus, sigma: float,
     if not (math.isfinite(u) and math.isfinite(v)):
         raise InputError(f'the focus must be finite, got {(u, v)}')
     # The Gaussian is separable: one factor per axis, multiplied as an outer product.
-    along_x = np.exp(-((np.arange(width) + 0.5) * resolution - u) ** 2 / (2 * sigma * sigma))
-    along_y = np.exp(-((np.arange(height) + 0.5) * resolution - v) ** 2 / (2 * sigma * sigma))
-    weights = np.multiply.outer(along_y, along_x)
-    weights += floor
-    if not weights.any():
-        raise InputError(f'the focus weight is zero on every cell: the focus ({u:.6g}, '
-                         f'{v:.6g}) m is far beyond focus_sigma = {sigma:.6g} m of the grid '
-                         'and focus_floor is 0')
-    return weights
+    along_x, exponent_x = _relative_gaussian((np.arange(width) + 0.5) * resolution, u, sigma)
+    along_y, exponent_y = _relative_gaussian((np.arange(height) + 0.5) * resolution, v, sigma)
+    # w / max w = g_share * relative Gaussian + floor_share, the shares of the nearest
+    # cell's Gaussian exp(-exponent) and of the floor in its weight, from their logs.
+    if floor == 0.0:
+        gaussian_share, floor_share = 1.0, 0.0
+    else:
+        log_ratio = -(exponent_x + exponent_y) - math.log(floor)
+        gaussian_share, floor_share = _logistic(log_ratio), _logistic(-log_ratio)
+    return gaussian_share * np.multiply.outer(along_y, along_x) + floor_share
+
+
+def _relative_gaussian(centres: np.ndarray, focus: float,
+                       sigma: float) -> tuple[np.ndarray, float]:
+    """
+    Return one axis of the focus Gaussian relative to its nearest centre, and its exponent.
+
+    The first value is ``exp(-(d^2 - d_min^2) / (2 sigma^2))``, d = |centre - focus|: 1 at
+    the nearest centre, 0 where it underflows, even for a focus at 1e308. The second is
+    ``d_min^2 / (2 sigma^2)``, inf where it overflows.
+    """
+    distance = np.abs(centres - focus)
+    nearest = float(distance.min())
+    with np.errstate(over='ignore', invalid='ignore'):
+        exponent = (distance - nearest) / sigma * ((distance + nearest) / (2.0 * sigma))
+        relative = np.where(distance == nearest, 1.0, np.exp(-exponent))
+        nearest_exponent = float(np.float64(nearest / sigma) ** 2 / 2.0)
+    return relative, nearest_exponent
+
+
+def _logistic(value: float) -> float:
+    """Return 1 / (1 + exp(-value)), 0 or 1 where exp overflows."""
+    if value < -700.0:
+        return math.exp(value)
+    return 1.0 / (1.0 + math.exp(-value))
 
 
 def focus_tree(p_occupied, prior, weights) -> QuadTree:

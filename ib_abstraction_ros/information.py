@@ -115,9 +115,20 @@ def relevant_split_information(child_mass: np.ndarray, child_occupied: np.ndarra
     """
     child_free = np.maximum(child_mass - child_occupied, 0.0)
     mass = child_mass.sum(axis=0)
-    occupied = child_occupied.sum(axis=0)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        p_occupied = np.where(mass > 0, occupied / mass, 0.0)
-    divergence = (rel_entr(child_occupied, child_mass * p_occupied)
-                  + rel_entr(child_free, child_mass * (1.0 - p_occupied)))
+    divergence = sum(_split_term(joint, child_mass, mass)
+                     for joint in (child_occupied, child_free))
     return np.maximum(divergence.sum(axis=0), 0.0)
+
+
+def _split_term(joint: np.ndarray, child_mass: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """
+    Return ``p(t'_i, y) log(p(y|t'_i) / p(y|t))`` for one y, 0 where p(t'_i, y) = 0.
+
+    p(y|t) comes from the parent's own sum of ``joint``, not as 1 - p(other y|t), which
+    cancels to 0 when nearly all of its mass has the other y; and the log takes a ratio of
+    conditionals, which no product of small masses underflows (tiny focus weights).
+    """
+    with np.errstate(invalid='ignore', divide='ignore'):
+        parent = np.where(mass > 0, joint.sum(axis=0) / mass, 0.0)
+        ratio = (joint / child_mass) / parent
+        return np.where(joint > 0, joint * np.log(ratio), 0.0)

@@ -1246,12 +1246,17 @@ class AbstractionNode(Node):
         if settings.prior == 'focus' and focus is not None \
                 and focus[0] == msg.header.frame_id:
             origin = msg.info.origin
-            u, v = grid_point(focus[1:], (origin.position.x, origin.position.y,
-                                          origin.position.z),
-                              (origin.orientation.x, origin.orientation.y,
-                               origin.orientation.z, origin.orientation.w))
-            settings = dataclasses.replace(settings, focus=_Focus(
-                x=focus[1], y=focus[2], u=u, v=v, resolution=float(msg.info.resolution)))
+            try:
+                u, v = grid_point(focus[1:], (origin.position.x, origin.position.y,
+                                              origin.position.z),
+                                  (origin.orientation.x, origin.orientation.y,
+                                   origin.orientation.z, origin.orientation.w))
+            except InputError as error:
+                self._report_focus(f'focus pose not used: {error}; the map is solved with the '
+                                   'uniform prior', focus[0])
+            else:
+                settings = dataclasses.replace(settings, focus=_Focus(
+                    x=focus[1], y=focus[2], u=u, v=v, resolution=float(msg.info.resolution)))
         if len(solves) >= _MAX_SOLVES:
             solves.pop().stop()
         worker, self._idle_worker = self._idle_worker, None

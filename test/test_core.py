@@ -14,11 +14,13 @@
 
 """Tests of the information measures and the quadtree against the paper's identities."""
 
+from fractions import Fraction
 import itertools
 import math
 
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.information import entropy, mutual_information
+from ib_abstraction_ros.information import relevant_split_information
 from ib_abstraction_ros.quadtree import level_offset, padded_depth, QuadTree
 import numpy as np
 import pytest
@@ -238,3 +240,23 @@ def test_update_with_another_prior_or_shape_rebuilds():
     assert np.array_equal(rebuilt.dIx, fresh.dIx) and np.array_equal(rebuilt.dIy, fresh.dIy)
     for ours, theirs in zip(rebuilt.mass + rebuilt.occupied, fresh.mass + fresh.occupied):
         assert np.array_equal(ours, theirs)
+
+
+def test_split_gain_of_nearly_occupied_tiny_masses_is_finite_and_exact():
+    # Found under a focus with floor 0: one child almost wholly occupied dominates the parent,
+    # so 1 - p(y=1|t) cancels to 0 in floating point while another child has free mass.
+    child_mass = np.array([[3.58955140e-75], [1.31742306e-66], [3.08763183e-95],
+                           [8.22533871e-93]])
+    child_occupied = np.array([[3.58955140e-75], [1.31742306e-66], [2.87800319e-95],
+                               [8.22533856e-93]])
+    gain = relevant_split_information(child_mass, child_occupied)
+    # The reference: sum_i sum_y p(t'_i, y) log(p(y|t'_i) / p(y|t)), ratios in exact fractions.
+    masses = [Fraction(float(value)) for value in child_mass[:, 0]]
+    occupied = [Fraction(float(value)) for value in child_occupied[:, 0]]
+    joints = [occupied, [mass - part for mass, part in zip(masses, occupied)]]
+    total = sum(masses)
+    reference = math.fsum(
+        float(joint[i]) * math.log((joint[i] / masses[i]) / (sum(joint) / total))
+        for joint in joints for i in range(4) if joint[i] > 0)
+    assert np.isfinite(gain).all()
+    assert math.isclose(gain[0], reference, rel_tol=1e-12)

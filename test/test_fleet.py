@@ -23,6 +23,7 @@ is set.
 import math
 import os
 import time
+import warnings
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -31,6 +32,7 @@ from ib_abstraction_ros import conversions
 from ib_abstraction_ros import fleet
 from ib_abstraction_ros import node as node_module
 from ib_abstraction_ros.errors import InputError
+from ib_abstraction_ros.information import mutual_information
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.node import MAP_QOS
 from ib_abstraction_ros.node import PLANE_POINTS
@@ -273,6 +275,49 @@ def test_focus_makes_the_leaves_near_the_pose_finer_than_far_from_it(ros):
     uniform_near, uniform_far = near_and_far(solve(QuadTree.from_grid(
         *occupancy_to_probability(occupancy)), D=3.0).leaves, focus, 4.0)
     assert uniform_near > uniform_far
+
+
+def test_focus_floor_zero_abstracts_a_large_map(ros):
+    # focus_floor 0 and a narrow focus on 128 x 128 cells, 32 sigmas across: the weights of
+    # far cells underflow, and the map was "not abstracted: gain must be finite".
+    occupancy = make_scenario('terrain', 128)
+    source = ros.publish(occupancy, sec=1)
+    ros.start(D=3.0, prior='focus', focus_sigma=1.0, focus_floor=0.0)
+    ros.wait_result(1)
+    ros.publish_pose(*world(2.0, 2.0))
+    grid, markers, diagnostics = ros.wait_result(2)
+    status, values = status_of(diagnostics)
+    assert status.level == DiagnosticStatus.OK, status.message
+    origin = source.info.origin
+    focus = fleet.grid_point(world(2.0, 2.0), (origin.position.x, origin.position.y, 0.0),
+                             (origin.orientation.x, origin.orientation.y,
+                              origin.orientation.z, origin.orientation.w))
+    tree, abstraction = focus_core(occupancy, focus, 1.0, floor=0.0, D=3.0)
+    assert math.isfinite(tree.I_XY)
+    check_against(grid, markers, diagnostics, source, abstraction, tree)
+
+
+def test_focus_poses_of_extreme_coordinates_warn_of_nothing(ros):
+    occupancy = small_map(2)
+    ros.publish(occupancy, sec=1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        ros.start(D=3.0, prior='focus', focus_sigma=1.0, focus_floor=0.0)
+        ros.wait_result(1)
+        # 1e308 m away, floor 0: the focus weights are seen from the nearest cell.
+        ros.publish_pose(1e308, 1e308)
+        _, _, diagnostics = ros.wait_result(2)
+        assert status_of(diagnostics)[0].level == DiagnosticStatus.OK
+        # Beyond the doubles in the grid's axes: reported, and the uniform prior solves.
+        ros.publish_pose(1.7e308, 1.7e308)
+        _, _, diagnostics = ros.wait_result(3)
+        assert ros.spin_until(lambda: ros.errors('focus pose'))
+        (status, _), = ros.errors('focus pose')
+        assert 'focus pose not used' in status.message and 'uniform' in status.message
+    assert not [warning for warning in caught if issubclass(warning.category, RuntimeWarning)]
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    assert math.isclose(float(status_of(diagnostics)[1]['I_Y']), solve(tree, D=3.0).I_Y,
+                        rel_tol=1e-9)
 
 
 def test_focus_pose_frames_and_resolve_distance(ros):
@@ -542,16 +587,61 @@ def test_grid_point_undoes_a_rotated_origin():
 
 
 def test_focus_weights_peak_at_the_focus_and_keep_a_floor():
+    # exp(-d^2 / (2 sigma^2)) + floor over its largest value, 1 + floor at the focus.
     weights = fleet.focus_weights((40, 30), 0.5, (3.25, 7.25), 2.0, 0.01)
     assert weights.shape == (40, 30)
     assert np.unravel_index(weights.argmax(), weights.shape) == (14, 6)
-    assert math.isclose(weights[14, 6], 1.01)
-    assert math.isclose(weights.min(), 0.01, rel_tol=1e-6)
-    assert math.isclose(weights[14 + 4, 6], math.exp(-4.0 / 8.0) + 0.01)
-    with pytest.raises(InputError):
-        fleet.focus_weights((4, 4), 1.0, (1e6, 0.0), 1.0, 0.0)
+    assert math.isclose(weights[14, 6], 1.0)
+    assert math.isclose(weights.min(), 0.01 / 1.01, rel_tol=1e-6)
+    assert math.isclose(weights[14 + 4, 6], (math.exp(-4.0 / 8.0) + 0.01) / 1.01)
     with pytest.raises(InputError):
         fleet.focus_weights((4, 4), 1.0, (0.0, 0.0), 0.0, 0.1)
+    with pytest.raises(InputError):
+        fleet.focus_weights((4, 4), 1.0, (0.0, 0.0), 1.0, -1e-300)
+
+
+def test_focus_weights_of_a_far_focus_without_floor_are_seen_from_the_nearest_cell():
+    # 1e6 m away, every exp(-d^2 / 2) underflows; the ratios are exp(-(d^2 - d_min^2) / 2).
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        weights = fleet.focus_weights((4, 4), 1.0, (1e6, 0.0), 1.0, 0.0)
+    distance_x = 1e6 - (np.arange(4) + 0.5)
+    expected_x = np.exp(-(distance_x ** 2 - distance_x[-1] ** 2) / 2.0)
+    expected_y = np.exp(-((np.arange(4) + 0.5) ** 2 - 0.25) / 2.0)
+    np.testing.assert_allclose(weights, np.multiply.outer(expected_y, expected_x), rtol=1e-9,
+                               atol=1e-300)
+    assert weights[0, 3] == 1.0
+    # A tiny floor next to a vanishing Gaussian: the floor is all there is.
+    np.testing.assert_array_equal(fleet.focus_weights((4, 4), 1.0, (1e6, 0.0), 1.0, 1e-300),
+                                  np.ones((4, 4)))
+
+
+@pytest.mark.parametrize('focus', [(1e308, 1e308), (-1e308, 2.0), (1.7e308, -1.7e308)])
+@pytest.mark.parametrize('floor', [0.0, 5e-324, 0.01])
+def test_focus_weights_at_extreme_poses_warn_of_nothing(focus, floor):
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        weights = fleet.focus_weights((8, 6), 0.05, focus, 1e-3, floor)
+    assert np.isfinite(weights).all() and weights.max() == 1.0 and weights.min() >= 0.0
+
+
+@pytest.mark.parametrize('size, sigma, floor, focus', [
+    (512, 1.0, 0.0, (3.0, 3.0)), (400, 1.0, 0.0, (0.0, 0.0)), (256, 0.5, 0.0, (0.0, 0.0)),
+    (512, 1.0, 1e-100, (30.0, 2.0)), (512, 1.0, 1e-300, (-5.0, -5.0)),
+])
+def test_focus_trees_of_tiny_weights_keep_the_mutual_information(size, sigma, floor, focus):
+    # These underflowed: I(X;Y) was inf. The tree's I(X;Y), the sum of its dIy, must be the
+    # grid's mutual information under the weighted prior (the chain rule).
+    occupancy = make_scenario('terrain', size)
+    p_occupied, prior = occupancy_to_probability(occupancy)
+    weights = fleet.focus_weights(occupancy.shape, 0.05, focus, sigma, floor)
+    tree = fleet.focus_tree(p_occupied, prior, weights)
+    cell_prior = weights / weights.sum()
+    reference = mutual_information(cell_prior * p_occupied, cell_prior * (1.0 - p_occupied))
+    assert np.isfinite(tree.dIy).all()
+    assert math.isclose(tree.I_XY, reference, rel_tol=1e-9)
+    abstraction = solve(tree, D=3.0)
+    assert abstraction.status == 'optimal' and 0.0 < abstraction.I_Y <= tree.I_XY
 
 
 def test_focus_tree_keeps_the_rate_and_weights_the_relevance():

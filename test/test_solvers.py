@@ -103,7 +103,8 @@ def test_relevance_form_matches_brute_force(shape, seed, fraction, method):
     best = cost[gain >= floor * (1 - 1e-12)].min()
     result = solvers.solve(tree, D_hat=floor, method=method, mip_rel_gap=0.0)
     assert result.status == 'optimal'
-    assert result.I_Y >= floor
+    # At fraction 1 the floor is I(X;Y), a rounded sum: the core's exact sum may be an ulp less.
+    assert result.I_Y >= floor * (1 - 1e-12)
     assert math.isclose(result.I_X, best, rel_tol=TOLERANCE, abs_tol=1e-15)
     assert_minimal(result)
 
