@@ -119,6 +119,7 @@ __all__ = [
     'NO_DEFAULT_MAP',
     'PLANE_POINTS',
     'PRIORS',
+    'SERVICE_QOS',
     'main',
     'run',
 ]
@@ -134,6 +135,11 @@ MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# get_abstract_map keeps every request and response: a fleet calling at once is served
+# whole, where the default keep-last-10 drops all but ten callers of a burst.
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 # Poses: only the latest matters; best effort and volatile match every publisher.
 FOCUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -947,7 +953,7 @@ class AbstractionNode(Node):
         self._pose_subscription = self.create_subscription(PoseStamped, 'focus_pose',
                                                            self._on_pose, FOCUS_QOS)
         self._map_service = self.create_service(GetMap, 'get_abstract_map',
-                                                self._get_abstract_map)
+                                                self._get_abstract_map, qos_profile=SERVICE_QOS)
         if self.get_parameter('default_map').value != NO_DEFAULT_MAP:
             self._default_timer = self.create_timer(
                 self.get_parameter('default_map_delay').value, self._serve_default_map)

@@ -548,6 +548,19 @@ def test_get_abstract_map_returns_the_published_grid(ros):
     assert served == grid and served.header == source.header
 
 
+def test_get_abstract_map_answers_a_burst_of_a_hundred_callers(ros):
+    # A fleet calling at once: 100 clients, default QoS, one call each; every one is answered.
+    ros.start(D=2.5)
+    ros.publish(small_map(3), sec=8)
+    grid, _, _ = ros.wait_result(1)
+    clients = [ros.tester.create_client(GetMap, 'get_abstract_map') for _ in range(100)]
+    assert ros.spin_until(lambda: all(client.service_is_ready() for client in clients), 30.0)
+    futures = [client.call_async(GetMap.Request()) for client in clients]
+    assert ros.spin_until(lambda: all(future.done() for future in futures), 30.0), \
+        f'{sum(future.done() for future in futures)} of 100 calls answered'
+    assert all(future.result().map == grid for future in futures)
+
+
 def test_information_plane_is_the_exact_tradeoff_curve(ros):
     occupancy = small_map(4)
     ros.publish(occupancy, sec=2)
