@@ -70,8 +70,8 @@ setup(
     entry_points={
         'console_scripts': [
             'ib-abstraction = ib_abstraction_ros.cli:main',
-            'abstraction_node = ib_abstraction_ros.node:main',
-            'abstraction_lifecycle_node = ib_abstraction_ros.lifecycle_node:main',
+            'abstraction_node = ib_abstraction_ros.startup:abstraction_node',
+            'abstraction_lifecycle_node = ib_abstraction_ros.startup:abstraction_lifecycle_node',
             'publish_test_grids = ib_abstraction_ros.player:main',
         ],
     },

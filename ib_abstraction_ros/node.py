@@ -85,6 +85,7 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -106,6 +107,9 @@ from .scenarios import SCENARIO_RESOLUTION
 from .scenarios import SCENARIOS
 from .solvers import informative_core
 from .solvers import solve
+from .startup import defer_stop_signals
+from .startup import ignore_stop_signals
+from .startup import stop_requested
 
 __all__ = [
     'AbstractionNode',
@@ -1461,11 +1465,11 @@ class AbstractionNode(Node):
 
 
 def _spin(node: AbstractionNode) -> None:
-    """Run the node's callbacks until shutdown; a callback's exception is logged, not fatal."""
+    """Run the node's callbacks until a stop signal or shutdown; a callback's error is logged."""
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while node.context.ok():
+        while node.context.ok() and not stop_requested():
             try:
                 executor.spin_once(timeout_sec=_SPIN_PERIOD)
             except ExternalShutdownException:
@@ -1477,15 +1481,13 @@ def _spin(node: AbstractionNode) -> None:
         executor.shutdown(timeout_sec=0.0)
 
 
-def _ignore_interrupts() -> None:
-    """Ignore further Ctrl-C, so that a second one cannot break the clean-up."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run(node_class: type[AbstractionNode], program: str, args: list[str] | None = None) -> int:
     """
-    Run a node of ``node_class`` until Ctrl-C or an external shutdown.
+    Run a node of ``node_class`` until a stop signal (SIGINT, SIGTERM) or an external shutdown.
+
+    A stop signal, whenever it comes, only notes a stop request
+    (:func:`~ib_abstraction_ros.startup.defer_stop_signals`): what is being built is
+    finished, then destroyed, and the exit status is 0.
 
     Parameters
     ----------
@@ -1502,13 +1504,16 @@ def run(node_class: type[AbstractionNode], program: str, args: list[str] | None 
         0, or 1 when a parameter given at startup is invalid.
 
     """
+    defer_stop_signals()
     _start_fork_server()
-    rclpy.init(args=args)
+    # rclpy's own handlers would shut the context down under a node being built.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = node_class()
-        _spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        if not stop_requested():
+            node = node_class()
+            _spin(node)
+    except ExternalShutdownException:
         pass
     except InvalidParameterTypeException as error:
         print(f'{program}: {error} (write a double with a point, e.g. 3.0)', file=sys.stderr)
@@ -1517,11 +1522,10 @@ def run(node_class: type[AbstractionNode], program: str, args: list[str] | None 
         print(f'{program}: {error}', file=sys.stderr)
         return 1
     finally:
-        _ignore_interrupts()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        _ignore_interrupts()  # rclpy's shutdown puts the Python handler back
+        ignore_stop_signals()
     return 0
 
 
