@@ -61,7 +61,10 @@ class AbstractionLifecycleNode(AbstractionNode, LifecycleNode):
     """
 
     def _bring_up(self) -> None:
-        """Do nothing: the transitions bring the node up."""
+        """Wait unconfigured: the transitions bring the node up."""
+        self.get_logger().info(
+            f'Unconfigured: waiting for configure and activate on '
+            f'{self._service_change_state.srv_name}')
 
     def _create_output(self, msg_type: type, topic: str, qos: QoSProfile) -> Publisher:
         """Create a lifecycle publisher, which publishes only while the node is active."""
