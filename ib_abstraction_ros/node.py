@@ -85,6 +85,7 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -107,6 +108,9 @@ from .scenarios import SCENARIOS
 from .solvers import greedy_tree
 from .solvers import METHODS
 from .solvers import solve
+from .startup import defer_stop_signals
+from .startup import ignore_stop_signals
+from .startup import stop_requested
 
 __all__ = [
     'AbstractionNode',
@@ -117,9 +121,12 @@ __all__ = [
     'DIAGNOSTICS_QOS',
     'FOCUS_QOS',
     'MAP_QOS',
+    'NO_DEFAULT_MAP',
     'PLANE_POINTS',
     'PRIORS',
+    'SERVICE_QOS',
     'main',
+    'run',
 ]
 
 BUDGET_MODES = ('rate', 'relevance')
@@ -133,6 +140,11 @@ MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# get_abstract_map keeps every request and response: a fleet calling at once is served
+# whole, where the default keep-last-10 drops all but ten callers of a burst.
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 # Poses: only the latest matters; best effort and volatile match every publisher.
 FOCUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -141,7 +153,8 @@ FOCUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 # The most points of a map's tradeoff curve on information_plane.
 PLANE_POINTS = 128
 
-# The built-in map served when no map publisher appears.
+# The built-in map served when no map publisher appears, if default_map names one.
+NO_DEFAULT_MAP = 'none'
 DEFAULT_MAP_SIZE = 128
 DEFAULT_MAP_RESOLUTION = SCENARIO_RESOLUTION
 DEFAULT_MAP_FRAME = 'map'
@@ -249,11 +262,11 @@ def _budget_lists(budgets, names) -> str | None:
     return None
 
 
-def _scenario_or_empty(name: str, value: str) -> str | None:
-    """Return why a value is neither '' nor a scenario name, or None."""
-    if value and value not in SCENARIOS:
-        return (f'{name} must be empty or one of {", ".join(sorted(SCENARIOS))}, '
-                f'got {value!r}')
+def _scenario_or_none(name: str, value: str) -> str | None:
+    """Return why a value is neither 'none' nor a scenario name, or None."""
+    if value != NO_DEFAULT_MAP and value not in SCENARIOS:
+        return (f"{name} must be '{NO_DEFAULT_MAP}' (no built-in map) or one of "
+                f'{", ".join(sorted(SCENARIOS))}, got {value!r}')
     return None
 
 
@@ -322,12 +335,13 @@ _PARAMETERS = {
     'focus_resolve_distance': _Spec(1.0, 'Metres the focus_pose must move from the focus of '
                                     'the last solve to have the map solved again (prior '
                                     'focus).', 'finite, >= 0', _finite_at_least_zero),
-    'default_map': _Spec('floorplan', f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
+    'default_map': _Spec(NO_DEFAULT_MAP, f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
                          f'{DEFAULT_MAP_SIZE} x {DEFAULT_MAP_SIZE} cells of '
                          f'{DEFAULT_MAP_RESOLUTION} m in frame {DEFAULT_MAP_FRAME}) abstracted '
-                         'when no map publisher appears within default_map_delay; empty to '
-                         'disable.', "'' or one of: " + ', '.join(sorted(SCENARIOS)),
-                         _scenario_or_empty, read_only=True),
+                         'when no map publisher appears within default_map_delay; '
+                         f"'{NO_DEFAULT_MAP}' (the default) for no built-in map.",
+                         f"'{NO_DEFAULT_MAP}' or one of: " + ', '.join(sorted(SCENARIOS)),
+                         _scenario_or_none, read_only=True),
     'default_map_delay': _Spec(2.0, 'Seconds to wait for a map publisher before serving '
                                'default_map.', 'finite, >= 0', _finite_at_least_zero,
                                read_only=True),
@@ -818,9 +832,11 @@ class AbstractionNode(Node):
         # The solver process of the last finished solve, waiting for the next map; only the
         # worker thread touches it.
         self._idle_worker: _Worker | None = None
+        self._worker: threading.Thread | None = None
         self._resolve = False
         self._refocus = False
         self._stopping = False
+        self._parameters_declared = False
         self._latest_digest: bytes | None = None
         self._map_received = False
         # The frame of the last map taken, the last focus pose taken and the focus of the
@@ -835,9 +851,33 @@ class AbstractionNode(Node):
         self._outputs_lock = threading.Lock()
         self._outputs: dict[str, tuple[Publisher, Publisher]] = {}
         self._served: OccupancyGrid | None = None
+        # The node's topics, service and timer, None while they are not open.
+        self._grid_publisher = self._marker_publisher = None
+        self._plane_publisher = self._diagnostic_publisher = None
+        self._map_subscription = self._pose_subscription = None
+        self._map_service = self._default_timer = None
+        self._bring_up()
 
-        self.add_on_set_parameters_callback(self._check_parameters)
+    def _bring_up(self) -> None:
+        """Declare the parameters, open the topics and start abstracting."""
+        self._declare_parameters()
+        self._open()
+        self._start_worker()
+
+    def destroy_node(self) -> None:
+        """Stop the running solves and the worker, and destroy the node."""
+        self._stop_worker()
+        super().destroy_node()
+
+    # The stages of the node's life, which the lifecycle node takes one by one.
+
+    def _declare_parameters(self) -> None:
+        """Declare the parameters not declared yet, checking their values, and read them."""
+        if not self._parameters_declared:
+            self.add_on_set_parameters_callback(self._check_parameters)
         for name, spec in _PARAMETERS.items():
+            if self.has_parameter(name):
+                continue
             descriptor = ParameterDescriptor(description=spec.description,
                                              additional_constraints=spec.constraints,
                                              read_only=spec.read_only)
@@ -851,30 +891,37 @@ class AbstractionNode(Node):
                 # An empty list has no type of its own: declare the type, then set the list.
                 self.set_parameters([Parameter(name, spec.array, list(spec.default))])
         self._settings = self._read_settings()
-        self.add_post_set_parameters_callback(self._parameters_set)
+        if not self._parameters_declared:
+            self.add_post_set_parameters_callback(self._parameters_set)
+            self._parameters_declared = True
 
-        self._grid_publisher = self.create_publisher(OccupancyGrid, 'abstract_map', MAP_QOS)
-        self._marker_publisher = self.create_publisher(MarkerArray, 'abstract_map_markers',
-                                                       MAP_QOS)
-        self._plane_publisher = self.create_publisher(Float64MultiArray, 'information_plane',
-                                                      MAP_QOS)
-        self._diagnostic_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                                           DIAGNOSTICS_QOS)
+    def _create_output(self, msg_type: type, topic: str, qos: QoSProfile) -> Publisher:
+        """Create one of the node's publishers."""
+        return self.create_publisher(msg_type, topic, qos)
+
+    def _destroy_output(self, publisher: Publisher) -> None:
+        """Destroy one of the node's publishers."""
+        self.destroy_publisher(publisher)
+
+    def _open(self) -> None:
+        """Create the publishers, subscriptions, service and default map timer."""
+        self._grid_publisher = self._create_output(OccupancyGrid, 'abstract_map', MAP_QOS)
+        self._marker_publisher = self._create_output(MarkerArray, 'abstract_map_markers',
+                                                     MAP_QOS)
+        self._plane_publisher = self._create_output(Float64MultiArray, 'information_plane',
+                                                    MAP_QOS)
+        self._diagnostic_publisher = self._create_output(DiagnosticArray, '/diagnostics',
+                                                         DIAGNOSTICS_QOS)
         self._update_outputs(self._settings)
         self._map_subscription = self.create_subscription(OccupancyGrid, 'map', self._on_map,
                                                           MAP_QOS)
         self._pose_subscription = self.create_subscription(PoseStamped, 'focus_pose',
                                                            self._on_pose, FOCUS_QOS)
         self._map_service = self.create_service(GetMap, 'get_abstract_map',
-                                                self._get_abstract_map)
-        self._default_timer = None
-        if self.get_parameter('default_map').value:
+                                                self._get_abstract_map, qos_profile=SERVICE_QOS)
+        if self.get_parameter('default_map').value != NO_DEFAULT_MAP:
             self._default_timer = self.create_timer(
                 self.get_parameter('default_map_delay').value, self._serve_default_map)
-
-        self._worker = threading.Thread(target=self._work, name='ib_abstraction_solver',
-                                        daemon=True)
-        self._worker.start()
         outputs = [self._grid_publisher.topic_name, self._marker_publisher.topic_name]
         with self._outputs_lock:
             for grid, markers in self._outputs.values():
@@ -887,13 +934,48 @@ class AbstractionNode(Node):
             f'({self._budget_text(self._settings)}{focus}, time limit '
             f'{self._settings.time_limit} s)')
 
-    def destroy_node(self) -> None:
-        """Stop the running solves and the worker, and destroy the node."""
+    def _close(self) -> None:
+        """Destroy what :meth:`_open` created and forget the maps; the worker must be stopped."""
+        if self._default_timer is not None:
+            self.destroy_timer(self._default_timer)
+        if self._map_service is not None:
+            self.destroy_service(self._map_service)
+        for subscription in (self._map_subscription, self._pose_subscription):
+            if subscription is not None:
+                self.destroy_subscription(subscription)
+        with self._outputs_lock:
+            publishers = [publisher for pair in self._outputs.values() for publisher in pair]
+            publishers += [self._grid_publisher, self._marker_publisher, self._plane_publisher,
+                           self._diagnostic_publisher]
+            self._outputs = {}
+            self._grid_publisher = self._marker_publisher = None
+            self._plane_publisher = self._diagnostic_publisher = None
+        for publisher in publishers:
+            if publisher is not None:
+                self._destroy_output(publisher)
+        self._map_subscription = self._pose_subscription = None
+        self._map_service = self._default_timer = None
+        with self._condition:
+            self._pending, self._resolve, self._refocus = None, False, False
+            self._map_frame = self._latest_pose = self._focus = None
+        self._latest_digest, self._map_received, self._served = None, False, None
+
+    def _start_worker(self) -> None:
+        """Start the worker thread, which solves the maps and publishes the abstractions."""
+        with self._condition:
+            self._stopping = False
+        self._worker = threading.Thread(target=self._work, name='ib_abstraction_solver',
+                                        daemon=True)
+        self._worker.start()
+
+    def _stop_worker(self) -> None:
+        """Stop the running solves, the solver processes and the worker thread."""
         with self._condition:
             self._stopping = True
             self._condition.notify_all()
-        self._worker.join(_JOIN_TIMEOUT)
-        super().destroy_node()
+        if self._worker is not None:
+            self._worker.join(_JOIN_TIMEOUT)
+            self._worker = None
 
     # Parameters (executor thread).
 
@@ -934,7 +1016,8 @@ class AbstractionNode(Node):
     def _parameters_set(self, parameters: list[Parameter]) -> None:
         """Take the new values and have the current map solved again, if they differ."""
         settings = self._read_settings()
-        self._update_outputs(settings)
+        if self._grid_publisher is not None:
+            self._update_outputs(settings)
         with self._condition:
             if settings == self._settings:
                 return
@@ -953,12 +1036,12 @@ class AbstractionNode(Node):
             old, outputs = dict(self._outputs), {}
             for name in names:
                 outputs[name] = old.pop(name, None) or (
-                    self.create_publisher(OccupancyGrid, f'abstract_map/{name}', MAP_QOS),
-                    self.create_publisher(MarkerArray, f'abstract_map_markers/{name}', MAP_QOS))
+                    self._create_output(OccupancyGrid, f'abstract_map/{name}', MAP_QOS),
+                    self._create_output(MarkerArray, f'abstract_map_markers/{name}', MAP_QOS))
             self._outputs = outputs
             for publishers in old.values():
                 for publisher in publishers:
-                    self.destroy_publisher(publisher)
+                    self._destroy_output(publisher)
 
     # Maps, poses and requests (executor thread).
 
@@ -1067,7 +1150,7 @@ class AbstractionNode(Node):
             f'No publisher on {topic} after {self.get_parameter("default_map_delay").value} s: '
             f'abstracting the built-in {name!r} map ({msg.info.width} x {msg.info.height} '
             f'cells of {DEFAULT_MAP_RESOLUTION} m, frame {DEFAULT_MAP_FRAME!r}); '
-            "set default_map:='' to turn this off")
+            f'set default_map:={NO_DEFAULT_MAP} to turn this off')
         self._offer(msg)
 
     # The worker thread.
@@ -1111,6 +1194,10 @@ class AbstractionNode(Node):
             self._stop_all(solves)
             if self._idle_worker is not None:
                 self._idle_worker.stop()
+                self._idle_worker = None
+            # The last map waits for the next start of the worker (a lifecycle activation).
+            with self._condition:
+                self._pending = self._pending or current
             if running:
                 # After Ctrl-C the context is shut down: log without /rosout.
                 logger = (self.get_logger() if self.context.ok()
@@ -1130,12 +1217,17 @@ class AbstractionNode(Node):
         if settings.prior == 'focus' and focus is not None \
                 and focus[0] == msg.header.frame_id:
             origin = msg.info.origin
-            u, v = grid_point(focus[1:], (origin.position.x, origin.position.y,
-                                          origin.position.z),
-                              (origin.orientation.x, origin.orientation.y,
-                               origin.orientation.z, origin.orientation.w))
-            settings = dataclasses.replace(settings, focus=_Focus(
-                x=focus[1], y=focus[2], u=u, v=v, resolution=float(msg.info.resolution)))
+            try:
+                u, v = grid_point(focus[1:], (origin.position.x, origin.position.y,
+                                              origin.position.z),
+                                  (origin.orientation.x, origin.orientation.y,
+                                   origin.orientation.z, origin.orientation.w))
+            except InputError as error:
+                self._report_focus(f'focus pose not used: {error}; the map is solved with the '
+                                   'uniform prior', focus[0])
+            else:
+                settings = dataclasses.replace(settings, focus=_Focus(
+                    x=focus[1], y=focus[2], u=u, v=v, resolution=float(msg.info.resolution)))
         if len(solves) >= _MAX_SOLVES:
             solves.pop().stop()
         worker, self._idle_worker = self._idle_worker, None
@@ -1335,11 +1427,11 @@ class AbstractionNode(Node):
 
 
 def _spin(node: AbstractionNode) -> None:
-    """Run the node's callbacks until shutdown; a callback's exception is logged, not fatal."""
+    """Run the node's callbacks until a stop signal or shutdown; a callback's error is logged."""
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while node.context.ok():
+        while node.context.ok() and not stop_requested():
             try:
                 executor.spin_once(timeout_sec=_SPIN_PERIOD)
             except ExternalShutdownException:
@@ -1351,10 +1443,52 @@ def _spin(node: AbstractionNode) -> None:
         executor.shutdown(timeout_sec=0.0)
 
 
-def _ignore_interrupts() -> None:
-    """Ignore further Ctrl-C, so that a second one cannot break the clean-up."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+def run(node_class: type[AbstractionNode], program: str, args: list[str] | None = None) -> int:
+    """
+    Run a node of ``node_class`` until a stop signal (SIGINT, SIGTERM) or an external shutdown.
+
+    A stop signal, whenever it comes, only notes a stop request
+    (:func:`~ib_abstraction_ros.startup.defer_stop_signals`): what is being built is
+    finished, then destroyed, and the exit status is 0.
+
+    Parameters
+    ----------
+    node_class : type
+        :class:`AbstractionNode` or a subclass.
+    program : str
+        The executable's name, which starts error messages.
+    args : list of str, optional
+        Command line arguments, ``sys.argv`` by default.
+
+    Returns
+    -------
+    int
+        0, or 1 when a parameter given at startup is invalid.
+
+    """
+    defer_stop_signals()
+    _start_fork_server()
+    # rclpy's own handlers would shut the context down under a node being built.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        if not stop_requested():
+            node = node_class()
+            _spin(node)
+    except ExternalShutdownException:
+        pass
+    except InvalidParameterTypeException as error:
+        print(f'{program}: {error} (write a double with a point, e.g. 3.0)', file=sys.stderr)
+        return 1
+    except InvalidParameterValueException as error:
+        print(f'{program}: {error}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        ignore_stop_signals()
+    return 0
 
 
 def main(args: list[str] | None = None) -> int:
@@ -1372,28 +1506,7 @@ def main(args: list[str] | None = None) -> int:
         0, or 1 when a parameter given at startup is invalid.
 
     """
-    _start_fork_server()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = AbstractionNode()
-        _spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except InvalidParameterTypeException as error:
-        print(f'abstraction_node: {error} (write a double with a point, e.g. 3.0)',
-              file=sys.stderr)
-        return 1
-    except InvalidParameterValueException as error:
-        print(f'abstraction_node: {error}', file=sys.stderr)
-        return 1
-    finally:
-        _ignore_interrupts()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        _ignore_interrupts()  # rclpy's shutdown puts the Python handler back
-    return 0
+    return run(AbstractionNode, 'abstraction_node', args)
 
 
 if __name__ == '__main__':
