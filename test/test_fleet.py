@@ -654,7 +654,8 @@ def test_focus_trees_of_tiny_weights_keep_the_mutual_information(size, sigma, fl
     assert np.isfinite(tree.dIy).all()
     assert math.isclose(tree.I_XY, reference, rel_tol=1e-9)
     abstraction = solve(tree, D=3.0)
-    assert abstraction.status == 'optimal' and 0.0 < abstraction.I_Y <= tree.I_XY
+    # I_Y and I(X;Y) sum the same gains in other orders: they may differ in the last bit.
+    assert abstraction.status == 'optimal' and 0.0 < abstraction.I_Y <= tree.I_XY * (1 + 1e-12)
 
 
 def test_focus_tree_keeps_the_rate_and_weights_the_relevance():
