@@ -1,0 +1,611 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Shortest paths on the leaves of an abstraction, checked on the fine grid.
+
+Blocked cells.  A cell x of the map is blocked when occupancy(x) >= ``lethal``, or when it is
+unknown (-1) and unknown space is not allowed; space outside the map is blocked. Cells are
+closed squares: a segment touches every cell it meets, a corner included.
+
+Vertices (eq. refine).  A leaf t that holds blocked and free cells is split as in the full
+tree, into the children that overlap the map, until every part is all free or all blocked.
+The vertices V are the free parts: rectangles of free cells, quadtree squares clipped to the
+map. A leaf of mean occupancy 6 that holds a wall is thus cut around the wall.
+
+Edges (eq. cost).  u ~ v when their rectangles share a boundary of positive length; the
+portal p_uv is the midpoint of the shared boundary, and the edge costs, in metres,
+
+    w_uv = r (|c_u - p_uv| (1 + lambda o_u) + |p_uv - c_v| (1 + lambda o_v)),
+
+with r the resolution, c the centre of a rectangle, o in [0, 1) the mean occupancy / 100 of
+its cells (unknown cells count as 50) and lambda the occupancy weight.
+
+Route.  Dijkstra from the start's vertex; the route is the start, the portal and the centre
+of every later vertex and the goal (the portal, not the centre, of the last). Every segment
+lies in one free rectangle, so the route touches no blocked cell. String pulling then joins
+each pose to the farthest of the next poses that it sees inside the corridor: the straight
+segment between them touches only cells of the route's vertices and of their neighbours of
+no higher weight, so it crosses no blocked cell and no costlier space than the route.
+"""
+
+from dataclasses import dataclass
+import math
+import time
+from typing import Callable
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from .errors import InputError
+from .quadtree import Leaves
+
+__all__ = ['blocked_cells', 'LeafGraph', 'Plan', 'segments_clear', 'string_pull']
+
+# The occupancy an allowed unknown cell counts with in the penalty.
+_UNKNOWN_OCCUPANCY = 50
+# String pulling looks this many poses ahead.
+_PULL_WINDOW = 32
+# Slack of the cell tests: a segment within it of a cell's side touches the cell.
+_TOUCH = 1e-9
+
+
+def blocked_cells(occupancy: np.ndarray, lethal: int = 65,
+                  allow_unknown: bool = False) -> np.ndarray:
+    """
+    Return the cells a path may not touch.
+
+    Parameters
+    ----------
+    occupancy : numpy.ndarray
+        (H, W) values in -1..100, -1 unknown.
+    lethal : int
+        Occupancy from which a cell is blocked, 1..100.
+    allow_unknown : bool
+        Whether unknown cells may be crossed.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        (H, W), True where blocked.
+
+    Raises
+    ------
+    InputError
+        If the grid or the threshold is out of range.
+
+    """
+    occupancy = np.asarray(occupancy)
+    if occupancy.ndim != 2 or min(occupancy.shape) < 1:
+        raise InputError(f'the occupancy grid must be 2-D and non-empty, got shape '
+                         f'{occupancy.shape}')
+    if not np.issubdtype(occupancy.dtype, np.integer):
+        raise InputError(f'the occupancy grid must hold integers -1..100, got {occupancy.dtype}')
+    bad = (occupancy < -1) | (occupancy > 100)
+    if bad.any():
+        raise InputError(f'occupancy values must lie in -1..100; {int(bad.sum())} do not, '
+                         f'e.g. {int(occupancy[bad][0])}')
+    if isinstance(lethal, bool) or not isinstance(lethal, (int, np.integer)) \
+            or not 1 <= lethal <= 100:
+        raise InputError(f'plan_lethal must be an integer in 1..100, got {lethal!r}')
+    blocked = occupancy >= lethal
+    return blocked if allow_unknown else blocked | (occupancy < 0)
+
+
+def segments_clear(blocked: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """
+    Return, for each straight segment, whether it touches no blocked cell.
+
+    Cell (i, j) is the closed square [j, j + 1] x [i, i + 1]. A segment meets the columns
+    ceil(x_min) - 1 .. floor(x_max); over column j it spans y in [y_a, y_b], so it meets rows
+    ceil(y_a) - 1 .. floor(y_b) there. Cells outside the map are blocked.
+
+    Parameters
+    ----------
+    blocked : numpy.ndarray of bool
+        (H, W) blocked cells.
+    start, end : numpy.ndarray
+        (m, 2) end points (x, y) in cell units: x along columns, y along rows.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        (m,), True where the segment is clear.
+
+    """
+    segment, row, col = _touched_cells(start, end)
+    height, width = blocked.shape
+    inside = (row >= 0) & (row < height) & (col >= 0) & (col < width)
+    hit = ~inside
+    hit[inside] = blocked[row[inside], col[inside]]
+    return np.bincount(segment[hit], minlength=np.atleast_2d(start).shape[0]) == 0
+
+
+def _touched_cells(start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Return (segment, row, col) of every closed cell each segment meets."""
+    start, end = np.atleast_2d(start).astype(float), np.atleast_2d(end).astype(float)
+    swap = start[:, 0] > end[:, 0]
+    left = np.where(swap[:, None], end, start)
+    right = np.where(swap[:, None], start, end)
+    count = left.shape[0]
+    first = np.ceil(left[:, 0] - _TOUCH).astype(np.int64) - 1
+    last = np.floor(right[:, 0] + _TOUCH).astype(np.int64)
+    segment = np.repeat(np.arange(count), last - first + 1)
+    column = first[segment] + _ragged_arange(last - first + 1)
+    x_low, x_high = left[segment, 0], right[segment, 0]
+    y_low, y_high = left[segment, 1], right[segment, 1]
+    run = x_high - x_low
+    slope = np.divide(y_high - y_low, run, out=np.zeros_like(run), where=run > 0)
+    x_a, x_b = np.maximum(column, x_low), np.minimum(column + 1, x_high)
+    y_a = np.where(run > 0, y_low + (x_a - x_low) * slope, y_low)
+    y_b = np.where(run > 0, y_low + (x_b - x_low) * slope, y_high)
+    row_first = np.ceil(np.minimum(y_a, y_b) - _TOUCH).astype(np.int64) - 1
+    row_last = np.floor(np.maximum(y_a, y_b) + _TOUCH).astype(np.int64)
+    rows_per = np.maximum(row_last - row_first + 1, 0)
+    cell_segment = np.repeat(segment, rows_per)
+    cell_column = np.repeat(column, rows_per)
+    cell_row = np.repeat(row_first, rows_per) + _ragged_arange(rows_per)
+    return cell_segment, cell_row, cell_column
+
+
+def _ragged_arange(counts: np.ndarray) -> np.ndarray:
+    """Return 0..n_i - 1 for every count n_i, concatenated."""
+    counts = np.asarray(counts, dtype=np.int64)
+    total = int(counts.sum())
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    return np.arange(total, dtype=np.int64) - starts
+
+
+def string_pull(clear: Callable[[np.ndarray, np.ndarray], np.ndarray], points: np.ndarray,
+                window: int = _PULL_WINDOW) -> np.ndarray:
+    """
+    Shorten a clear polyline: join each pose to the farthest of the next ones it sees.
+
+    Parameters
+    ----------
+    clear : callable
+        ``clear(start, end)``: whether each segment of (m, 2) end points is clear, as
+        :func:`segments_clear` with its blocked cells bound.
+    points : numpy.ndarray
+        (n, 2) poses in cell units whose consecutive segments are clear.
+    window : int
+        How many poses ahead are tried from each pose.
+
+    Returns
+    -------
+    numpy.ndarray
+        The kept poses, first and last included; every segment is clear.
+
+    """
+    kept, current = [0], 0
+    while current < len(points) - 1:
+        ahead = np.arange(current + 1, min(current + window, len(points) - 1) + 1)
+        seen = clear(np.repeat(points[current:current + 1], ahead.size, 0), points[ahead])
+        # The next pose is always clear; the farthest clear one is taken.
+        current = int(ahead[np.flatnonzero(seen)[-1]]) if seen.any() else current + 1
+        kept.append(current)
+    return points[kept]
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """
+    The answer to one query.
+
+    Attributes
+    ----------
+    found : bool
+        Whether a route was found.
+    poses : numpy.ndarray
+        (n, 2) positions (x, y) in metres in the map frame: the start, then the corners of
+        the path, then the goal or the nearest reachable pose within the tolerance. Empty
+        (0, 2) when no route was found.
+    length : float
+        Metres along the poses; 0 without a route.
+    reached_goal : bool
+        Whether the last pose is the goal itself rather than a pose within the tolerance.
+    reason : str
+        Why there is no route; empty when one was found.
+    vertices : numpy.ndarray
+        The graph vertices the route passes, start to goal.
+    seconds : float
+        Wall time of the query.
+
+    """
+
+    found: bool
+    poses: np.ndarray
+    length: float
+    reached_goal: bool
+    reason: str
+    vertices: np.ndarray
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class LeafGraph:
+    """
+    The planning graph of an abstraction, built once and queried with :meth:`plan`.
+
+    Build it with :meth:`build`.
+
+    Attributes
+    ----------
+    shape : tuple of int
+        (H, W) of the map.
+    resolution : float
+        Side of a cell in metres.
+    origin : tuple of float
+        (x, y, yaw) of the low corner of cell (0, 0) in the map frame.
+    blocked : numpy.ndarray of bool
+        (H, W), the cells a path may not touch.
+    vertex_of : numpy.ndarray of int32
+        (H, W), the vertex of every free cell, -1 on blocked cells.
+    box : numpy.ndarray of int64
+        (n, 4) rectangle of every vertex: first row, first column, end row, end column.
+    centre : numpy.ndarray
+        (n, 2) centre (x, y) of every vertex in cell units.
+    weight : numpy.ndarray
+        (n,) 1 + lambda o of every vertex, eq. (cost).
+    costs : scipy.sparse.csr_matrix
+        (n, n) edge costs w_uv in metres, eq. (cost); rows sorted by column.
+    portal : numpy.ndarray
+        (nnz, 2) portal (x, y) in cell units of every stored edge, in the order of
+        ``costs.data``.
+    seconds : float
+        Wall time of the build.
+
+    """
+
+    shape: tuple[int, int]
+    resolution: float
+    origin: tuple[float, float, float]
+    blocked: np.ndarray
+    vertex_of: np.ndarray
+    box: np.ndarray
+    centre: np.ndarray
+    weight: np.ndarray
+    costs: csr_matrix
+    portal: np.ndarray
+    seconds: float
+
+    @property
+    def num_vertices(self) -> int:
+        """Return |V|."""
+        return int(self.box.shape[0])
+
+    @property
+    def num_edges(self) -> int:
+        """Return |E|, each undirected edge once."""
+        return int(self.costs.nnz // 2)
+
+    @classmethod
+    def build(cls, leaves: Leaves, occupancy: np.ndarray, *, resolution: float = 1.0,
+              origin: tuple[float, ...] = (0.0, 0.0, 0.0), lethal: int = 65,
+              allow_unknown: bool = False, occupancy_weight: float = 1.0) -> 'LeafGraph':
+        """
+        Build the graph of an abstraction's leaves, eqs. (refine) and (cost).
+
+        Parameters
+        ----------
+        leaves : Leaves
+            The leaves of an abstraction of ``occupancy``.
+        occupancy : numpy.ndarray
+            The fine map, (H, W) values in -1..100.
+        resolution : float
+            Side of a cell in metres, > 0.
+        origin : tuple of float
+            (x, y) or (x, y, yaw) of the low corner of cell (0, 0) in the map frame.
+        lethal : int
+            ``plan_lethal``: occupancy from which a cell is blocked.
+        allow_unknown : bool
+            ``plan_allow_unknown``: whether unknown cells may be crossed.
+        occupancy_weight : float
+            lambda of eq. (cost), >= 0.
+
+        Returns
+        -------
+        LeafGraph
+            The graph.
+
+        Raises
+        ------
+        InputError
+            If an argument is out of range or the leaves are of another map.
+
+        """
+        started = time.perf_counter()
+        blocked = blocked_cells(occupancy, lethal, allow_unknown)
+        if tuple(leaves.shape) != blocked.shape:
+            raise InputError(f'the abstraction is of a map of shape {tuple(leaves.shape)}, the '
+                             f'occupancy grid has shape {blocked.shape}')
+        resolution = float(resolution)
+        if not math.isfinite(resolution) or resolution <= 0:
+            raise InputError(f'the resolution must be finite and > 0 metres, got {resolution!r}')
+        origin = tuple(float(value) for value in origin) + (0.0,) * (3 - len(origin))
+        if len(origin) != 3 or not all(math.isfinite(value) for value in origin):
+            raise InputError(f'the origin must be finite (x, y[, yaw]), got {origin!r}')
+        occupancy_weight = float(occupancy_weight)
+        if not math.isfinite(occupancy_weight) or occupancy_weight < 0:
+            raise InputError(f'the occupancy weight must be finite and >= 0, got '
+                             f'{occupancy_weight!r}')
+        height, width = blocked.shape
+        penalty = np.where(np.asarray(occupancy) < 0, _UNKNOWN_OCCUPANCY, occupancy) / 100.0
+        blocked_sum, penalty_sum = _integral(blocked), _integral(np.where(blocked, 0, penalty))
+        parts, free = _refine(leaves, blocked_sum)
+        part_of = parts.index_grid()
+        vertex_of_part = np.cumsum(free) - 1
+        vertex_of = np.where(free[part_of], vertex_of_part[part_of], -1).astype(np.int32)
+        chosen = np.flatnonzero(free)
+        box = np.stack([parts.row[chosen], parts.col[chosen],
+                        np.minimum(parts.row[chosen] + parts.size[chosen], height),
+                        np.minimum(parts.col[chosen] + parts.size[chosen], width)], axis=1)
+        centre = np.stack([box[:, 1] + box[:, 3], box[:, 0] + box[:, 2]], axis=1) / 2.0
+        area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
+        weight = 1.0 + occupancy_weight * _box_sums(penalty_sum, box) / area
+        costs, portal = _edges(vertex_of, centre, weight, resolution)
+        return cls(shape=(height, width), resolution=resolution, origin=origin,
+                   blocked=blocked, vertex_of=vertex_of, box=box, centre=centre, weight=weight,
+                   costs=costs, portal=portal, seconds=time.perf_counter() - started)
+
+    def to_cells(self, points: np.ndarray) -> np.ndarray:
+        """Return map-frame points (x, y) in metres as (x, y) in cell units."""
+        x0, y0, yaw = self.origin
+        shifted = np.atleast_2d(points) - (x0, y0)
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        return np.stack([cos * shifted[:, 0] + sin * shifted[:, 1],
+                         -sin * shifted[:, 0] + cos * shifted[:, 1]], axis=1) / self.resolution
+
+    def to_metres(self, cells: np.ndarray) -> np.ndarray:
+        """Return (x, y) in cell units as map-frame points in metres."""
+        x0, y0, yaw = self.origin
+        scaled = np.atleast_2d(cells) * self.resolution
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        return np.stack([x0 + cos * scaled[:, 0] - sin * scaled[:, 1],
+                         y0 + sin * scaled[:, 0] + cos * scaled[:, 1]], axis=1)
+
+    def plan(self, start, goal, tolerance: float = 0.0) -> Plan:
+        """
+        Plan from a start to a goal, or to the nearest reachable pose within a tolerance.
+
+        Parameters
+        ----------
+        start, goal : array_like
+            (x, y) in metres in the map frame.
+        tolerance : float
+            Metres, >= 0. When the goal is blocked or unreachable, the route ends at the
+            centre of the free, reachable cell nearest the goal whose centre is within it.
+
+        Returns
+        -------
+        Plan
+            The route, or the reason there is none.
+
+        Raises
+        ------
+        InputError
+            If a point is not two finite numbers or the tolerance is negative.
+
+        """
+        started = time.perf_counter()
+        start_cell, goal_cell = (self._checked_point(name, point)
+                                 for name, point in (('start', start), ('goal', goal)))
+        tolerance = float(tolerance)
+        if not math.isfinite(tolerance) or tolerance < 0:
+            raise InputError(f'the tolerance must be finite and >= 0 metres, got {tolerance!r}')
+
+        def failed(reason: str) -> Plan:
+            return Plan(found=False, poses=np.zeros((0, 2)), length=0.0, reached_goal=False,
+                        reason=reason, vertices=np.zeros(0, dtype=np.int64),
+                        seconds=time.perf_counter() - started)
+
+        source = self._vertex_at(start_cell)
+        if source < 0:
+            return failed(f'the start {tuple(np.round(start, 3))} is '
+                          f'{self._where(start_cell)}')
+        distance, predecessor = dijkstra(self.costs, indices=source, return_predecessors=True)
+        target, reached_goal = self._vertex_at(goal_cell), True
+        end = goal_cell
+        if target < 0 or not np.isfinite(distance[target]):
+            reached_goal = False
+            end = self._nearest_reachable(goal_cell, tolerance, distance)
+            if end is None:
+                return failed(f'no route: the goal {tuple(np.round(goal, 3))} is '
+                              f'{self._where(goal_cell) if target < 0 else "not reachable"}'
+                              f' and no reachable free cell has its centre within '
+                              f'{tolerance:g} m of it')
+            target = self._vertex_at(end)
+        route = [target]
+        while route[-1] != source:
+            route.append(int(predecessor[route[-1]]))
+        route = np.array(route[::-1], dtype=np.int64)
+        portals = self._portals(route[:-1], route[1:])
+        corners = np.empty((2 * portals.shape[0] - 1, 2)) if portals.size else np.zeros((0, 2))
+        corners[0::2], corners[1::2] = portals, self.centre[route[1:-1]]
+        points = np.concatenate([start_cell[None], corners, end[None]])
+        if not segments_clear(self.blocked, points[:-1], points[1:]).all():
+            # Only a start or goal on the side of a blocked cell touches it.
+            return failed('no route: the start or the goal lies on the side of a blocked cell')
+        clear = self._corridor_test(route)
+        points = string_pull(clear, string_pull(clear, points))
+        poses = self.to_metres(points)
+        length = float(np.hypot(*np.diff(poses, axis=0).T).sum())
+        return Plan(found=True, poses=poses, length=length, reached_goal=reached_goal,
+                    reason='', vertices=route, seconds=time.perf_counter() - started)
+
+    def _corridor_test(self, route: np.ndarray) -> Callable:
+        """
+        Return the segment test of string pulling inside the corridor of a route.
+
+        The corridor is the route's vertices and their neighbours of no higher weight than
+        the route's costliest vertex: shortcuts stay off cells that the route avoids.
+        """
+        inside = np.zeros(self.num_vertices + 1, dtype=bool)
+        inside[route] = True
+        degree = np.diff(self.costs.indptr)[route]
+        neighbours = self.costs.indices[np.repeat(self.costs.indptr[route], degree)
+                                        + _ragged_arange(degree)]
+        inside[neighbours[self.weight[neighbours] <= self.weight[route].max()]] = True
+        height, width = self.shape
+
+        def clear(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+            segment, row, col = _touched_cells(start, end)
+            within = (row >= 0) & (row < height) & (col >= 0) & (col < width)
+            hit = ~within
+            # vertex_of is -1 on blocked cells, which index the last, False, entry.
+            hit[within] = ~inside[self.vertex_of[row[within], col[within]]]
+            return np.bincount(segment[hit], minlength=start.shape[0]) == 0
+
+        return clear
+
+    def _checked_point(self, name: str, point) -> np.ndarray:
+        """Return a point given in metres in cell units, or raise InputError."""
+        try:
+            point = np.asarray(point, dtype=float).reshape(2)
+        except (TypeError, ValueError):
+            raise InputError(f'the {name} must be two numbers (x, y), got {point!r}') from None
+        if not np.isfinite(point).all():
+            raise InputError(f'the {name} must be finite, got {tuple(point)}')
+        return self.to_cells(point)[0]
+
+    def _cell(self, point: np.ndarray) -> tuple[int, int] | None:
+        """Return (row, col) of the cell holding a point in cell units, None outside."""
+        col, row = int(math.floor(point[0])), int(math.floor(point[1]))
+        height, width = self.shape
+        return (row, col) if 0 <= row < height and 0 <= col < width else None
+
+    def _vertex_at(self, point: np.ndarray) -> int:
+        """Return the vertex holding a point in cell units, -1 outside or on a blocked cell."""
+        cell = self._cell(point)
+        return -1 if cell is None else int(self.vertex_of[cell])
+
+    def _where(self, point: np.ndarray) -> str:
+        """Say why a point has no vertex."""
+        return 'outside the map' if self._cell(point) is None else 'in a blocked cell'
+
+    def _nearest_reachable(self, goal: np.ndarray, tolerance: float,
+                           distance: np.ndarray) -> np.ndarray | None:
+        """Return the centre nearest the goal of a reachable cell within the tolerance."""
+        reach = tolerance / self.resolution
+        height, width = self.shape
+        rows = np.arange(max(int(math.floor(goal[1] - reach)), 0),
+                         min(int(math.floor(goal[1] + reach)) + 1, height))
+        cols = np.arange(max(int(math.floor(goal[0] - reach)), 0),
+                         min(int(math.floor(goal[0] + reach)) + 1, width))
+        if rows.size == 0 or cols.size == 0:
+            return None
+        vertex = self.vertex_of[np.ix_(rows, cols)]
+        centre_x, centre_y = np.meshgrid(cols + 0.5, rows + 0.5)
+        gap = np.hypot(centre_x - goal[0], centre_y - goal[1])
+        usable = (vertex >= 0) & (gap <= reach)
+        usable[usable] = np.isfinite(distance[vertex[usable]])
+        if not usable.any():
+            return None
+        best = np.argmin(np.where(usable, gap, np.inf))
+        return np.array([centre_x.flat[best], centre_y.flat[best]])
+
+    def _portals(self, tail: np.ndarray, head: np.ndarray) -> np.ndarray:
+        """Return the portal of each edge (tail, head)."""
+        rows = np.repeat(np.arange(self.num_vertices), np.diff(self.costs.indptr))
+        keys = rows * self.num_vertices + self.costs.indices
+        return self.portal[np.searchsorted(keys, tail * self.num_vertices + head)]
+
+
+def _integral(values: np.ndarray) -> np.ndarray:
+    """Return the summed-area table S, S[i, j] = sum of values[:i, :j]."""
+    table = np.zeros((values.shape[0] + 1, values.shape[1] + 1))
+    table[1:, 1:] = np.cumsum(np.cumsum(values, axis=0), axis=1)
+    return table
+
+
+def _box_sums(table: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """Return the sum of the values in each rectangle (row0, col0, row1, col1)."""
+    top, left, bottom, right = box.T
+    return table[bottom, right] - table[top, right] - table[bottom, left] + table[top, left]
+
+
+def _refine(leaves: Leaves, blocked_sum: np.ndarray) -> tuple[Leaves, np.ndarray]:
+    """
+    Split mixed leaves until every part is free or blocked, eq. (refine).
+
+    Returns the parts, which tile the map, and whether each is free.
+    """
+    height, width = leaves.shape
+    level, row, col, size = leaves.level, leaves.row, leaves.col, leaves.size
+    done = []
+    while level.size:
+        box = np.stack([row, col, np.minimum(row + size, height),
+                        np.minimum(col + size, width)], axis=1)
+        area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
+        count = np.rint(_box_sums(blocked_sum, box)).astype(np.int64)
+        pure = (count == 0) | (count == area)
+        done.append((level[pure], row[pure], col[pure], size[pure], count[pure] == 0, area[pure]))
+        mixed = ~pure
+        half = size[mixed] // 2
+        level = np.repeat(level[mixed] + 1, 4)
+        row = np.repeat(row[mixed], 4) + np.tile([0, 0, 1, 1], half.size) * np.repeat(half, 4)
+        col = np.repeat(col[mixed], 4) + np.tile([0, 1, 0, 1], half.size) * np.repeat(half, 4)
+        size = np.repeat(half, 4)
+        inside = (row < height) & (col < width)
+        level, row, col, size = level[inside], row[inside], col[inside], size[inside]
+    level, row, col, size, free, area = (np.concatenate(a) for a in zip(*done))
+    order = np.lexsort((col, row, level))
+    mass = area[order] / float(height * width)
+    parts = Leaves(shape=leaves.shape, depth=leaves.depth, level=level[order], row=row[order],
+                   col=col[order], size=size[order], mass=mass,
+                   occupied=np.where(free[order], 0.0, mass))
+    return parts, free[order]
+
+
+def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
+           resolution: float) -> tuple[csr_matrix, np.ndarray]:
+    """
+    Return the edge costs of eq. (cost) and the portals, in the order of the CSR data.
+
+    Every pair of side-adjacent cells of two vertices is a unit piece of their shared
+    boundary; the portal is the middle of the pieces' span.
+    """
+    left, right = vertex_of[:, :-1], vertex_of[:, 1:]
+    below, above = vertex_of[:-1, :], vertex_of[1:, :]
+    across = (left != right) & (left >= 0) & (right >= 0)
+    up = (below != above) & (below >= 0) & (above >= 0)
+    rows_x, cols_x = np.nonzero(across)
+    rows_y, cols_y = np.nonzero(up)
+    first = np.concatenate([left[across], below[up]]).astype(np.int64)
+    second = np.concatenate([right[across], above[up]]).astype(np.int64)
+    # Each unit piece from (x0, y0) to (x1, y1).
+    x0 = np.concatenate([cols_x + 1, cols_y]).astype(float)
+    x1 = np.concatenate([cols_x + 1, cols_y + 1]).astype(float)
+    y0 = np.concatenate([rows_x, rows_y + 1]).astype(float)
+    y1 = np.concatenate([rows_x + 1, rows_y + 1]).astype(float)
+    count = centre.shape[0]
+    keys = np.minimum(first, second) * count + np.maximum(first, second)
+    order = np.argsort(keys, kind='stable')
+    keys = keys[order]
+    starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]]) if keys.size else \
+        np.zeros(0, dtype=np.int64)
+    u, v = keys[starts] // count, keys[starts] % count
+    portal = np.stack([
+        (np.minimum.reduceat(x0[order], starts) + np.maximum.reduceat(x1[order], starts)) / 2,
+        (np.minimum.reduceat(y0[order], starts) + np.maximum.reduceat(y1[order], starts)) / 2,
+    ], axis=1) if keys.size else np.zeros((0, 2))
+    cost = resolution * (np.hypot(*(centre[u] - portal).T) * weight[u]
+                         + np.hypot(*(portal - centre[v]).T) * weight[v])
+    tail, head = np.concatenate([u, v]), np.concatenate([v, u])
+    order = np.lexsort((head, tail))
+    tail, head = tail[order], head[order]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(tail, minlength=count))])
+    costs = csr_matrix((np.concatenate([cost, cost])[order], head, indptr), shape=(count, count))
+    return costs, np.concatenate([portal, portal])[order]

@@ -1,0 +1,218 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The leaf graph and its plans against loop-based references on the fine grid."""
+
+from collections import deque
+import math
+
+from ib_abstraction_ros.errors import InputError
+from ib_abstraction_ros.maps import occupancy_to_probability
+from ib_abstraction_ros.planning import blocked_cells, LeafGraph, segments_clear
+from ib_abstraction_ros.quadtree import QuadTree
+from ib_abstraction_ros.scenarios import floorplan
+from ib_abstraction_ros.solvers import solve
+import numpy as np
+import pytest
+
+
+def segment_touches(p, q, row, col):
+    """Whether the segment pq meets the closed cell [col, col+1] x [row, row+1] (clipping)."""
+    low, high = 0.0, 1.0
+    delta = (q[0] - p[0], q[1] - p[1])
+    for axis, (lower, upper) in enumerate(((col, col + 1), (row, row + 1))):
+        if delta[axis] == 0:
+            if not lower - 1e-12 <= p[axis] <= upper + 1e-12:
+                return False
+            continue
+        t0, t1 = sorted(((lower - p[axis]) / delta[axis], (upper - p[axis]) / delta[axis]))
+        low, high = max(low, t0), min(high, t1)
+    return low <= high + 1e-12
+
+
+def path_clear(blocked, points):
+    """Whether a polyline in cell units touches no blocked cell, by a loop over cells."""
+    height, width = blocked.shape
+    for p, q in zip(points[:-1], points[1:]):
+        for row in range(int(min(p[1], q[1])) - 1, int(max(p[1], q[1])) + 2):
+            for col in range(int(min(p[0], q[0])) - 1, int(max(p[0], q[0])) + 2):
+                inside = 0 <= row < height and 0 <= col < width
+                if segment_touches(p, q, row, col) and (not inside or blocked[row, col]):
+                    return False
+    return True
+
+
+def components(blocked):
+    """Label the side-connected components of free cells by breadth-first search."""
+    label = np.full(blocked.shape, -1)
+    height, width = blocked.shape
+    count = 0
+    for start in zip(*np.nonzero(~blocked)):
+        if label[start] >= 0:
+            continue
+        label[start] = count
+        queue = deque([start])
+        while queue:
+            row, col = queue.popleft()
+            for near in ((row + 1, col), (row - 1, col), (row, col + 1), (row, col - 1)):
+                if 0 <= near[0] < height and 0 <= near[1] < width and not blocked[near] \
+                        and label[near] < 0:
+                    label[near] = count
+                    queue.append(near)
+        count += 1
+    return label
+
+
+def abstraction_of(occupancy, **budget):
+    """Solve an abstraction of an occupancy grid."""
+    p_occupied, prior = occupancy_to_probability(occupancy, 'probability', 0.5)
+    return solve(QuadTree.from_grid(p_occupied, prior), **budget)
+
+
+def test_segments_clear_matches_clipping():
+    rng = np.random.default_rng(3)
+    blocked = rng.random((12, 14)) < 0.05
+    # Random points, cell corners and half cells, and axis-parallel segments.
+    points = np.concatenate([rng.uniform(-1, 15, (300, 2)),
+                             rng.integers(0, 14, (200, 2)).astype(float),
+                             rng.integers(0, 28, (100, 2)) / 2.0])
+    start = np.concatenate([points, points[:40]])
+    shifts = np.array([[0.0, 3.0]] * 20 + [[2.0, 0.0]] * 20)
+    end = np.concatenate([points + rng.integers(-8, 9, points.shape) / 2.0, points[:40] + shifts])
+    expected = [path_clear(blocked, np.array([p, q])) for p, q in zip(start, end)]
+    assert segments_clear(blocked, start, end).tolist() == expected
+    assert 100 < sum(expected) < len(expected) - 100
+
+
+def test_graph_tiles_the_free_cells_and_joins_rectangles_that_share_a_side():
+    occupancy = floorplan(48, seed=2)
+    graph = LeafGraph.build(abstraction_of(occupancy, D=1.5).leaves, occupancy)
+    blocked = blocked_cells(occupancy)
+    assert np.array_equal(graph.vertex_of >= 0, ~blocked)
+    for vertex, (top, left, bottom, right) in enumerate(graph.box):
+        assert (graph.vertex_of[top:bottom, left:right] == vertex).all()
+    assert np.bincount(graph.vertex_of[graph.vertex_of >= 0]).tolist() == \
+        ((graph.box[:, 2] - graph.box[:, 0]) * (graph.box[:, 3] - graph.box[:, 1])).tolist()
+    costs = graph.costs.toarray()
+    for u, (top, left, bottom, right) in enumerate(graph.box):
+        for v, (top2, left2, bottom2, right2) in enumerate(graph.box):
+            rows = min(bottom, bottom2) - max(top, top2)
+            cols = min(right, right2) - max(left, left2)
+            side = (rows > 0 and cols == 0) or (cols > 0 and rows == 0)
+            assert (costs[u, v] > 0) == side
+            if side:
+                portal = np.array([max(left, left2) + max(cols, 0) / 2,
+                                   max(top, top2) + max(rows, 0) / 2])
+                length = np.hypot(*(graph.centre[u] - portal)) * (1 + 0.0) + \
+                    np.hypot(*(portal - graph.centre[v]))
+                assert costs[u, v] == pytest.approx(length)
+
+
+def test_plans_are_clear_and_found_exactly_where_the_grid_connects():
+    occupancy = floorplan(64, seed=5)
+    blocked = blocked_cells(occupancy)
+    label = components(blocked)
+    rng = np.random.default_rng(0)
+    free = np.argwhere(~blocked)
+    for budget in ({'D': 0.0}, {'D': 1.0}, {'D_hat': 0.99 * abstraction_of(
+            occupancy, D=100.0).I_Y}):
+        graph = LeafGraph.build(abstraction_of(occupancy, **budget).leaves, occupancy,
+                                resolution=0.05, origin=(-1.0, 2.0, 0.0))
+        for _ in range(40):
+            first, second = free[rng.integers(len(free), size=2)]
+            offsets = rng.uniform(0.1, 0.9, 4)
+            start = np.array([first[1] + offsets[0], first[0] + offsets[1]])
+            goal = np.array([second[1] + offsets[2], second[0] + offsets[3]])
+            plan = graph.plan(graph.to_metres(start)[0], graph.to_metres(goal)[0])
+            assert plan.found == (label[tuple(first)] == label[tuple(second)]), plan.reason
+            if plan.found:
+                cells = graph.to_cells(plan.poses)
+                assert np.allclose(cells[0], start) and np.allclose(cells[-1], goal)
+                assert path_clear(blocked, cells)
+                assert plan.length >= 0.05 * np.hypot(*(goal - start)) - 1e-9
+                assert plan.reached_goal
+            else:
+                assert plan.poses.shape == (0, 2) and 'not reachable' in plan.reason
+
+
+def test_a_wall_inside_one_leaf_is_not_crossed():
+    occupancy = np.zeros((16, 16), dtype=np.int8)
+    occupancy[:, 8] = 100
+    occupancy[13, 8] = 0
+    # D = 0 keeps the root: one leaf of mean occupancy 6 holds the wall and its door.
+    abstraction = abstraction_of(occupancy, D=0.0)
+    assert len(abstraction.leaves) == 1
+    graph = LeafGraph.build(abstraction.leaves, occupancy)
+    plan = graph.plan((2.5, 2.5), (13.5, 2.5))
+    assert plan.found and path_clear(graph.blocked, plan.poses)
+    assert any(pose[1] > 12 for pose in plan.poses)
+    assert plan.length == pytest.approx(2 * math.hypot(6, 11), rel=0.05)
+    occupancy[13, 8] = 100
+    closed = LeafGraph.build(abstraction.leaves, occupancy).plan((2.5, 2.5), (13.5, 2.5))
+    assert not closed.found and 'not reachable' in closed.reason
+
+
+def test_goal_tolerance_ends_at_the_nearest_reachable_cell():
+    occupancy = np.zeros((20, 20), dtype=np.int8)
+    occupancy[5:15, 10:14] = 100
+    graph = LeafGraph.build(abstraction_of(occupancy, D=0.5).leaves, occupancy)
+    goal = (12.2, 9.2)
+    refused = graph.plan((1.5, 1.5), goal)
+    assert not refused.found and 'in a blocked cell' in refused.reason
+    plan = graph.plan((1.5, 1.5), goal, tolerance=2.5)
+    assert plan.found and not plan.reached_goal
+    free = np.argwhere(~graph.blocked)
+    gaps = np.hypot(free[:, 1] + 0.5 - goal[0], free[:, 0] + 0.5 - goal[1])
+    assert np.allclose(plan.poses[-1], (free[np.argmin(gaps), 1] + 0.5,
+                                        free[np.argmin(gaps), 0] + 0.5))
+    assert np.hypot(*(plan.poses[-1] - goal)) == pytest.approx(gaps.min())
+    assert not graph.plan((1.5, 1.5), goal, tolerance=2.3).found
+    assert 'outside the map' in graph.plan((-1.0, 1.5), goal).reason
+
+
+def test_unknown_space_is_crossed_only_when_allowed():
+    occupancy = np.zeros((10, 30), dtype=np.int8)
+    occupancy[:, 12:18] = -1
+    leaves = abstraction_of(occupancy, D=1.0).leaves
+    assert not LeafGraph.build(leaves, occupancy).plan((2.5, 5.5), (27.5, 5.5)).found
+    plan = LeafGraph.build(leaves, occupancy, allow_unknown=True).plan((2.5, 5.5), (27.5, 5.5))
+    assert plan.found and plan.length == pytest.approx(25.0)
+
+
+def test_the_occupancy_weight_steers_around_costly_cells():
+    occupancy = np.zeros((16, 16), dtype=np.int8)
+    occupancy[4:12, 4:12] = 60
+    leaves = abstraction_of(occupancy, D=100.0).leaves
+    straight = LeafGraph.build(leaves, occupancy, occupancy_weight=0.0)
+    around = LeafGraph.build(leaves, occupancy, occupancy_weight=10.0)
+    start, goal = (0.5, 8.0), (15.5, 8.0)
+    assert straight.plan(start, goal).length == pytest.approx(15.0)
+    assert around.plan(start, goal).length > 17.0
+    assert blocked_cells(occupancy, lethal=60).sum() == 64
+
+
+def test_bad_input_is_named():
+    occupancy = np.zeros((8, 8), dtype=np.int8)
+    leaves = abstraction_of(occupancy, D=0.0).leaves
+    with pytest.raises(InputError, match='plan_lethal'):
+        LeafGraph.build(leaves, occupancy, lethal=0)
+    with pytest.raises(InputError, match=r'shape \(8, 8\)'):
+        LeafGraph.build(leaves, np.zeros((8, 9), dtype=np.int8))
+    with pytest.raises(InputError, match='-1..100'):
+        LeafGraph.build(leaves, np.full((8, 8), 101))
+    graph = LeafGraph.build(leaves, occupancy)
+    with pytest.raises(InputError, match='tolerance'):
+        graph.plan((1, 1), (2, 2), tolerance=-1.0)
+    with pytest.raises(InputError, match='goal'):
+        graph.plan((1, 1), (2, float('nan')))
