@@ -18,8 +18,8 @@ The ``ib-abstraction`` command: run the core on map files.
 MAP is a map_server YAML, a ``.npy`` array of p(occupied) (rows = y) or
 ``scenario:NAME[:SIZE[:SEED]]``.
 
-- ``ib-abstraction solve MAP (--D NATS | --D-hat NATS) [--method ...] [--json]`` solves one
-  budget.
+- ``ib-abstraction solve MAP (--D NATS | --D-hat NATS | --max-leaves K) [--method ...]
+  [--json]`` solves one budget.
 - ``ib-abstraction render MAP (--D NATS... | --D-hat NATS...) -o FIGURE`` draws the map beside
   its abstractions.
 - ``ib-abstraction plane MAP [-o FIGURE] [--json POINTS]`` computes the information plane of
@@ -138,6 +138,8 @@ def _parser() -> argparse.ArgumentParser:
                         help='rate budget: maximise I_Y s.t. I_X <= D')
     budget.add_argument('--D-hat', type=float, metavar='NATS', dest='D_hat',
                         help='relevance floor: minimise I_X s.t. I_Y >= D_hat')
+    budget.add_argument('--max-leaves', type=int, metavar='K', dest='max_leaves',
+                        help='leaf budget: maximise I_Y with at most K leaves over the map')
     solve_command.add_argument('--method', choices=METHODS, default='milp')
     solve_command.add_argument('--beta', type=float,
                                help='Q-tree search trade-off (required by --method qtree)')
@@ -237,13 +239,16 @@ _NUMBERS = ('D', 'D_hat', 'beta', 'unknown_probability', 'time_limit', 'mip_rel_
 def _solve(args: argparse.Namespace) -> int:
     """Run ``solve``: one budget, printed as JSON or as a summary."""
     _check_numbers(args, _NUMBERS)
-    if args.method != 'qtree' and args.D is None and args.D_hat is None:
-        raise InputError('give --D NATS (rate form) or --D-hat NATS (relevance form)')
+    if args.method != 'qtree' and args.D is None and args.D_hat is None \
+            and args.max_leaves is None:
+        raise InputError('give --D NATS (rate form), --D-hat NATS (relevance form) or '
+                         '--max-leaves K (leaf form)')
     start = time.perf_counter()
     p_occupied, prior = load_grid(args.map, args.unknown_policy, args.unknown_probability)
     tree = QuadTree.from_grid(p_occupied, prior)
-    result = solve(tree, D=args.D, D_hat=args.D_hat, method=args.method, beta=args.beta,
-                   time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap)
+    result = solve(tree, D=args.D, D_hat=args.D_hat, max_leaves=args.max_leaves,
+                   method=args.method, beta=args.beta, time_limit=args.time_limit,
+                   mip_rel_gap=args.mip_rel_gap)
     seconds = time.perf_counter() - start
     if args.json:
         print(json.dumps(_report(result, seconds)))

@@ -105,6 +105,7 @@ from .scenarios import make_scenario
 from .scenarios import SCENARIO_RESOLUTION
 from .scenarios import SCENARIOS
 from .solvers import informative_core
+from .solvers import leaf_costs
 from .solvers import solve
 
 __all__ = [
@@ -121,7 +122,9 @@ __all__ = [
     'main',
 ]
 
-BUDGET_MODES = ('rate', 'relevance')
+BUDGET_MODES = ('rate', 'relevance', 'leaves')
+# The parameter that holds each budget mode's budget.
+_BUDGET_KEYS = {'rate': 'D', 'relevance': 'D_hat', 'leaves': 'max_leaves'}
 PRIORS = ('uniform', 'focus')
 
 # The QoS of nav2's map_server: a late subscriber still gets the last map.
@@ -275,8 +278,12 @@ _PARAMETERS = {
     'D': _Spec(3.0, 'Rate budget in nats (budget_mode rate): maximise I(T;Y) subject to '
                'I(T;X) <= D.', 'finite, >= 0', _finite_at_least_zero),
     'budget_mode': _Spec('rate', "'rate' maximises I(T;Y) subject to I(T;X) <= D; "
-                         "'relevance' minimises I(T;X) subject to I(T;Y) >= D_hat.",
-                         'one of: rate, relevance', _one_of(*BUDGET_MODES)),
+                         "'relevance' minimises I(T;X) subject to I(T;Y) >= D_hat; 'leaves' "
+                         'maximises I(T;Y) with at most max_leaves leaves over the map.',
+                         'one of: ' + ', '.join(BUDGET_MODES), _one_of(*BUDGET_MODES)),
+    'max_leaves': _Spec(1000, 'Leaf budget (budget_mode leaves): the most leaves over the '
+                        'map, the vertices a planner on the abstraction has.', '>= 1',
+                        _at_least_one),
     'D_hat': _Spec(0.1, 'Relevance floor in nats (budget_mode relevance); at most the '
                    "map's I(X;Y).", 'finite, >= 0', _finite_at_least_zero),
     'unknown_policy': _Spec('probability', "How unknown cells (-1) count: 'probability' "
@@ -300,7 +307,8 @@ _PARAMETERS = {
                              'abstract_map_markers.', ''),
     'budgets': _Spec((), 'Budgets in nats, one abstraction each on abstract_map/<name> and '
                      'abstract_map_markers/<name>, all solved on the one tree of the map: rate '
-                     'budgets D (budget_mode rate) or relevance floors D_hat (relevance). '
+                     'budgets D (budget_mode rate), relevance floors D_hat (relevance) or '
+                     'leaf counts max_leaves (leaves, whole numbers). '
                      'abstract_map carries the first. Empty: the single budget D or D_hat.',
                      'each finite, >= 0', _budget_values, array=Parameter.Type.DOUBLE_ARRAY),
     'budget_names': _Spec((), 'The names of the budgets in the topics abstract_map/<name>; '
@@ -359,6 +367,7 @@ class _Settings:
     focus_sigma: float = 5.0
     focus_floor: float = 0.01
     focus: _Focus | None = None
+    max_leaves: int = 1000
 
 
 # The parameters in the settings; the focus comes from focus_pose.
@@ -366,11 +375,14 @@ _SETTINGS = frozenset(field.name for field in fields(_Settings) if field.name in
 
 
 def _budget_settings(settings: _Settings) -> list[_Settings]:
-    """Return the settings of each budget: D (rate) or D_hat (relevance) set to it."""
+    """Return the settings of each budget: D, D_hat or max_leaves, by the mode, set to it."""
     if not settings.budgets:
         return [settings]
-    key = 'D' if settings.budget_mode == 'rate' else 'D_hat'
-    return [dataclasses.replace(settings, **{key: budget}) for budget in settings.budgets]
+    key = _BUDGET_KEYS[settings.budget_mode]
+    # A whole leaf count is an int; solve names any other value as a bad max_leaves.
+    return [dataclasses.replace(settings, **{key: int(budget) if key == 'max_leaves'
+                                             and float(budget).is_integer() else budget})
+            for budget in settings.budgets]
 
 
 def _budget_names(settings: _Settings) -> list[str]:
@@ -423,7 +435,10 @@ def _fallback_tree(tree: QuadTree, settings: _Settings) -> _Outcome:
     """
     core = informative_core(tree)
     cost, gain, parent = core.cost, core.gain, core.parent
-    rate = settings.budget_mode == 'rate'
+    rate = settings.budget_mode != 'relevance'
+    budget = settings.D
+    if settings.budget_mode == 'leaves':
+        cost, budget = leaf_costs(tree)[core.ids], settings.max_leaves - 1.0
     # As in the MILP, a floor a few ulps above the core's gain is the whole core's gain.
     floor, total = settings.D_hat, math.fsum(gain)
     if not rate and floor > total * (1.0 + _FEASIBILITY_TOLERANCE):
@@ -437,7 +452,7 @@ def _fallback_tree(tree: QuadTree, settings: _Settings) -> _Outcome:
     children, priority = children.tolist(), (-ratio).tolist()
     weights = (cost if rate else gain).tolist()
     # Stop short of the bound by a margin that covers the rounding of the running sum.
-    limit = settings.D * (1.0 - 1e-12) if rate else floor * (1.0 + 1e-12)
+    limit = budget * (1.0 - 1e-12) if rate else floor * (1.0 + 1e-12)
     chosen = np.zeros(cost.size, dtype=bool)
     frontier = [(priority[node], node) for node in np.flatnonzero(parent < 0).tolist()]
     heapq.heapify(frontier)
@@ -451,7 +466,7 @@ def _fallback_tree(tree: QuadTree, settings: _Settings) -> _Outcome:
         chosen[node] = True
         for child in children[starts[node]:starts[node + 1]]:
             heapq.heappush(frontier, (priority[child], child))
-    if rate and math.fsum(cost[chosen]) > settings.D:
+    if rate and math.fsum(cost[chosen]) > budget:
         chosen[:] = False
     elif not rate and math.fsum(gain[chosen]) < floor:
         chosen[:] = True
@@ -460,7 +475,7 @@ def _fallback_tree(tree: QuadTree, settings: _Settings) -> _Outcome:
     i_x, i_y = tree.information(expanded)
     order = np.argsort(-ratio, kind='stable')
     if rate:
-        budget, weight, value, objective = settings.D, cost[order], gain[order], i_y
+        weight, value, objective = cost[order], gain[order], i_y
     else:
         budget, weight, value, objective = floor, gain[order], cost[order], i_x
     filled = np.cumsum(weight)
@@ -485,7 +500,8 @@ def _painted(outcome: _Outcome, occupancy: np.ndarray) -> _Outcome:
 def _milp_tree(tree: QuadTree, settings: _Settings, time_limit: float,
                start: np.ndarray | None = None) -> tuple[_Outcome, np.ndarray | None]:
     """Return the MILP's tree and its expanded nodes, or why there is none and None."""
-    budget = {'D': settings.D} if settings.budget_mode == 'rate' else {'D_hat': settings.D_hat}
+    key = _BUDGET_KEYS[settings.budget_mode]
+    budget = {key: getattr(settings, key)}
     try:
         abstraction = solve(tree, **budget, method='milp', time_limit=time_limit,
                             mip_rel_gap=settings.mip_rel_gap, start=start)
@@ -508,7 +524,7 @@ def _preferred(milp: _Outcome, fallback: _Outcome | None, settings: _Settings) -
     """
     if fallback is None or milp.error or milp.status == 'optimal':
         return milp
-    rate = settings.budget_mode == 'rate'
+    rate = settings.budget_mode != 'relevance'
     better = fallback if (fallback.I_Y > milp.I_Y if rate else fallback.I_X < milp.I_X) else milp
     bounds = [outcome.bound for outcome in (milp, fallback) if outcome.bound is not None]
     bound = (min(bounds) if rate else max(bounds)) if bounds else None
@@ -826,7 +842,11 @@ def _infeasibility(outcome: _Outcome, settings: _Settings) -> str | None:
     """Return why a solved tree must not be published, or None."""
     if outcome.status == 'infeasible':
         return 'the solver found no feasible tree'
-    if settings.budget_mode == 'rate':
+    if settings.budget_mode == 'leaves':
+        if not len(outcome.leaves) <= settings.max_leaves:
+            return (f'the solver returned a tree of {len(outcome.leaves)} leaves, over the '
+                    f'budget max_leaves = {settings.max_leaves!r}')
+    elif settings.budget_mode == 'rate':
         if not outcome.I_X <= settings.D * (1.0 + _FEASIBILITY_TOLERANCE):
             return (f'the solver returned a tree of I_X = {outcome.I_X!r} nats, over the budget '
                     f'D = {settings.D!r}')
@@ -1338,6 +1358,7 @@ class AbstractionNode(Node):
             'map_stamp': _stamp(msg.header), 'map_frame': _frame_text(msg.header.frame_id),
             'map_width': msg.info.width, 'map_height': msg.info.height,
             'budget_mode': settings.budget_mode, 'D': settings.D, 'D_hat': settings.D_hat,
+            'max_leaves': settings.max_leaves,
             'unknown_policy': settings.unknown_policy, 'time_limit': settings.time_limit,
             'prior': settings.prior,
         }
@@ -1362,6 +1383,11 @@ class AbstractionNode(Node):
     def _budget_text(settings: _Settings) -> str:
         """Describe the budget, e.g. 'rate budget D = 3 nats'."""
         rate = settings.budget_mode == 'rate'
+        if settings.budget_mode == 'leaves':
+            counts = ', '.join(f'{name} {budget:g}' for name, budget in
+                               zip(_budget_names(settings), settings.budgets))
+            return (f'leaf budgets max_leaves {counts}' if settings.budgets else
+                    f'leaf budget max_leaves = {settings.max_leaves}')
         if settings.budgets:
             key = 'D' if rate else 'D_hat'
             each = ', '.join(f'{name} {key} = {budget:g}' for name, budget in

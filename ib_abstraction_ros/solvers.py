@@ -23,6 +23,14 @@ Relevance form, eqs. (intLinProg2)-(intLinProg2_Cons3)::
 
     min z.dIx  s.t.  z.dIy >= D_hat,  z_child <= z_parent,  z binary
 
+Leaf form: the rate form with the cost of a node the leaves its expansion adds, c(t) = (its
+children that overlap the map) - 1, so that 1 + z.c is the number of leaves over the map::
+
+    max z.dIy  s.t.  z.c <= max_leaves - 1,  z_child <= z_parent,  z binary
+
+The costs are integers and non-negative, so the informative core stays exact: a subtree
+with dIy = 0 adds no information at a cost >= 0, and a minimal optimal tree never expands it.
+
 Every solver returns an :class:`Abstraction`. Before a tree is returned it is checked
 exactly: closed under ancestors, and within its budget by an exactly rounded sum. It is also
 made minimal: no expanded node's expanded subtree adds zero relevant information.
@@ -46,6 +54,7 @@ __all__ = [
     'METHODS',
     'convex_relaxation',
     'informative_core',
+    'leaf_costs',
     'qtree_search',
     'solve',
     'solve_milp',
@@ -167,10 +176,41 @@ def informative_core(tree: QuadTree) -> Core:
     return Core(ids=ids, parent=parent, cost=tree.dIx[ids], gain=tree.dIy[ids])
 
 
-def _validate_budget(D, D_hat) -> tuple[str, float]:
-    """Return the form and its bound, or raise InputError."""
-    if (D is None) == (D_hat is None):
-        raise InputError('give exactly one of D (rate form) and D_hat (relevance form)')
+def leaf_costs(tree: QuadTree) -> np.ndarray:
+    """
+    Return c(t), the leaves each node's expansion adds: its children over the map, minus 1.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree.
+
+    Returns
+    -------
+    ndarray of float
+        Integer costs by node id; 0 for nodes wholly outside the map.
+
+    """
+    cost = np.zeros(tree.num_nodes)
+    for level in range(tree.depth):
+        count = 1 << level
+        rows, cols = tree.mass[level + 1].shape
+        across = np.clip(rows - 2 * np.arange(count), 0, 2)[:, None] * \
+            np.clip(cols - 2 * np.arange(count), 0, 2)[None, :]
+        tree.level_of(cost, level)[...] = np.maximum(across - 1, 0)
+    return cost
+
+
+def _validate_budget(D, D_hat, max_leaves=None) -> tuple[str, float]:
+    """Return the form and its bound, or raise InputError; the leaf form is a rate form."""
+    if (D is not None) + (D_hat is not None) + (max_leaves is not None) != 1:
+        raise InputError('give exactly one of D (rate form), D_hat (relevance form) and '
+                         'max_leaves (leaf form)')
+    if max_leaves is not None:
+        if isinstance(max_leaves, bool) or not isinstance(max_leaves, (int, np.integer)) \
+                or max_leaves < 1:
+            raise InputError(f'max_leaves must be an integer >= 1, got {max_leaves!r}')
+        return 'rate', float(max_leaves - 1)
     form, bound = ('rate', D) if D is not None else ('relevance', D_hat)
     name = 'D' if form == 'rate' else 'D_hat'
     try:
@@ -323,7 +363,8 @@ def _repair(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, chosen: np.n
     return chosen
 
 
-def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
+def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
+               time_limit: float = 60.0,
                mip_rel_gap: float = 1e-6, full: bool = False,
                start: np.ndarray | None = None) -> Abstraction:
     """
@@ -346,6 +387,9 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
         Rate budget in nats: maximise I_Y s.t. I_X <= D.
     D_hat : float, optional
         Relevance floor in nats: minimise I_X s.t. I_Y >= D_hat.
+    max_leaves : int, optional
+        Leaf budget: maximise I_Y s.t. the tree has at most ``max_leaves`` leaves over the
+        map, eq. (leaf form).
     time_limit : float
         Seconds HiGHS may take; on expiry the best incumbent is returned with its gap.
     mip_rel_gap : float
@@ -371,7 +415,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
         If D_hat exceeds I(X;Y) or HiGHS fails.
 
     """
-    form, bound = _validate_budget(D, D_hat)
+    form, bound = _validate_budget(D, D_hat, max_leaves)
+    node_cost = tree.dIx if max_leaves is None else leaf_costs(tree)
     if start is not None and (np.asarray(start).dtype != bool
                               or np.shape(start) != (tree.num_nodes,)):
         raise InputError(f'start must be a boolean mask of the {tree.num_nodes} interior nodes')
@@ -387,7 +432,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
     else:
         core = informative_core(tree)
         ids, parent = core.ids, core.parent
-    cost, gain = tree.dIx[ids], tree.dIy[ids]
+    cost, gain = node_cost[ids], tree.dIy[ids]
     total_gain = math.fsum(gain)
     if form == 'relevance':
         bound = _reachable_floor(tree, bound, total_gain)
@@ -407,7 +452,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, time_limit: float = 60.0,
                 chosen, dual_bound = exact.chosen, exact.bound
             else:
                 incumbent = _better_tree(
-                    exact.chosen, _coarsening_incumbent(tree, ids, parent, form, bound),
+                    exact.chosen, _coarsening_incumbent(tree, ids, parent, cost, form, bound),
                     cost, gain, form)
                 if share < 1.0:
                     warm_start, fast_bound = incumbent, exact.bound
@@ -438,8 +483,8 @@ def _better_tree(first: np.ndarray, second: np.ndarray, cost: np.ndarray, gain: 
     return second if math.fsum(cost[second]) < math.fsum(cost[first]) else first
 
 
-def _coarsening_incumbent(tree: QuadTree, ids: np.ndarray, parent: np.ndarray, form: str,
-                          bound: float) -> np.ndarray:
+def _coarsening_incumbent(tree: QuadTree, ids: np.ndarray, parent: np.ndarray,
+                          cost: np.ndarray, form: str, bound: float) -> np.ndarray:
     """
     Return a feasible tree: the core cut at the best level, then filled greedily.
 
@@ -448,7 +493,7 @@ def _coarsening_incumbent(tree: QuadTree, ids: np.ndarray, parent: np.ndarray, f
     good tree. The rate form then adds, round by round, the children with the best gain per
     cost that still fit.
     """
-    cost, gain = tree.dIx[ids], tree.dIy[ids]
+    gain = tree.dIy[ids]
     level = tree.coordinates(ids)[0]
     cut_cost = np.array([math.fsum(cost[level < k]) for k in range(tree.depth + 1)])
     cut_gain = np.array([math.fsum(gain[level < k]) for k in range(tree.depth + 1)])
@@ -647,7 +692,8 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
                    dual_bound=lp_bound, seconds=time.perf_counter() - start)
 
 
-def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None,
+def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 'milp',
+          beta=None,
           time_limit: float = 60.0, mip_rel_gap: float = 1e-6,
           start: np.ndarray | None = None) -> Abstraction:
     """
@@ -658,7 +704,10 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
     tree : QuadTree
         The full tree with its gains.
     D, D_hat : float, optional
-        Exactly one, except for ``qtree`` given ``beta``, which then ignores them.
+        Exactly one of them and ``max_leaves``, except for ``qtree`` given ``beta``, which then
+        ignores them.
+    max_leaves : int, optional
+        The leaf form's budget, for ``milp`` and ``milp-full``.
     method : str
         ``milp``, ``milp-full``, ``qtree`` or ``relaxation``.
     beta : float, optional
@@ -683,11 +732,13 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, method: str = 'milp', beta=None
     """
     if method not in METHODS:
         raise InputError(f'unknown method {method!r}; choose one of {", ".join(METHODS)}')
+    if max_leaves is not None and method not in ('milp', 'milp-full'):
+        raise InputError(f'max_leaves is solved by milp and milp-full, not {method!r}')
     if method == 'qtree':
         if beta is None and D is None and D_hat is None:
             raise InputError('qtree needs beta, or a budget D or D_hat')
         return qtree_search(tree, beta, D=None if beta else D, D_hat=None if beta else D_hat)
     if method == 'relaxation':
         return convex_relaxation(tree, D=D, D_hat=D_hat, time_limit=time_limit)
-    return solve_milp(tree, D=D, D_hat=D_hat, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
-                      full=method == 'milp-full', start=start)
+    return solve_milp(tree, D=D, D_hat=D_hat, max_leaves=max_leaves, time_limit=time_limit,
+                      mip_rel_gap=mip_rel_gap, full=method == 'milp-full', start=start)

@@ -60,6 +60,14 @@ def test_relevance_form_and_other_methods(capsys):
     assert qtree['mip_gap'] is None
 
 
+def test_leaf_form(capsys):
+    report = run_json(capsys, 'scenario:floorplan:40:2', '--max-leaves', '30')
+    tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('floorplan', 40, 2)))
+    expected = solve(tree, max_leaves=30)
+    assert report['num_leaves'] == len(expected.leaves) <= 30
+    assert math.isclose(report['I_Y'], expected.I_Y, rel_tol=1e-12)
+
+
 def test_yaml_and_npy_maps(tmp_path, capsys):
     occupancy = np.full((20, 30), 0, dtype=np.int8)
     occupancy[5:9, 3:25] = 100
@@ -94,6 +102,7 @@ def test_human_summary(capsys):
     (['map.txt', '--D', '1'], 'MAP must be'),
     (['scenario:terrain:16', '--D-hat', '50'], 'exceeds'),
     (['scenario:terrain:16', '--D', '1', '--unknown-probability', '1.5'], 'unknown'),
+    (['scenario:terrain:16', '--max-leaves', '0'], 'max_leaves'),
 ])
 def test_bad_input_is_one_line_and_exit_1(argv, message, capsys):
     assert cli.main(['solve', *argv]) == 1

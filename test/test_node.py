@@ -325,6 +325,18 @@ def test_relevance_mode(ros):
     assert status_of(diagnostics)[1]['budget_mode'] == 'relevance'
 
 
+def test_leaves_mode(ros):
+    occupancy = small_map(1)
+    source = ros.publish(occupancy, sec=5)
+    ros.start(budget_mode='leaves', max_leaves=40)
+    grid, markers, diagnostics = ros.wait_result(1)
+    tree, abstraction = core(occupancy, max_leaves=40)
+    assert len(abstraction.leaves) <= 40
+    check_against_core(grid, markers, diagnostics, source, abstraction, tree)
+    assert status_of(diagnostics)[1]['max_leaves'] == '40'
+    assert not all(result.successful for result in ros.set_parameters(max_leaves=0))
+
+
 def test_relevance_floor_above_the_information_is_reported(ros):
     occupancy = small_map(2)
     ros.publish(occupancy, sec=1)

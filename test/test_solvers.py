@@ -302,3 +302,47 @@ def test_repair_closes_under_ancestors_and_meets_the_budget():
     assert repaired.tolist() == [True, False, False, False, True, False]
     floor = solvers._repair(cost, gain, parent, np.zeros(6, dtype=bool), 'relevance', 0.5)
     assert gain[floor].sum() >= 0.5 and floor[0]
+
+
+@pytest.mark.parametrize('method', ['milp', 'milp-full'])
+@pytest.mark.parametrize('shape,seed', CASES + [((1, 7), 7), ((7, 1), 8)])
+def test_leaf_form_matches_brute_force(shape, seed, method):
+    tree, trees, _, gain = brute_force(shape, seed)
+    leaves = 1 + trees @ solvers.leaf_costs(tree)
+    # The costs count the leaves over the map, checked on up to 300 of the trees.
+    sample = np.random.default_rng(seed).permutation(len(trees))[:300]
+    assert leaves[sample].tolist() == [len(tree.leaves(trees[index])) for index in sample]
+    for max_leaves in sorted({1, 2, 3, 4, 7, 10, int(leaves.max()) // 2, int(leaves.max())}):
+        best = gain[leaves <= max_leaves].max()
+        result = solvers.solve(tree, max_leaves=max_leaves, method=method, mip_rel_gap=0.0)
+        assert result.status == 'optimal'
+        assert len(result.leaves) <= max_leaves
+        assert math.isclose(result.I_Y, best, rel_tol=TOLERANCE, abs_tol=1e-15)
+        assert math.isclose(result.objective, result.I_Y)
+        assert_minimal(result)
+
+
+def test_leaf_form_on_a_map_beyond_the_exact_limits():
+    occupancy = make_scenario('floorplan', size=(96, 80), seed=1)
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy, 'probability', 0.5))
+    results = [solvers.solve(tree, max_leaves=count, mip_rel_gap=0.0) for count in (50, 400)]
+    assert [len(result.leaves) <= count for result, count in zip(results, (50, 400))] == \
+        [True, True]
+    assert results[0].I_Y < results[1].I_Y <= tree.I_XY
+    assert all(result.status == 'optimal' for result in results)
+    # The optimal tree at a leaf budget is at least as informative as a tree of that size
+    # from the rate form.
+    rate = solvers.solve(tree, D=2.0, mip_rel_gap=0.0)
+    assert solvers.solve(tree, max_leaves=len(rate.leaves), mip_rel_gap=0.0).I_Y >= \
+        rate.I_Y - 1e-12
+
+
+@pytest.mark.parametrize('max_leaves', [0, 2.5, True, -3])
+def test_leaf_form_refuses_a_bad_budget(max_leaves):
+    tree = brute_force((4, 4), 0)[0]
+    with pytest.raises(InputError, match='max_leaves'):
+        solvers.solve(tree, max_leaves=max_leaves)
+    with pytest.raises(InputError, match='exactly one'):
+        solvers.solve(tree, D=1.0, max_leaves=4)
+    with pytest.raises(InputError, match='qtree'):
+        solvers.solve(tree, max_leaves=4, method='qtree')
