@@ -33,9 +33,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
 from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import Point
+from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Quaternion
 from geometry_msgs.msg import Vector3
 from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import Path
 import numpy as np
 from std_msgs.msg import ColorRGBA
 from std_msgs.msg import Float64MultiArray
@@ -58,6 +61,7 @@ __all__ = [
     'abstraction_to_occupancy_grid',
     'array_to_occupancy_grid',
     'diagnostics',
+    'plan_to_path',
     'leaf_occupancy',
     'leaves_to_markers',
     'leaves_to_occupancy_grid',
@@ -520,6 +524,48 @@ def diagnostics(name: str, level: bytes, message: str, values: Mapping[str, obje
     if stamp is not None:
         array_msg.header.stamp = stamp
     return array_msg
+
+
+def plan_to_path(poses: np.ndarray, header: Header, start: Quaternion,
+                 goal: Quaternion | None) -> Path:
+    """
+    Build the path of a plan.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray
+        (n, 2) positions (x, y) in metres in the header's frame; may be empty.
+    header : std_msgs.msg.Header
+        The path's and every pose's header.
+    start : geometry_msgs.msg.Quaternion
+        The orientation of the first pose.
+    goal : geometry_msgs.msg.Quaternion or None
+        The orientation of the last pose; None to face along the last segment, as every pose
+        between faces along the segment it starts.
+
+    Returns
+    -------
+    nav_msgs.msg.Path
+        The path, planar (z = 0).
+
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 2)
+    step = np.diff(poses, axis=0)
+    yaw = np.arctan2(step[:, 1], step[:, 0])
+    yaw = np.concatenate([yaw, yaw[-1:]]) if yaw.size else np.zeros(len(poses))
+    path = Path(header=copy.deepcopy(header))
+    for index, ((x, y), heading) in enumerate(zip(poses.tolist(), yaw.tolist())):
+        pose = PoseStamped(header=copy.deepcopy(header))
+        pose.pose.position.x, pose.pose.position.y = x, y
+        if index == 0:
+            pose.pose.orientation = copy.deepcopy(start)
+        elif index == len(poses) - 1 and goal is not None:
+            pose.pose.orientation = copy.deepcopy(goal)
+        else:
+            pose.pose.orientation.z = math.sin(heading / 2)
+            pose.pose.orientation.w = math.cos(heading / 2)
+        path.poses.append(pose)
+    return path
 
 
 def tradeoff_to_multiarray(points: np.ndarray) -> Float64MultiArray:

@@ -20,7 +20,9 @@ transient local) and publishes, transient local, ``abstract_map`` (the abstracti
 on the map's grid), ``abstract_map_markers`` (RViz markers of the leaves),
 ``information_plane`` (the map's tradeoff curve, a ``std_msgs/Float64MultiArray``) and
 ``/diagnostics`` (one status per solve or error). The ``get_abstract_map`` service
-(``nav_msgs/srv/GetMap``) returns the abstraction last published on ``abstract_map``.
+(``nav_msgs/srv/GetMap``) returns the abstraction last published on ``abstract_map``; the
+``get_plan`` and ``get_plan/<name>`` services (``nav_msgs/srv/GetPlan``) plan on it and on
+each budget's (:mod:`ib_abstraction_ros.plan_service`).
 
 For a fleet, the ``budgets`` parameter gives several budgets at once: each is solved on the
 one tree of the map, whose gains are computed once, and published on
@@ -98,6 +100,7 @@ from .fleet import grid_point
 from .fleet import tradeoff_curve
 from .maps import occupancy_to_probability
 from .maps import UNKNOWN_POLICIES
+from .plan_service import PlanServer
 from .quadtree import Leaves
 from .quadtree import padded_depth
 from .quadtree import QuadTree
@@ -222,6 +225,13 @@ def _at_least_one(name: str, value: int) -> str | None:
     return None
 
 
+def _percent(name: str, value: int) -> str | None:
+    """Return why a value is not in 1..100, or None."""
+    if not 1 <= value <= 100:
+        return f'{name} must lie in 1..100, got {value!r}'
+    return None
+
+
 def _budget_values(name: str, value) -> str | None:
     """Return why a list of budgets holds a value that is not a finite number >= 0, or None."""
     for index, budget in enumerate(value or ()):
@@ -325,6 +335,12 @@ _PARAMETERS = {
     'focus_resolve_distance': _Spec(1.0, 'Metres the focus_pose must move from the focus of '
                                     'the last solve to have the map solved again (prior '
                                     'focus).', 'finite, >= 0', _finite_at_least_zero),
+    'plan_lethal': _Spec(65, 'get_plan: occupancy from which a cell of the map is blocked; '
+                         'no path touches a blocked cell.', 'in 1..100', _percent),
+    'plan_allow_unknown': _Spec(False, 'get_plan: whether paths may cross unknown cells.', ''),
+    'plan_occupancy_weight': _Spec(1.0, 'get_plan: lambda of the edge cost, metres times '
+                                   '(1 + lambda mean occupancy / 100) of the leaves crossed.',
+                                   'finite, >= 0', _finite_at_least_zero),
     'default_map': _Spec('floorplan', f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
                          f'{DEFAULT_MAP_SIZE} x {DEFAULT_MAP_SIZE} cells of '
                          f'{DEFAULT_MAP_RESOLUTION} m in frame {DEFAULT_MAP_FRAME}) abstracted '
@@ -919,6 +935,7 @@ class AbstractionNode(Node):
                                                       MAP_QOS)
         self._diagnostic_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                            DIAGNOSTICS_QOS)
+        self._plans = PlanServer(self, self._report_plan)
         self._update_outputs(self._settings)
         self._map_subscription = self.create_subscription(OccupancyGrid, 'map', self._on_map,
                                                           MAP_QOS)
@@ -1006,6 +1023,7 @@ class AbstractionNode(Node):
     def _update_outputs(self, settings: _Settings) -> None:
         """Have one grid and one marker publisher per budget, and no others."""
         names = _budget_names(settings) if settings.budgets else []
+        self._plans.track(names)
         with self._outputs_lock:
             if list(self._outputs) == names:
                 return
@@ -1270,6 +1288,8 @@ class AbstractionNode(Node):
                 return
             if index == 0:
                 self._served = grid
+            for target in [name] + ([''] if name and index == 0 else []):
+                self._plans.offer(target, msg, outcome.leaves)
             # rclpy's logger wants one severity per call site.
             if optimal:
                 self.get_logger().info(f'Abstracted the {summary}')
@@ -1295,6 +1315,13 @@ class AbstractionNode(Node):
         if self._emit([(self._diagnostic_publisher,
                         self._diagnostics(DiagnosticStatus.ERROR, reason, values, budget))]):
             self.get_logger().error(f'{reason} (budget {budget})' if budget else reason)
+
+    def _report_plan(self, level: bytes, reason: str, values: dict[str, object],
+                     budget: str) -> None:
+        """Publish why a get_plan request has no path."""
+        name = f'{self.get_name()}: plan' + (f' {budget}' if budget else '')
+        self._emit([(self._diagnostic_publisher, conversions.diagnostics(
+            name, level, reason, values, stamp=self.get_clock().now().to_msg()))])
 
     def _report_focus(self, reason: str, frame: str, msg: PoseStamped | None = None) -> None:
         """Log and publish a focus pose problem as an ERROR status, at most once a second."""

@@ -26,3 +26,29 @@ def expected_values(abstraction, occupancy):
         block = occupancy[row:row + size, col:col + size]
         values.append(-1 if (block == -1).all() else round(100 * p_occupied))
     return np.array(values)
+
+
+def segment_touches(p, q, row, col):
+    """Whether the segment pq meets the closed cell [col, col+1] x [row, row+1] (clipping)."""
+    low, high = 0.0, 1.0
+    delta = (q[0] - p[0], q[1] - p[1])
+    for axis, (lower, upper) in enumerate(((col, col + 1), (row, row + 1))):
+        if delta[axis] == 0:
+            if not lower - 1e-12 <= p[axis] <= upper + 1e-12:
+                return False
+            continue
+        t0, t1 = sorted(((lower - p[axis]) / delta[axis], (upper - p[axis]) / delta[axis]))
+        low, high = max(low, t0), min(high, t1)
+    return low <= high + 1e-12
+
+
+def path_clear(blocked, points):
+    """Whether a polyline in cell units touches no blocked cell, by a loop over cells."""
+    height, width = blocked.shape
+    for p, q in zip(points[:-1], points[1:]):
+        for row in range(int(min(p[1], q[1])) - 1, int(max(p[1], q[1])) + 2):
+            for col in range(int(min(p[0], q[0])) - 1, int(max(p[0], q[0])) + 2):
+                inside = 0 <= row < height and 0 <= col < width
+                if segment_touches(p, q, row, col) and (not inside or blocked[row, col]):
+                    return False
+    return True
