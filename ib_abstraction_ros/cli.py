@@ -24,6 +24,11 @@ MAP is a map_server YAML, a ``.npy`` array of p(occupied) (rows = y) or
   its abstractions.
 - ``ib-abstraction plane MAP [-o FIGURE] [--json POINTS]`` computes the information plane of
   the MILP, Q-tree search, the convex relaxation and uniform coarsening.
+- ``ib-abstraction plan MAP (--D X | --D-hat X | --max-leaves K) --start X Y --goal X Y
+  [--json]`` plans on the abstraction's leaves (:mod:`ib_abstraction_ros.planning`), in metres
+  in the map frame: a YAML map has its own placement, a ``.npy`` map 1 m cells with the origin
+  at (0, 0) (a cell is blocked where 100 p(occupied) >= ``--lethal``), a scenario cells of
+  ``SCENARIO_RESOLUTION`` m with the origin at (0, 0).
 
 ``render`` and ``plane -o`` need the ``plot`` extra (matplotlib), imported only by them.
 """
@@ -40,9 +45,10 @@ import numpy as np
 from .errors import AbstractionError, InputError, MapFileError
 from .maps import load_map, occupancy_to_probability, UNKNOWN_POLICIES
 from .plane import COMPARISONS, dominance_pairs, information_plane, kept_share
+from .planning import LeafGraph
 from .quadtree import QuadTree
 from .render import check_figure_path, plane_figure, render_abstractions
-from .scenarios import make_scenario
+from .scenarios import make_scenario, SCENARIO_RESOLUTION
 from .solvers import Abstraction, METHODS, solve
 
 __all__ = ['load_grid', 'main']
@@ -124,7 +130,7 @@ def _map_arguments(command: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    """Return the parser of the solve, render and plane subcommands."""
+    """Return the parser of the solve, render, plane and plan subcommands."""
     parser = argparse.ArgumentParser(
         prog='ib-abstraction',
         description='Information-bottleneck quadtree abstractions of occupancy maps.')
@@ -190,6 +196,28 @@ def _parser() -> argparse.ArgumentParser:
                                help='relative gap of the MILP solves; 0 asks for proven optima')
     plane_command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
                                help='resolution of raster images')
+
+    plan_command = commands.add_parser(
+        'plan', help='plan a path on the abstraction',
+        description='Solve one budget, build the leaf graph and plan from --start to --goal '
+                    '(metres in the map frame); the path touches no cell of occupancy >= '
+                    '--lethal, nor an unknown cell unless --allow-unknown.')
+    _map_arguments(plan_command)
+    budget = plan_command.add_mutually_exclusive_group(required=True)
+    budget.add_argument('--D', type=float, metavar='NATS', dest='D')
+    budget.add_argument('--D-hat', type=float, metavar='NATS', dest='D_hat')
+    budget.add_argument('--max-leaves', type=int, metavar='K', dest='max_leaves')
+    plan_command.add_argument('--start', type=float, nargs=2, required=True, metavar=('X', 'Y'))
+    plan_command.add_argument('--goal', type=float, nargs=2, required=True, metavar=('X', 'Y'))
+    plan_command.add_argument('--tolerance', type=float, default=0.0, metavar='M',
+                              help='goal tolerance in metres')
+    plan_command.add_argument('--lethal', type=int, default=65, metavar='OCC',
+                              help='occupancy from which a cell is blocked')
+    plan_command.add_argument('--allow-unknown', action='store_true')
+    plan_command.add_argument('--occupancy-weight', type=float, default=1.0, metavar='W')
+    plan_command.add_argument('--mip-rel-gap', type=float, default=1e-6, metavar='G')
+    plan_command.add_argument('--json', action='store_true',
+                              help='print one JSON object instead of a summary')
     return parser
 
 
@@ -233,7 +261,8 @@ def _check_numbers(args: argparse.Namespace, names: tuple[str, ...]) -> None:
             raise InputError(f'--{name.replace("_", "-")} is NaN')
 
 
-_NUMBERS = ('D', 'D_hat', 'beta', 'unknown_probability', 'time_limit', 'mip_rel_gap', 'dpi')
+_NUMBERS = ('D', 'D_hat', 'beta', 'unknown_probability', 'time_limit', 'mip_rel_gap', 'dpi',
+            'start', 'goal', 'tolerance', 'occupancy_weight')
 
 
 def _solve(args: argparse.Namespace) -> int:
@@ -341,7 +370,52 @@ def _plane(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {'solve': _solve, 'render': _render, 'plane': _plane}
+def _placed_occupancy(spec: str, p_occupied: np.ndarray) -> tuple[np.ndarray, float, tuple]:
+    """Return a MAP's occupancy values, resolution and origin (x, y, yaw)."""
+    if Path(spec).suffix in ('.yaml', '.yml'):
+        map_data = load_map(spec)
+        return map_data.occupancy, map_data.resolution, map_data.origin
+    if spec.startswith('scenario:'):
+        return _scenario(spec), SCENARIO_RESOLUTION, (0.0, 0.0, 0.0)
+    return np.rint(100.0 * p_occupied).astype(np.int16), 1.0, (0.0, 0.0, 0.0)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    """Run ``plan``: one budget's leaf graph and one path on it."""
+    _check_numbers(args, _NUMBERS)
+    p_occupied, prior = load_grid(args.map, args.unknown_policy, args.unknown_probability)
+    started = time.perf_counter()
+    tree = QuadTree.from_grid(p_occupied, prior)
+    result = solve(tree, D=args.D, D_hat=args.D_hat, max_leaves=args.max_leaves,
+                   time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap)
+    solve_seconds = time.perf_counter() - started
+    occupancy, resolution, origin = _placed_occupancy(args.map, p_occupied)
+    graph = LeafGraph.build(result.leaves, occupancy, resolution=resolution, origin=origin,
+                            lethal=args.lethal, allow_unknown=args.allow_unknown,
+                            occupancy_weight=args.occupancy_weight)
+    plan = graph.plan(args.start, args.goal, args.tolerance)
+    if args.json:
+        print(json.dumps({
+            'found': plan.found, 'path': plan.poses.tolist(), 'length': plan.length,
+            'leaves': graph.num_vertices, 'solve_seconds': solve_seconds,
+            'graph_seconds': graph.seconds, 'query_seconds': plan.seconds,
+        }))
+    else:
+        print('\n'.join([
+            f'map      {args.map}: {tree.shape[1]} x {tree.shape[0]} cells of {resolution:g} m',
+            f'leaves   {len(result.leaves)} ({result.status}), graph {graph.num_vertices} '
+            f'vertices, {graph.num_edges} edges',
+            f'path     {len(plan.poses)} poses, {plan.length:.3f} m' if plan.found else
+            f'path     none: {plan.reason}',
+            f'seconds  solve {solve_seconds:.3f}, graph {graph.seconds:.3f}, query '
+            f'{plan.seconds:.4f}',
+        ]))
+    if not plan.found:
+        print(f'ib-abstraction: no path: {plan.reason}', file=sys.stderr)
+    return 0
+
+
+_COMMANDS = {'solve': _solve, 'render': _render, 'plane': _plane, 'plan': _plan}
 
 
 def main(argv=None) -> int:

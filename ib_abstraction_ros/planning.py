@@ -413,8 +413,7 @@ class LeafGraph:
 
         source = self._vertex_at(start_cell)
         if source < 0:
-            return failed(f'the start {tuple(np.round(start, 3))} is '
-                          f'{self._where(start_cell)}')
+            return failed(f'the start {_text(start)} is {self._where(start_cell)}')
         distance, predecessor = dijkstra(self.costs, indices=source, return_predecessors=True)
         target, reached_goal = self._vertex_at(goal_cell), True
         end = goal_cell
@@ -422,7 +421,7 @@ class LeafGraph:
             reached_goal = False
             end = self._nearest_reachable(goal_cell, tolerance, distance)
             if end is None:
-                return failed(f'no route: the goal {tuple(np.round(goal, 3))} is '
+                return failed(f'no route: the goal {_text(goal)} is '
                               f'{self._where(goal_cell) if target < 0 else "not reachable"}'
                               f' and no reachable free cell has its centre within '
                               f'{tolerance:g} m of it')
@@ -521,6 +520,12 @@ class LeafGraph:
         rows = np.repeat(np.arange(self.num_vertices), np.diff(self.costs.indptr))
         keys = rows * self.num_vertices + self.costs.indices
         return self.portal[np.searchsorted(keys, tail * self.num_vertices + head)]
+
+
+def _text(point) -> str:
+    """Return a point as '(x, y)'."""
+    x, y = np.asarray(point, dtype=float).reshape(2)
+    return f'({x:.6g}, {y:.6g})'
 
 
 def _integral(values: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import solve
 import numpy as np
 import pytest
+from reference import path_clear
 
 KEYS = {'I_X', 'I_Y', 'I_XY', 'H_X', 'num_leaves', 'status', 'mip_gap', 'seconds', 'leaves'}
 
@@ -132,3 +133,53 @@ def test_console_script_has_no_traceback_and_clean_stdout():
                            'nowhere.yaml', '--D', '1'], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 1 and 'Traceback' not in done.stderr
+
+
+PLAN_KEYS = {'found', 'path', 'length', 'leaves', 'solve_seconds', 'graph_seconds',
+             'query_seconds'}
+
+
+def run_plan(capsys, *argv):
+    assert cli.main(['plan', *argv, '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_plan_on_npy_and_yaml_maps(tmp_path, capsys):
+    p = np.zeros((20, 30))
+    p[:15, 12] = 1.0
+    p[5, 3] = 0.06
+    np.save(tmp_path / 'wall.npy', p)
+    report = run_plan(capsys, str(tmp_path / 'wall.npy'), '--max-leaves', '12',
+                      '--start', '2.5', '3.5', '--goal', '25.5', '3.5')
+    assert set(report) == PLAN_KEYS and report['found']
+    path = np.array(report['path'])
+    assert path[0].tolist() == [2.5, 3.5] and path[-1].tolist() == [25.5, 3.5]
+    assert path_clear(p >= 0.65, path) and any(y > 15 for _, y in path)
+    assert math.isclose(report['length'], np.hypot(*np.diff(path, axis=0).T).sum())
+    assert report['length'] < 2 * math.hypot(10, 12) + 4
+    occupancy = np.rint(100 * p).astype(np.int8)
+    occupancy[15:, 12] = -1
+    yaml_path = tmp_path / 'wall.yaml'
+    save_map(yaml_path, MapData(occupancy, 0.5, (-2.0, 1.0, 0.0)), mode='raw')
+    assert cli.main(['plan', str(yaml_path), '--D', '3', '--start', '-0.5', '2.5', '--goal',
+                     '11', '2.5', '--json']) == 0
+    out, err = capsys.readouterr()
+    closed = json.loads(out)
+    assert not closed['found'] and closed['path'] == [] and closed['length'] == 0
+    assert 'not reachable' in err
+    opened = run_plan(capsys, str(yaml_path), '--D', '3', '--start', '-0.5', '2.5',
+                      '--goal', '11', '2.5', '--allow-unknown')
+    assert opened['found'] and opened['leaves'] > 0
+    cells = (np.array(opened['path']) - (-2.0, 1.0)) / 0.5
+    assert path_clear(occupancy >= 65, cells)
+    assert cli.main(['plan', str(yaml_path), '--D', '3', '--start', '0', '0',
+                     '--goal', '1', '1']) == 0
+    assert 'none: ' in capsys.readouterr().out
+
+
+def test_plan_needs_a_budget_and_points(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(['plan', 'scenario:terrain:16', '--start', '1', '1', '--goal', '2', '2'])
+    assert cli.main(['plan', 'scenario:terrain:16', '--D', '1', '--start', '1', 'nan',
+                     '--goal', '2', '2']) == 1
+    assert 'NaN' in capsys.readouterr().err
