@@ -1,0 +1,434 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Planning benchmark: the abstraction's leaf graph against uniform downsampling and the grid.
+
+``python benchmarks/planning.py [--pairs 100] [--doc doc/planning.md]`` from the checkout.
+
+On each map, seeded random start/goal pairs of free cells are planned, in one run, by
+
+- ``grid``: 8-connected Dijkstra on the full grid (scipy.sparse.csgraph), no corner cutting,
+  the reference optimum;
+- ``ib``: :class:`~ib_abstraction_ros.planning.LeafGraph` on the exact abstraction at five
+  relevance floors D_hat = share x I(X;Y), and at ``max_leaves`` equal to each uniform
+  grid's vertex count;
+- ``uniform``: 8-connected Dijkstra on the grid downsampled 2, 4, 8 and 16 times, a block
+  blocked when its worst cell is (as nav2 Smac's ``downsample_costmap``), the path through
+  block centres string-pulled on the fine grid like the leaf graph's.
+
+A cell is blocked at occupancy >= 65 or unknown. Reported per planner: graph vertices, solve
+and graph build seconds, mean query milliseconds, success (a route found where the grid has
+one), the mean and largest path length over the grid optimum, and paths that touch a
+blocked cell. The table goes to a doc page stamped with commit, date and CPU, the figure
+(length ratio and success against vertices) beside it.
+"""
+
+import argparse
+from dataclasses import dataclass
+import datetime
+import math
+from pathlib import Path
+import platform
+import subprocess
+import sys
+import time
+
+from ib_abstraction_ros.maps import load_map, occupancy_to_probability
+from ib_abstraction_ros.planning import blocked_cells, LeafGraph, segments_clear, string_pull
+from ib_abstraction_ros.quadtree import QuadTree
+from ib_abstraction_ros.scenarios import floorplan, SCENARIO_RESOLUTION
+from ib_abstraction_ros.solvers import solve
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+ROOT = Path(__file__).resolve().parent.parent
+MAPS = ('tb3_sandbox', 'depot', 'warehouse', 'floorplan-2048')
+SHARES = (0.5, 0.9, 0.95, 0.99, 0.999)
+FACTORS = (2, 4, 8, 16)
+LETHAL = 65
+
+
+METHOD = ' '.join([
+    'Run from the checkout: `python benchmarks/planning.py` (options: `--pairs`, `--maps`,',
+    '`--time-limit`, `--doc`). Every planner plans the same pairs of free cell centres in the',
+    'same run. `grid` is 8-connected Dijkstra on the full grid without corner cutting, the',
+    'optimum the ratios are against. `uniform` downsamples the grid, a block blocked when its',
+    'worst cell is, as nav2 Smac does, and string-pulls the route on the fine grid. `ib` is',
+    '`planning.LeafGraph` on the exact abstraction, at relevance floors D_hat = share x I(X;Y)',
+    '(the floor 0.99 gives the smallest D keeping 99% of I(X;Y)) and at `max_leaves` equal to',
+    'the vertex count of each uniform grid. A cell is blocked at occupancy >= 65 or unknown.',
+    'Vertices are those of the graph: for `ib`, the free parts of the leaves after the leaves',
+    'that hold blocked cells are split, so they may differ from the leaf count. Success is the',
+    'share of the pairs the grid connects that the planner connects; crossings count the paths',
+    'that touch a blocked cell, checked on the fine grid; "vs grid" is the mean query time of',
+    'the full grid over that of the planner. A query is a single-source Dijkstra',
+    '(scipy.sparse.csgraph), the path extraction and the smoothing.',
+])
+
+
+@dataclass
+class Row:
+    """One planner on one map."""
+
+    name: str
+    planner: str
+    budget: str
+    leaves: int | None
+    vertices: int
+    status: str
+    share: float | None
+    solve_seconds: float | None
+    graph_seconds: float
+    query_ms: float
+    success: float
+    ratio_mean: float
+    ratio_max: float
+    crossings: int
+    false_routes: int
+
+
+def load(name: str) -> tuple[np.ndarray, float, tuple]:
+    """Return a benchmark map's occupancy, resolution and origin."""
+    if name == 'floorplan-2048':
+        return floorplan(2048), SCENARIO_RESOLUTION, (0.0, 0.0, 0.0)
+    map_data = load_map(Path('/work/shared/maps') / f'{name}.yaml')
+    return map_data.occupancy, map_data.resolution, map_data.origin
+
+
+def grid_graph(free: np.ndarray, scale: float) -> tuple:
+    """Return the 8-connected graph of free cells without corner cutting, and the cell ids."""
+    height, width = free.shape
+    ids = np.full(free.shape, -1, dtype=np.int64)
+    ids[free] = np.arange(int(free.sum()))
+    tails, heads, costs = [], [], []
+    for d_row, d_col in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        rows = slice(0, height - d_row)
+        cols = slice(max(-d_col, 0), width - max(d_col, 0))
+        near_rows, near_cols = slice(d_row, height), slice(max(d_col, 0), width - max(-d_col, 0))
+        here, there = free[rows, cols], free[near_rows, near_cols]
+        both = here & there
+        if d_row and d_col:
+            # Both side neighbours must be free: no corner cutting.
+            both &= free[near_rows, cols] & free[rows, near_cols]
+        tails.append(ids[rows, cols][both])
+        heads.append(ids[near_rows, near_cols][both])
+        costs.append(np.full(int(both.sum()), scale * math.hypot(d_row, d_col)))
+    tail, head, cost = (np.concatenate(a) for a in (tails, heads, costs))
+    count = int(free.sum())
+    ends = (np.concatenate([tail, head]), np.concatenate([head, tail]))
+    graph = coo_matrix((np.concatenate([cost, cost]), ends), shape=(count, count)).tocsr()
+    return graph, ids
+
+
+def route(predecessor: np.ndarray, source: int, target: int) -> np.ndarray:
+    """Return the vertices from source to target."""
+    path = [target]
+    while path[-1] != source:
+        path.append(int(predecessor[path[-1]]))
+    return np.array(path[::-1])
+
+
+class GridPlanner:
+    """8-connected Dijkstra on the full grid, or on a worst-cell downsampled grid."""
+
+    def __init__(self, blocked: np.ndarray, resolution: float, factor: int = 1) -> None:
+        started = time.perf_counter()
+        height, width = blocked.shape
+        rows, cols = -(-height // factor), -(-width // factor)
+        padded = np.zeros((rows * factor, cols * factor), dtype=bool)
+        padded[:height, :width] = blocked
+        worst = padded.reshape(rows, factor, cols, factor).any(axis=(1, 3))
+        self.factor, self.blocked, self.resolution = factor, blocked, resolution
+        self.graph, self.ids = grid_graph(~worst, resolution * factor)
+        cells = np.argwhere(~worst)
+        # Centres of the blocks' parts inside the map, (x, y) in fine cells.
+        bottom = np.minimum((cells + 1) * factor, (height, width))
+        self.centre = np.stack([cells[:, 1] * factor + bottom[:, 1],
+                                cells[:, 0] * factor + bottom[:, 0]], axis=1) / 2.0
+        self.vertices = int(cells.shape[0])
+        self.seconds = time.perf_counter() - started
+
+    def plan(self, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """Return the path in fine cells (None without a route) and the query seconds."""
+        started = time.perf_counter()
+        source = self.ids[int(start[1]) // self.factor, int(start[0]) // self.factor]
+        target = self.ids[int(goal[1]) // self.factor, int(goal[0]) // self.factor]
+        if source < 0 or target < 0:
+            return None, time.perf_counter() - started
+        distance, predecessor = dijkstra(self.graph, indices=source, return_predecessors=True)
+        if not np.isfinite(distance[target]):
+            return None, time.perf_counter() - started
+        corners = self.centre[route(predecessor, source, target)]
+        if self.factor == 1:
+            points = corners
+        else:
+            points = np.concatenate([start[None], corners[1:-1], goal[None]])
+            points = string_pull(lambda a, b: segments_clear(self.blocked, a, b), points)
+        return points, time.perf_counter() - started
+
+
+def length(points: np.ndarray, resolution: float) -> float:
+    """Return the length of a polyline in fine cells, in metres."""
+    return float(np.hypot(*np.diff(points, axis=0).T).sum()) * resolution
+
+
+def evaluate(name: str, planner: str, budget: str, plans: list, optimum: np.ndarray,
+             blocked: np.ndarray, resolution: float, vertices: int, graph_seconds: float,
+             **extra) -> Row:
+    """Score the plans of one planner against the full grid."""
+    found = np.array([points is not None for points, _ in plans])
+    reachable = np.isfinite(optimum)
+    lengths = np.array([length(points, resolution) if points is not None else np.nan
+                        for points, _ in plans])
+    both = found & reachable
+    ratio = lengths[both] / np.maximum(optimum[both], 1e-12)
+    crossings = sum(not segments_clear(blocked, points[:-1], points[1:]).all()
+                    for points, _ in plans if points is not None and len(points) > 1)
+    return Row(name=name, planner=planner, budget=budget, vertices=vertices,
+               graph_seconds=graph_seconds,
+               query_ms=1e3 * float(np.mean([seconds for _, seconds in plans])),
+               success=float(both.sum() / max(reachable.sum(), 1)),
+               ratio_mean=float(ratio.mean()) if ratio.size else math.nan,
+               ratio_max=float(ratio.max()) if ratio.size else math.nan,
+               crossings=int(crossings), false_routes=int((found & ~reachable).sum()),
+               **{'leaves': None, 'status': '', 'share': None, 'solve_seconds': None,
+                  **extra})
+
+
+def ib_row(name, budget_label, tree, occupancy, resolution, pairs_cells, pairs_metres,
+           optimum, blocked, time_limit, **budget) -> Row:
+    """Solve one budget, build its leaf graph and plan every pair."""
+    started = time.perf_counter()
+    result = solve(tree, time_limit=time_limit, **budget)
+    solve_seconds = time.perf_counter() - started
+    graph = LeafGraph.build(result.leaves, occupancy, resolution=resolution, lethal=LETHAL)
+    plans = []
+    for start, goal in pairs_metres:
+        plan = graph.plan(start, goal)
+        plans.append((graph.to_cells(plan.poses) if plan.found else None, plan.seconds))
+    return evaluate(name, 'ib', budget_label, plans, optimum, blocked, resolution,
+                    graph.num_vertices, graph.seconds, leaves=len(result.leaves),
+                    status=result.status, share=result.I_Y / tree.I_XY if tree.I_XY else 1.0,
+                    solve_seconds=solve_seconds)
+
+
+def run_map(name: str, count: int, seed: int, time_limit: float, log) -> list[Row]:
+    """Benchmark every planner on one map."""
+    occupancy, resolution, _ = load(name)
+    blocked = blocked_cells(occupancy, LETHAL)
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(~blocked)
+    chosen = free[rng.integers(len(free), size=(count, 2))]
+    # (x, y) cell centres; the planners see metres from a zero origin.
+    pairs_cells = chosen[:, :, ::-1] + 0.5
+    pairs_metres = pairs_cells * resolution
+    rows = []
+    full = GridPlanner(blocked, resolution)
+    plans = [full.plan(start, goal) for start, goal in pairs_cells]
+    optimum = np.array([length(points, resolution) if points is not None else np.inf
+                        for points, _ in plans])
+    rows.append(evaluate(name, 'grid', '1x', plans, optimum, blocked, resolution,
+                         full.vertices, full.seconds))
+    log(rows[-1])
+    uniform_vertices = []
+    for factor in FACTORS:
+        planner = GridPlanner(blocked, resolution, factor)
+        plans = [planner.plan(start, goal) for start, goal in pairs_cells]
+        rows.append(evaluate(name, 'uniform', f'{factor}x', plans, optimum, blocked,
+                             resolution, planner.vertices, planner.seconds))
+        uniform_vertices.append(planner.vertices)
+        log(rows[-1])
+    p_occupied, prior = occupancy_to_probability(occupancy)
+    tree = QuadTree.from_grid(p_occupied, prior)
+    for share in SHARES:
+        rows.append(ib_row(name, f'D_hat {share:g} I', tree, occupancy, resolution, pairs_cells,
+                           pairs_metres, optimum, blocked, time_limit,
+                           D_hat=share * tree.I_XY))
+        log(rows[-1])
+    for factor, vertices in zip(FACTORS, uniform_vertices):
+        rows.append(ib_row(name, f'max_leaves {vertices} (={factor}x)', tree, occupancy,
+                           resolution, pairs_cells, pairs_metres, optimum, blocked, time_limit,
+                           max_leaves=max(vertices, 1)))
+        log(rows[-1])
+    return rows
+
+
+def cpu() -> str:
+    """Return the CPU model."""
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or 'unknown'
+
+
+def commit() -> str:
+    """Return the checkout's commit, marked when the tree has changes."""
+    try:
+        head = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'],
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(['git', '-C', str(ROOT), 'status', '--porcelain', '--',
+                                'ib_abstraction_ros', 'benchmarks'],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return head + (' (with uncommitted changes)' if dirty else '')
+    except (OSError, subprocess.CalledProcessError):
+        return 'unknown'
+
+
+def fmt(value, spec: str) -> str:
+    """Format a value, '-' for None or NaN."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return '-'
+    return format(value, spec)
+
+
+def table(rows: list[Row]) -> list[str]:
+    """Return the Markdown table of the rows."""
+    lines = ['| map | planner | budget | I(T;Y) share | leaves | vertices | status | '
+             'solve s | graph s | query ms | vs grid | success | length ratio mean / max | '
+             'crossings |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+    grid_ms = {row.name: row.query_ms for row in rows if row.planner == 'grid'}
+    for row in rows:
+        lines.append(
+            f'| {row.name} | {row.planner} | {row.budget} | {fmt(row.share, ".4f")} | '
+            f'{fmt(row.leaves, ",")} | {row.vertices:,} | {row.status or "-"} | '
+            f'{fmt(row.solve_seconds, ".2f")} | {row.graph_seconds:.3f} | '
+            f'{row.query_ms:.2f} | {grid_ms[row.name] / max(row.query_ms, 1e-6):.1f}x | '
+            f'{100 * row.success:.0f}% | {fmt(row.ratio_mean, ".3f")} / '
+            f'{fmt(row.ratio_max, ".3f")} | {row.crossings} |')
+    return lines
+
+
+def targets(rows: list[Row]) -> list[str]:
+    """Check the issue's targets on the rows."""
+    lines = []
+    crossings = sum(row.crossings for row in rows if row.planner == 'ib')
+    false_routes = sum(row.false_routes for row in rows if row.planner != 'grid')
+    lines.append(f'- Crossings of a blocked (lethal or unknown) cell by any IB path: '
+                 f'**{crossings}** (target 0); routes reported where the grid has none: '
+                 f'{false_routes}.')
+    for name in dict.fromkeys(row.name for row in rows):
+        ib = [row for row in rows if row.name == name and row.planner == 'ib']
+        grid = next(row for row in rows if row.name == name and row.planner == 'grid')
+        kept = [row for row in ib if row.budget == 'D_hat 0.99 I']
+        if kept:
+            row = kept[0]
+            lines.append(f'- {name}, smallest D keeping 99% of I(X;Y) ({row.leaves:,} leaves, '
+                         f'{row.vertices:,} vertices): success {100 * row.success:.0f}% '
+                         f'(target >= 99%), length {row.ratio_mean:.3f}x mean, '
+                         f'{row.ratio_max:.3f}x largest (target <= 1.10x), query '
+                         f'{grid.query_ms / row.query_ms:.1f}x faster than the grid.')
+        uniform = [row for row in rows if row.name == name and row.planner == 'uniform']
+        for other in uniform:
+            same = next((row for row in ib if row.budget.startswith('max_leaves')
+                         and row.budget.endswith(f'(={other.budget})')), None)
+            if same is None:
+                continue
+            better = same.success > other.success or (
+                same.success >= other.success and same.ratio_mean < other.ratio_mean)
+            lines.append(f'  - vs uniform {other.budget} ({other.vertices:,} vertices): IB at '
+                         f'max_leaves {other.vertices:,} ({same.vertices:,} vertices) success '
+                         f'{100 * same.success:.0f}% vs {100 * other.success:.0f}%, length '
+                         f'{fmt(same.ratio_mean, ".3f")} vs {fmt(other.ratio_mean, ".3f")}: '
+                         f'{"better" if better else "NOT better"}.')
+    return lines
+
+
+def figure(rows: list[Row], path: Path) -> None:
+    """Plot length ratio and success against vertices, IB against uniform, per map."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    names = list(dict.fromkeys(row.name for row in rows))
+    fig, axes = plt.subplots(2, len(names), figsize=(4 * len(names), 6.5), squeeze=False)
+    for column, name in enumerate(names):
+        for planner, style in (('ib', 'o-'), ('uniform', 's--')):
+            chosen = sorted((row for row in rows if row.name == name and row.planner == planner),
+                            key=lambda row: row.vertices)
+            vertices = [row.vertices for row in chosen]
+            axes[0, column].plot(vertices, [row.ratio_mean for row in chosen], style,
+                                 label=planner)
+            axes[1, column].plot(vertices, [100 * row.success for row in chosen], style,
+                                 label=planner)
+        axes[0, column].set_title(name)
+        for row_index, label in ((0, 'length / grid optimum'), (1, 'success %')):
+            axes[row_index, column].set_xscale('log')
+            axes[row_index, column].set_xlabel('graph vertices')
+            axes[row_index, column].set_ylabel(label)
+            axes[row_index, column].grid(True, alpha=0.3)
+        axes[0, column].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def write_doc(rows: list[Row], doc: Path, figure_path: Path, pairs: int, seconds: float) -> None:
+    """Write the doc page: stamp, table, targets and figure."""
+    stamp = (f'Written by `benchmarks/planning.py` at commit {commit()} on '
+             f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, CPU '
+             f'{cpu()}, Python {platform.python_version()}, NumPy {np.__version__}; '
+             f'{pairs} seeded start/goal pairs per map, {seconds / 60:.1f} min in all.')
+    text = [
+        '# Planning on the abstraction',
+        '',
+        stamp,
+        '',
+        METHOD,
+        '',
+        *table(rows),
+        '',
+        '## Targets',
+        '',
+        *targets(rows),
+        '',
+        f'![length ratio and success against vertices]({figure_path.name})',
+        '',
+    ]
+    doc.write_text('\n'.join(text))
+
+
+def main(argv=None) -> int:
+    """Run the benchmark and write the doc page and figure."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--maps', nargs='+', default=list(MAPS), choices=MAPS)
+    parser.add_argument('--pairs', type=int, default=100)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--time-limit', type=float, default=60.0,
+                        help='seconds each exact solve may take')
+    parser.add_argument('--doc', type=Path, default=ROOT / 'doc' / 'planning.md')
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+
+    def log(row: Row) -> None:
+        print(f'{row.name:>15} {row.planner:>8} {row.budget:>26} V {row.vertices:>9,} '
+              f'solve {fmt(row.solve_seconds, ".2f")} s graph {row.graph_seconds:.2f} s '
+              f'{row.status:>10} query {row.query_ms:8.2f} ms success {100 * row.success:5.1f}% '
+              f'ratio {fmt(row.ratio_mean, ".3f")} crossings {row.crossings}', flush=True)
+
+    rows = []
+    for name in args.maps:
+        rows += run_map(name, args.pairs, args.seed, args.time_limit, log)
+    figure_path = args.doc.with_suffix('.png')
+    figure(rows, figure_path)
+    write_doc(rows, args.doc, figure_path, args.pairs, time.perf_counter() - started)
+    print(f'wrote {args.doc} and {figure_path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
