@@ -46,12 +46,12 @@ import sys
 import time
 
 from ib_abstraction_ros.maps import load_map, occupancy_to_probability
-from ib_abstraction_ros.planning import blocked_cells, LeafGraph, segments_clear, string_pull
+from ib_abstraction_ros.planning import blocked_cells, grid_graph, LeafGraph, segments_clear
+from ib_abstraction_ros.planning import route_of, string_pull
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import floorplan, SCENARIO_RESOLUTION
 from ib_abstraction_ros.solvers import solve
 import numpy as np
-from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -108,39 +108,6 @@ def load(name: str) -> tuple[np.ndarray, float, tuple]:
     return map_data.occupancy, map_data.resolution, map_data.origin
 
 
-def grid_graph(free: np.ndarray, scale: float) -> tuple:
-    """Return the 8-connected graph of free cells without corner cutting, and the cell ids."""
-    height, width = free.shape
-    ids = np.full(free.shape, -1, dtype=np.int64)
-    ids[free] = np.arange(int(free.sum()))
-    tails, heads, costs = [], [], []
-    for d_row, d_col in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        rows = slice(0, height - d_row)
-        cols = slice(max(-d_col, 0), width - max(d_col, 0))
-        near_rows, near_cols = slice(d_row, height), slice(max(d_col, 0), width - max(-d_col, 0))
-        here, there = free[rows, cols], free[near_rows, near_cols]
-        both = here & there
-        if d_row and d_col:
-            # Both side neighbours must be free: no corner cutting.
-            both &= free[near_rows, cols] & free[rows, near_cols]
-        tails.append(ids[rows, cols][both])
-        heads.append(ids[near_rows, near_cols][both])
-        costs.append(np.full(int(both.sum()), scale * math.hypot(d_row, d_col)))
-    tail, head, cost = (np.concatenate(a) for a in (tails, heads, costs))
-    count = int(free.sum())
-    ends = (np.concatenate([tail, head]), np.concatenate([head, tail]))
-    graph = coo_matrix((np.concatenate([cost, cost]), ends), shape=(count, count)).tocsr()
-    return graph, ids
-
-
-def route(predecessor: np.ndarray, source: int, target: int) -> np.ndarray:
-    """Return the vertices from source to target."""
-    path = [target]
-    while path[-1] != source:
-        path.append(int(predecessor[path[-1]]))
-    return np.array(path[::-1])
-
-
 class GridPlanner:
     """8-connected Dijkstra on the full grid, or on a worst-cell downsampled grid."""
 
@@ -171,7 +138,7 @@ class GridPlanner:
         distance, predecessor = dijkstra(self.graph, indices=source, return_predecessors=True)
         if not np.isfinite(distance[target]):
             return None, time.perf_counter() - started
-        corners = self.centre[route(predecessor, source, target)]
+        corners = self.centre[route_of(predecessor, source, target)]
         if self.factor == 1:
             points = corners
         else:

@@ -19,25 +19,29 @@ Blocked cells.  A cell x of the map is blocked when occupancy(x) >= ``lethal``, 
 unknown (-1) and unknown space is not allowed; space outside the map is blocked. Cells are
 closed squares: a segment touches every cell it meets, a corner included.
 
-Vertices (eq. refine).  A leaf t that holds blocked and free cells is split as in the full
-tree, into the children that overlap the map, until every part is all free or all blocked.
-The vertices V are the free parts: rectangles of free cells, quadtree squares clipped to the
-map. A leaf of mean occupancy 6 that holds a wall is thus cut around the wall.
+Vertices (eq. components).  The vertices V are the side-connected components of the free
+cells of each leaf: a leaf of free space is one vertex, a leaf that a wall cuts in two is
+two, a leaf of blocked cells none. |V| is about the number of leaves, so the budget sets
+the size of the graph; a leaf of mean occupancy 6 may hold a wall, and its vertex then
+holds only the cells on one side.
 
-Edges (eq. cost).  u ~ v when their rectangles share a boundary of positive length; the
-portal p_uv is the midpoint of the shared boundary, and the edge costs, in metres,
+Edges (eq. cost).  u ~ v when cells of u and v share a side; their shared boundary lies on
+one side of a leaf, and the portal p_uv is the midpoint of its middle unit piece, between a
+cell of u and a cell of v. The edge costs, in metres,
 
     w_uv = r (|c_u - p_uv| (1 + lambda o_u) + |p_uv - c_v| (1 + lambda o_v)),
 
-with r the resolution, c the centre of a rectangle, o in [0, 1) the mean occupancy / 100 of
-its cells (unknown cells count as 50) and lambda the occupancy weight.
+with r the resolution, c the centroid of a vertex's cells, o in [0, 1) their mean
+occupancy / 100 (unknown cells count as 50) and lambda the occupancy weight.
 
-Route.  Dijkstra from the start's vertex; the route is the start, the portal and the centre
-of every later vertex and the goal (the portal, not the centre, of the last). Every segment
-lies in one free rectangle, so the route touches no blocked cell. String pulling then joins
-each pose to the farthest of the next poses that it sees inside the corridor: the straight
-segment between them touches only cells of the route's vertices and of their neighbours of
-no higher weight, so it crosses no blocked cell and no costlier space than the route.
+Route.  Dijkstra from the start's vertex gives the vertices u_0..u_k; the route runs from the
+start through the portals to the goal, and the leg through u_i from its entry to its exit
+is straight where that touches no blocked cell, and otherwise 8-connected Dijkstra over u_i's
+cells (no corner cutting), which connects them as u_i is connected. Every piece then touches
+only free cells. String pulling joins each pose to the farthest of the next poses that it
+sees inside the corridor: the straight segment between them touches only cells of the
+route's vertices and of their neighbours of no higher weight, so it crosses no blocked cell
+and no costlier space than the route. A route exists exactly where the free cells connect.
 """
 
 from dataclasses import dataclass
@@ -46,13 +50,14 @@ import time
 from typing import Callable
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .errors import InputError
 from .quadtree import Leaves
 
-__all__ = ['blocked_cells', 'LeafGraph', 'Plan', 'segments_clear', 'string_pull']
+__all__ = ['blocked_cells', 'grid_graph', 'LeafGraph', 'Plan', 'route_of', 'segments_clear',
+           'string_pull']
 
 # The occupancy an allowed unknown cell counts with in the penalty.
 _UNKNOWN_OCCUPANCY = 50
@@ -168,6 +173,71 @@ def _ragged_arange(counts: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) - starts
 
 
+def grid_graph(free: np.ndarray, scale: float = 1.0) -> tuple[csr_matrix, np.ndarray]:
+    """
+    Return the 8-connected graph of free cells without corner cutting.
+
+    A diagonal step is an edge only when both cells beside it are free too, so that the
+    segment between the cell centres touches free cells only.
+
+    Parameters
+    ----------
+    free : numpy.ndarray of bool
+        (H, W) free cells.
+    scale : float
+        Length of a side step; a diagonal one costs sqrt(2) times as much.
+
+    Returns
+    -------
+    tuple
+        The (n, n) symmetric cost matrix over the free cells in row-major order, and the
+        (H, W) vertex of every cell, -1 where it is not free.
+
+    """
+    height, width = free.shape
+    ids = np.full(free.shape, -1, dtype=np.int64)
+    count = int(free.sum())
+    ids[free] = np.arange(count)
+    tails, heads, costs = [], [], []
+    for step_row, step_col in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        rows, cols = slice(0, height - step_row), slice(max(-step_col, 0),
+                                                        width - max(step_col, 0))
+        near_rows = slice(step_row, height)
+        near_cols = slice(max(step_col, 0), width - max(-step_col, 0))
+        both = free[rows, cols] & free[near_rows, near_cols]
+        if step_row and step_col:
+            both &= free[near_rows, cols] & free[rows, near_cols]
+        tails.append(ids[rows, cols][both])
+        heads.append(ids[near_rows, near_cols][both])
+        costs.append(np.full(int(both.sum()), scale * math.hypot(step_row, step_col)))
+    tail, head, cost = (np.concatenate(part) for part in (tails, heads, costs))
+    ends = (np.concatenate([tail, head]), np.concatenate([head, tail]))
+    return coo_matrix((np.concatenate([cost, cost]), ends), shape=(count, count)).tocsr(), ids
+
+
+def route_of(predecessor: np.ndarray, source: int, target: int) -> np.ndarray:
+    """
+    Return the vertices from source to target along Dijkstra's predecessors.
+
+    Parameters
+    ----------
+    predecessor : numpy.ndarray
+        Dijkstra's predecessors from the source; the target must be reachable.
+    source, target : int
+        The ends.
+
+    Returns
+    -------
+    numpy.ndarray of int64
+        The vertices, source first.
+
+    """
+    path = [target]
+    while path[-1] != source:
+        path.append(int(predecessor[path[-1]]))
+    return np.array(path[::-1], dtype=np.int64)
+
+
 def string_pull(clear: Callable[[np.ndarray, np.ndarray], np.ndarray], points: np.ndarray,
                 window: int = _PULL_WINDOW) -> np.ndarray:
     """
@@ -251,12 +321,13 @@ class LeafGraph:
         (x, y, yaw) of the low corner of cell (0, 0) in the map frame.
     blocked : numpy.ndarray of bool
         (H, W), the cells a path may not touch.
-    vertex_of : numpy.ndarray of int32
+    vertex_of : numpy.ndarray of int64
         (H, W), the vertex of every free cell, -1 on blocked cells.
     box : numpy.ndarray of int64
-        (n, 4) rectangle of every vertex: first row, first column, end row, end column.
+        (n, 4) the leaf of every vertex, clipped to the map: first row, first column, end
+        row, end column.
     centre : numpy.ndarray
-        (n, 2) centre (x, y) of every vertex in cell units.
+        (n, 2) centroid (x, y) of every vertex's cells in cell units.
     weight : numpy.ndarray
         (n,) 1 + lambda o of every vertex, eq. (cost).
     costs : scipy.sparse.csr_matrix
@@ -296,7 +367,7 @@ class LeafGraph:
               origin: tuple[float, ...] = (0.0, 0.0, 0.0), lethal: int = 65,
               allow_unknown: bool = False, occupancy_weight: float = 1.0) -> 'LeafGraph':
         """
-        Build the graph of an abstraction's leaves, eqs. (refine) and (cost).
+        Build the graph of an abstraction's leaves, eqs. (components) and (cost).
 
         Parameters
         ----------
@@ -342,19 +413,22 @@ class LeafGraph:
             raise InputError(f'the occupancy weight must be finite and >= 0, got '
                              f'{occupancy_weight!r}')
         height, width = blocked.shape
-        penalty = np.where(np.asarray(occupancy) < 0, _UNKNOWN_OCCUPANCY, occupancy) / 100.0
-        blocked_sum, penalty_sum = _integral(blocked), _integral(np.where(blocked, 0, penalty))
-        parts, free = _refine(leaves, blocked_sum)
-        part_of = parts.index_grid()
-        vertex_of_part = np.cumsum(free) - 1
-        vertex_of = np.where(free[part_of], vertex_of_part[part_of], -1).astype(np.int32)
-        chosen = np.flatnonzero(free)
-        box = np.stack([parts.row[chosen], parts.col[chosen],
-                        np.minimum(parts.row[chosen] + parts.size[chosen], height),
-                        np.minimum(parts.col[chosen] + parts.size[chosen], width)], axis=1)
-        centre = np.stack([box[:, 1] + box[:, 3], box[:, 0] + box[:, 2]], axis=1) / 2.0
-        area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
-        weight = 1.0 + occupancy_weight * _box_sums(penalty_sum, box) / area
+        leaf_of = leaves.index_grid()
+        vertex_of, count = _components(~blocked, leaf_of)
+        rows, cols = np.nonzero(vertex_of >= 0)
+        vertex = vertex_of[rows, cols]
+        area = np.bincount(vertex, minlength=count)
+        centre = np.stack([np.bincount(vertex, cols + 0.5, count),
+                           np.bincount(vertex, rows + 0.5, count)], axis=1) / area[:, None]
+        leaf = np.zeros(count, dtype=np.int64)
+        leaf[vertex] = leaf_of[rows, cols]
+        top, left = leaves.row[leaf], leaves.col[leaf]
+        box = np.stack([top, left, np.minimum(top + leaves.size[leaf], height),
+                        np.minimum(left + leaves.size[leaf], width)], axis=1)
+        occupancy = np.asarray(occupancy)
+        penalty = np.where(occupancy[rows, cols] < 0, _UNKNOWN_OCCUPANCY,
+                           occupancy[rows, cols]) / 100.0
+        weight = 1.0 + occupancy_weight * np.bincount(vertex, penalty, count) / area
         costs, portal = _edges(vertex_of, centre, weight, resolution)
         return cls(shape=(height, width), resolution=resolution, origin=origin,
                    blocked=blocked, vertex_of=vertex_of, box=box, centre=centre, weight=weight,
@@ -426,14 +500,16 @@ class LeafGraph:
                               f' and no reachable free cell has its centre within '
                               f'{tolerance:g} m of it')
             target = self._vertex_at(end)
-        route = [target]
-        while route[-1] != source:
-            route.append(int(predecessor[route[-1]]))
-        route = np.array(route[::-1], dtype=np.int64)
-        portals = self._portals(route[:-1], route[1:])
-        corners = np.empty((2 * portals.shape[0] - 1, 2)) if portals.size else np.zeros((0, 2))
-        corners[0::2], corners[1::2] = portals, self.centre[route[1:-1]]
-        points = np.concatenate([start_cell[None], corners, end[None]])
+        route = route_of(predecessor, source, target)
+        stops = np.concatenate([start_cell[None], self._portals(route[:-1], route[1:]),
+                                end[None]])
+        straight = segments_clear(self.blocked, stops[:-1], stops[1:])
+        legs = [stops[:1]]
+        for index, vertex in enumerate(route.tolist()):
+            if not straight[index]:
+                legs.append(self._detour(vertex, stops[index], stops[index + 1]))
+            legs.append(stops[index + 1:index + 2])
+        points = np.concatenate(legs)
         if not segments_clear(self.blocked, points[:-1], points[1:]).all():
             # Only a start or goal on the side of a blocked cell touches it.
             return failed('no route: the start or the goal lies on the side of a blocked cell')
@@ -468,6 +544,26 @@ class LeafGraph:
             return np.bincount(segment[hit], minlength=start.shape[0]) == 0
 
         return clear
+
+    def _detour(self, vertex: int, entry: np.ndarray, exit_: np.ndarray) -> np.ndarray:
+        """Return the cell centres of an 8-connected route through a vertex's own cells."""
+        top, left, bottom, right = self.box[vertex].tolist()
+        inside = self.vertex_of[top:bottom, left:right] == vertex
+        graph, ids = grid_graph(inside)
+        first, last = (self._cell_of(point, vertex) for point in (entry, exit_))
+        source, target = ids[first[0] - top, first[1] - left], ids[last[0] - top, last[1] - left]
+        predecessor = dijkstra(graph, indices=source, return_predecessors=True)[1]
+        rows, cols = np.nonzero(inside)
+        cells = route_of(predecessor, int(source), int(target))
+        return np.stack([cols[cells] + left + 0.5, rows[cells] + top + 0.5], axis=1)
+
+    def _cell_of(self, point: np.ndarray, vertex: int) -> tuple[int, int]:
+        """Return the cell of a vertex that holds a point, or has it on its side."""
+        for d_x, d_y in ((0.0, 0.0), (-0.25, 0.0), (0.0, -0.25), (-0.25, -0.25)):
+            cell = self._cell(point + (d_x, d_y))
+            if cell is not None and self.vertex_of[cell] == vertex:
+                return cell
+        raise AssertionError(f'the point {_text(point)} is not on a cell of vertex {vertex}')
 
     def _checked_point(self, name: str, point) -> np.ndarray:
         """Return a point given in metres in cell units, or raise InputError."""
@@ -528,50 +624,20 @@ def _text(point) -> str:
     return f'({x:.6g}, {y:.6g})'
 
 
-def _integral(values: np.ndarray) -> np.ndarray:
-    """Return the summed-area table S, S[i, j] = sum of values[:i, :j]."""
-    table = np.zeros((values.shape[0] + 1, values.shape[1] + 1))
-    table[1:, 1:] = np.cumsum(np.cumsum(values, axis=0), axis=1)
-    return table
-
-
-def _box_sums(table: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """Return the sum of the values in each rectangle (row0, col0, row1, col1)."""
-    top, left, bottom, right = box.T
-    return table[bottom, right] - table[top, right] - table[bottom, left] + table[top, left]
-
-
-def _refine(leaves: Leaves, blocked_sum: np.ndarray) -> tuple[Leaves, np.ndarray]:
-    """
-    Split mixed leaves until every part is free or blocked, eq. (refine).
-
-    Returns the parts, which tile the map, and whether each is free.
-    """
-    height, width = leaves.shape
-    level, row, col, size = leaves.level, leaves.row, leaves.col, leaves.size
-    done = []
-    while level.size:
-        box = np.stack([row, col, np.minimum(row + size, height),
-                        np.minimum(col + size, width)], axis=1)
-        area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
-        count = np.rint(_box_sums(blocked_sum, box)).astype(np.int64)
-        pure = (count == 0) | (count == area)
-        done.append((level[pure], row[pure], col[pure], size[pure], count[pure] == 0, area[pure]))
-        mixed = ~pure
-        half = size[mixed] // 2
-        level = np.repeat(level[mixed] + 1, 4)
-        row = np.repeat(row[mixed], 4) + np.tile([0, 0, 1, 1], half.size) * np.repeat(half, 4)
-        col = np.repeat(col[mixed], 4) + np.tile([0, 1, 0, 1], half.size) * np.repeat(half, 4)
-        size = np.repeat(half, 4)
-        inside = (row < height) & (col < width)
-        level, row, col, size = level[inside], row[inside], col[inside], size[inside]
-    level, row, col, size, free, area = (np.concatenate(a) for a in zip(*done))
-    order = np.lexsort((col, row, level))
-    mass = area[order] / float(height * width)
-    parts = Leaves(shape=leaves.shape, depth=leaves.depth, level=level[order], row=row[order],
-                   col=col[order], size=size[order], mass=mass,
-                   occupied=np.where(free[order], 0.0, mass))
-    return parts, free[order]
+def _components(free: np.ndarray, leaf_of: np.ndarray) -> tuple[np.ndarray, int]:
+    """Return the vertex of every cell, eq. (components), -1 on blocked cells, and |V|."""
+    ids = np.full(free.shape, -1, dtype=np.int64)
+    count = int(free.sum())
+    ids[free] = np.arange(count)
+    across = free[:, :-1] & free[:, 1:] & (leaf_of[:, :-1] == leaf_of[:, 1:])
+    up = free[:-1, :] & free[1:, :] & (leaf_of[:-1, :] == leaf_of[1:, :])
+    tail = np.concatenate([ids[:, :-1][across], ids[:-1, :][up]])
+    head = np.concatenate([ids[:, 1:][across], ids[1:, :][up]])
+    links = coo_matrix((np.ones(tail.size, dtype=np.int8), (tail, head)), shape=(count, count))
+    vertices, label = connected_components(links, directed=False)
+    vertex_of = np.full(free.shape, -1, dtype=np.int64)
+    vertex_of[free] = label
+    return vertex_of, int(vertices)
 
 
 def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
@@ -580,7 +646,7 @@ def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
     Return the edge costs of eq. (cost) and the portals, in the order of the CSR data.
 
     Every pair of side-adjacent cells of two vertices is a unit piece of their shared
-    boundary; the portal is the middle of the pieces' span.
+    boundary, all on one line; the portal is the midpoint of the middle piece along it.
     """
     left, right = vertex_of[:, :-1], vertex_of[:, 1:]
     below, above = vertex_of[:-1, :], vertex_of[1:, :]
@@ -602,10 +668,9 @@ def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
     starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]]) if keys.size else \
         np.zeros(0, dtype=np.int64)
     u, v = keys[starts] // count, keys[starts] % count
-    portal = np.stack([
-        (np.minimum.reduceat(x0[order], starts) + np.maximum.reduceat(x1[order], starts)) / 2,
-        (np.minimum.reduceat(y0[order], starts) + np.maximum.reduceat(y1[order], starts)) / 2,
-    ], axis=1) if keys.size else np.zeros((0, 2))
+    # The pieces of a pair come in order along their line: rows, then columns, ascending.
+    middle = order[starts + np.diff(np.r_[starts, keys.size]) // 2]
+    portal = np.stack([(x0[middle] + x1[middle]) / 2, (y0[middle] + y1[middle]) / 2], axis=1)
     cost = resolution * (np.hypot(*(centre[u] - portal).T) * weight[u]
                          + np.hypot(*(portal - centre[v]).T) * weight[v])
     tail, head = np.concatenate([u, v]), np.concatenate([v, u])

@@ -70,28 +70,49 @@ def test_segments_clear_matches_clipping():
     assert 100 < sum(expected) < len(expected) - 100
 
 
-def test_graph_tiles_the_free_cells_and_joins_rectangles_that_share_a_side():
+def test_vertices_are_the_free_components_of_the_leaves_and_edges_join_touching_ones():
     occupancy = floorplan(48, seed=2)
-    graph = LeafGraph.build(abstraction_of(occupancy, D=1.5).leaves, occupancy)
+    leaves = abstraction_of(occupancy, D=1.5).leaves
+    graph = LeafGraph.build(leaves, occupancy)
     blocked = blocked_cells(occupancy)
     assert np.array_equal(graph.vertex_of >= 0, ~blocked)
-    for vertex, (top, left, bottom, right) in enumerate(graph.box):
-        assert (graph.vertex_of[top:bottom, left:right] == vertex).all()
-    assert np.bincount(graph.vertex_of[graph.vertex_of >= 0]).tolist() == \
-        ((graph.box[:, 2] - graph.box[:, 0]) * (graph.box[:, 3] - graph.box[:, 1])).tolist()
+    leaf_of = leaves.index_grid()
+    count = 0
+    for leaf in range(len(leaves)):
+        label = components(blocked | (leaf_of != leaf))
+        for component in range(label.max() + 1):
+            # Each component of a leaf's free cells is exactly one vertex.
+            cells = label == component
+            (vertex,) = np.unique(graph.vertex_of[cells])
+            assert (graph.vertex_of == vertex).sum() == cells.sum()
+            top, left, bottom, right = graph.box[vertex]
+            assert (leaf_of[top:bottom, left:right] == leaf).all()
+            count += 1
+    assert count == graph.num_vertices < len(leaves)
     costs = graph.costs.toarray()
-    for u, (top, left, bottom, right) in enumerate(graph.box):
-        for v, (top2, left2, bottom2, right2) in enumerate(graph.box):
-            rows = min(bottom, bottom2) - max(top, top2)
-            cols = min(right, right2) - max(left, left2)
-            side = (rows > 0 and cols == 0) or (cols > 0 and rows == 0)
-            assert (costs[u, v] > 0) == side
-            if side:
-                portal = np.array([max(left, left2) + max(cols, 0) / 2,
-                                   max(top, top2) + max(rows, 0) / 2])
-                length = np.hypot(*(graph.centre[u] - portal)) * (1 + 0.0) + \
-                    np.hypot(*(portal - graph.centre[v]))
-                assert costs[u, v] == pytest.approx(length)
+    touching = set()
+    height, width = blocked.shape
+    for row in range(height):
+        for col in range(width):
+            for near in ((row + 1, col), (row, col + 1)):
+                if near[0] < height and near[1] < width:
+                    u, v = graph.vertex_of[row, col], graph.vertex_of[near]
+                    if u >= 0 and v >= 0 and u != v:
+                        touching |= {(u, v), (v, u)}
+    assert set(zip(*np.nonzero(costs))) == touching
+    for u, v in touching:
+        # The portal is the middle of a side between a cell of u and a cell of v.
+        (position,) = np.flatnonzero(graph.costs.indices[graph.costs.indptr[u]:
+                                                         graph.costs.indptr[u + 1]] == v)
+        x, y = graph.portal[graph.costs.indptr[u] + position]
+        if x == int(x):
+            sides = {graph.vertex_of[int(y), int(x) - 1], graph.vertex_of[int(y), int(x)]}
+        else:
+            sides = {graph.vertex_of[int(y) - 1, int(x)], graph.vertex_of[int(y), int(x)]}
+        assert sides == {u, v}
+        expected = np.hypot(*(graph.centre[u] - (x, y))) * graph.weight[u] + \
+            np.hypot(*((x, y) - graph.centre[v])) * graph.weight[v]
+        assert costs[u, v] == pytest.approx(expected)
 
 
 def test_plans_are_clear_and_found_exactly_where_the_grid_connects():
