@@ -75,7 +75,10 @@ METHOD = ' '.join([
     'share of the pairs the grid connects that the planner connects; crossings count the paths',
     'that touch a blocked cell, checked on the fine grid; "vs grid" is the mean query time of',
     'the full grid over that of the planner. A query is a single-source Dijkstra',
-    '(scipy.sparse.csgraph), the path extraction and the smoothing.',
+    '(scipy.sparse.csgraph), the path extraction and the smoothing; on the leaf graph, a leg',
+    'through a leaf that a wall cuts is searched over the cells of that leaf, so coarse',
+    'abstractions answer more slowly. A uniform grid without a free block is left out of the',
+    'figure.',
 ])
 
 
@@ -226,9 +229,11 @@ def run_map(name: str, count: int, seed: int, time_limit: float, log) -> list[Ro
                            D_hat=share * tree.I_XY))
         log(rows[-1])
     for factor, vertices in zip(FACTORS, uniform_vertices):
-        rows.append(ib_row(name, f'max_leaves {vertices} (={factor}x)', tree, occupancy,
+        # A uniform grid without a free block is matched by the root alone.
+        count = max(vertices, 1)
+        rows.append(ib_row(name, f'max_leaves {count} (={factor}x)', tree, occupancy,
                            resolution, pairs_cells, pairs_metres, optimum, blocked, time_limit,
-                           max_leaves=max(vertices, 1)))
+                           max_leaves=count))
         log(rows[-1])
     return rows
 
@@ -310,7 +315,7 @@ def targets(rows: list[Row]) -> list[str]:
             better = same.success > other.success or (
                 same.success >= other.success and same.ratio_mean < other.ratio_mean)
             lines.append(f'  - vs uniform {other.budget} ({other.vertices:,} vertices): IB at '
-                         f'max_leaves {other.vertices:,} ({same.vertices:,} vertices) success '
+                         f'{same.budget.split(" (")[0]} ({same.vertices:,} vertices) success '
                          f'{100 * same.success:.0f}% vs {100 * other.success:.0f}%, length '
                          f'{fmt(same.ratio_mean, ".3f")} vs {fmt(other.ratio_mean, ".3f")}: '
                          f'{"better" if better else "NOT better"}.')
@@ -326,8 +331,8 @@ def figure(rows: list[Row], path: Path) -> None:
     fig, axes = plt.subplots(2, len(names), figsize=(4 * len(names), 6.5), squeeze=False)
     for column, name in enumerate(names):
         for planner, style in (('ib', 'o-'), ('uniform', 's--')):
-            chosen = sorted((row for row in rows if row.name == name and row.planner == planner),
-                            key=lambda row: row.vertices)
+            chosen = sorted((row for row in rows if row.name == name and row.planner == planner
+                             and row.vertices), key=lambda row: row.vertices)
             vertices = [row.vertices for row in chosen]
             axes[0, column].plot(vertices, [row.ratio_mean for row in chosen], style,
                                  label=planner)
