@@ -1282,14 +1282,15 @@ class AbstractionNode(Node):
             level = DiagnosticStatus.OK if optimal else DiagnosticStatus.WARN
             # The grids first: markers of many leaves take a while to build and to publish.
             targets = [('grid', name)] + ([('grid', '')] if name and index == 0 else [])
+            # get_plan plans on an abstraction from the moment its grid is out.
+            for _, budget in targets:
+                self._plans.offer(budget, msg, outcome.leaves)
             if not self._emit([(target, grid) for target in targets] + [
                     (self._diagnostic_publisher,
                      self._diagnostics(level, summary, values, name))]):
                 return
             if index == 0:
                 self._served = grid
-            for target in [name] + ([''] if name and index == 0 else []):
-                self._plans.offer(target, msg, outcome.leaves)
             # rclpy's logger wants one severity per call site.
             if optimal:
                 self.get_logger().info(f'Abstracted the {summary}')

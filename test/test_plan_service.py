@@ -167,18 +167,21 @@ def test_refusals_come_with_an_empty_path_and_a_reason(ros):
     assert not ros.set_parameters(plan_lethal=0)[0].successful
 
 
-def test_get_plan_per_named_budget(ros):
+def test_get_plan_per_named_leaf_budget(ros):
     occupancy = floorplan(64, seed=4)
     ros.map_publisher.publish(map_msg(occupancy, 7))
-    ros.start(budgets=[0.5, 4.0], budget_names=['coarse', 'fine'])
-    assert ros.spin_until(lambda: ros.grids)
+    ros.start(budget_mode='leaves', budgets=[40.0, 400.0], budget_names=['coarse', 'fine'])
+    # Each budget's status goes out once get_plan/<name> plans on it.
+    assert ros.spin_until(lambda: any(status.name.endswith('map abstraction fine')
+                                      for array in ros.diagnostics for status in array.status))
     free = np.argwhere(occupancy == 0)
-    for name, budget in (('coarse', 0.5), ('fine', 4.0)):
-        reference = reference_graph(occupancy, D=budget)
+    graphs = {name: reference_graph(occupancy, max_leaves=count)
+              for name, count in (('coarse', 40), ('fine', 400))}
+    assert graphs['coarse'].num_vertices < graphs['fine'].num_vertices
+    for name, reference in graphs.items():
         start, goal = reference.to_metres(free[[0, -1]][:, ::-1] + 0.5)
         path = ros.plan(pose(*start), pose(*goal), name=name)
         np.testing.assert_allclose(poses_of(path), reference.plan(start, goal).poses, atol=1e-9)
-    coarse = reference_graph(occupancy, D=0.5)
-    start, goal = coarse.to_metres(free[[0, -1]][:, ::-1] + 0.5)
+    start, goal = graphs['coarse'].to_metres(free[[0, -1]][:, ::-1] + 0.5)
     np.testing.assert_allclose(poses_of(ros.plan(pose(*start), pose(*goal))),
-                               coarse.plan(start, goal).poses, atol=1e-9)
+                               graphs['coarse'].plan(start, goal).poses, atol=1e-9)
