@@ -377,7 +377,9 @@ def _placed_occupancy(spec: str, p_occupied: np.ndarray) -> tuple[np.ndarray, fl
         return map_data.occupancy, map_data.resolution, map_data.origin
     if spec.startswith('scenario:'):
         return _scenario(spec), SCENARIO_RESOLUTION, (0.0, 0.0, 0.0)
-    return np.rint(100.0 * p_occupied).astype(np.int16), 1.0, (0.0, 0.0, 0.0)
+    # floor, so that 100 p >= lethal exactly where the value is >= lethal (p = 0.57 gives
+    # 56.99999999999999, hence the nudge).
+    return np.floor(100.0 * p_occupied + 1e-9).astype(np.int16), 1.0, (0.0, 0.0, 0.0)
 
 
 def _plan(args: argparse.Namespace) -> int:

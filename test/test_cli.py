@@ -177,6 +177,16 @@ def test_plan_on_npy_and_yaml_maps(tmp_path, capsys):
     assert 'none: ' in capsys.readouterr().out
 
 
+def test_plan_on_npy_blocks_exactly_where_100_p_reaches_lethal(tmp_path, capsys):
+    p = np.zeros((6, 9))
+    p[:, 4] = 0.57
+    np.save(tmp_path / 'line.npy', p)
+    argv = [str(tmp_path / 'line.npy'), '--D', '1', '--start', '1.5', '2.5', '--goal', '7.5',
+            '2.5']
+    assert not run_plan(capsys, *argv, '--lethal', '57')['found']
+    assert run_plan(capsys, *argv, '--lethal', '58')['length'] == pytest.approx(6.0)
+
+
 def test_plan_needs_a_budget_and_points(capsys):
     with pytest.raises(SystemExit):
         cli.main(['plan', 'scenario:terrain:16', '--start', '1', '1', '--goal', '2', '2'])
