@@ -20,7 +20,9 @@ transient local) and publishes, transient local, ``abstract_map`` (the abstracti
 on the map's grid), ``abstract_map_markers`` (RViz markers of the leaves),
 ``information_plane`` (the map's tradeoff curve, a ``std_msgs/Float64MultiArray``) and
 ``/diagnostics`` (one status per solve or error). The ``get_abstract_map`` service
-(``nav_msgs/srv/GetMap``) returns the abstraction last published on ``abstract_map``.
+(``nav_msgs/srv/GetMap``) returns the abstraction last published on ``abstract_map``; the
+``get_plan`` and ``get_plan/<name>`` services (``nav_msgs/srv/GetPlan``) plan on it and on
+each budget's (:mod:`ib_abstraction_ros.plan_service`).
 
 For a fleet, the ``budgets`` parameter gives several budgets at once: each is solved on the
 one tree of the map, whose gains are computed once, and published on
@@ -99,6 +101,7 @@ from .fleet import grid_point
 from .fleet import tradeoff_curve
 from .maps import occupancy_to_probability
 from .maps import UNKNOWN_POLICIES
+from .plan_service import PlanServer
 from .quadtree import Leaves
 from .quadtree import padded_depth
 from .quadtree import QuadTree
@@ -129,7 +132,9 @@ __all__ = [
     'run',
 ]
 
-BUDGET_MODES = ('rate', 'relevance')
+BUDGET_MODES = ('rate', 'relevance', 'leaves')
+# The parameter that holds each budget mode's budget.
+_BUDGET_KEYS = {'rate': 'D', 'relevance': 'D_hat', 'leaves': 'max_leaves'}
 PRIORS = ('uniform', 'focus')
 
 # The QoS of nav2's map_server: a late subscriber still gets the last map.
@@ -231,6 +236,13 @@ def _at_least_one(name: str, value: int) -> str | None:
     return None
 
 
+def _percent(name: str, value: int) -> str | None:
+    """Return why a value is not in 1..100, or None."""
+    if not 1 <= value <= 100:
+        return f'{name} must lie in 1..100, got {value!r}'
+    return None
+
+
 def _budget_values(name: str, value) -> str | None:
     """Return why a list of budgets holds a value that is not a finite number >= 0, or None."""
     for index, budget in enumerate(value or ()):
@@ -287,8 +299,12 @@ _PARAMETERS = {
     'D': _Spec(3.0, 'Rate budget in nats (budget_mode rate): maximise I(T;Y) subject to '
                'I(T;X) <= D.', 'finite, >= 0', _finite_at_least_zero),
     'budget_mode': _Spec('rate', "'rate' maximises I(T;Y) subject to I(T;X) <= D; "
-                         "'relevance' minimises I(T;X) subject to I(T;Y) >= D_hat.",
-                         'one of: rate, relevance', _one_of(*BUDGET_MODES)),
+                         "'relevance' minimises I(T;X) subject to I(T;Y) >= D_hat; 'leaves' "
+                         'maximises I(T;Y) with at most max_leaves leaves over the map.',
+                         'one of: ' + ', '.join(BUDGET_MODES), _one_of(*BUDGET_MODES)),
+    'max_leaves': _Spec(1000, 'Leaf budget (budget_mode leaves): the most leaves over the '
+                        'map, the vertices a planner on the abstraction has.', '>= 1',
+                        _at_least_one),
     'D_hat': _Spec(0.1, 'Relevance floor in nats (budget_mode relevance); at most the '
                    "map's I(X;Y).", 'finite, >= 0', _finite_at_least_zero),
     'unknown_policy': _Spec('probability', "How unknown cells (-1) count: 'probability' "
@@ -318,7 +334,8 @@ _PARAMETERS = {
                              'abstract_map_markers.', ''),
     'budgets': _Spec((), 'Budgets in nats, one abstraction each on abstract_map/<name> and '
                      'abstract_map_markers/<name>, all solved on the one tree of the map: rate '
-                     'budgets D (budget_mode rate) or relevance floors D_hat (relevance). '
+                     'budgets D (budget_mode rate), relevance floors D_hat (relevance) or '
+                     'leaf counts max_leaves (leaves, whole numbers). '
                      'abstract_map carries the first. Empty: the single budget D or D_hat.',
                      'each finite, >= 0', _budget_values, array=Parameter.Type.DOUBLE_ARRAY),
     'budget_names': _Spec((), 'The names of the budgets in the topics abstract_map/<name>; '
@@ -335,6 +352,12 @@ _PARAMETERS = {
     'focus_resolve_distance': _Spec(1.0, 'Metres the focus_pose must move from the focus of '
                                     'the last solve to have the map solved again (prior '
                                     'focus).', 'finite, >= 0', _finite_at_least_zero),
+    'plan_lethal': _Spec(65, 'get_plan: occupancy from which a cell of the map is blocked; '
+                         'no path touches a blocked cell.', 'in 1..100', _percent),
+    'plan_allow_unknown': _Spec(False, 'get_plan: whether paths may cross unknown cells.', ''),
+    'plan_occupancy_weight': _Spec(1.0, 'get_plan: lambda of the edge cost, metres times '
+                                   '(1 + lambda mean occupancy / 100) of the leaves crossed.',
+                                   'finite, >= 0', _finite_at_least_zero),
     'default_map': _Spec(NO_DEFAULT_MAP, f'Built-in map ({", ".join(sorted(SCENARIOS))}; '
                          f'{DEFAULT_MAP_SIZE} x {DEFAULT_MAP_SIZE} cells of '
                          f'{DEFAULT_MAP_RESOLUTION} m in frame {DEFAULT_MAP_FRAME}) abstracted '
@@ -379,6 +402,7 @@ class _Settings:
     focus_floor: float = 0.01
     method: str = 'milp'
     focus: _Focus | None = None
+    max_leaves: int = 1000
 
 
 # The parameters in the settings; the focus comes from focus_pose.
@@ -386,11 +410,14 @@ _SETTINGS = frozenset(field.name for field in fields(_Settings) if field.name in
 
 
 def _budget_settings(settings: _Settings) -> list[_Settings]:
-    """Return the settings of each budget: D (rate) or D_hat (relevance) set to it."""
+    """Return the settings of each budget: D, D_hat or max_leaves, by the mode, set to it."""
     if not settings.budgets:
         return [settings]
-    key = 'D' if settings.budget_mode == 'rate' else 'D_hat'
-    return [dataclasses.replace(settings, **{key: budget}) for budget in settings.budgets]
+    key = _BUDGET_KEYS[settings.budget_mode]
+    # A whole leaf count is an int; solve names any other value as a bad max_leaves.
+    return [dataclasses.replace(settings, **{key: int(budget) if key == 'max_leaves'
+                                             and float(budget).is_integer() else budget})
+            for budget in settings.budgets]
 
 
 def _budget_names(settings: _Settings) -> list[str]:
@@ -440,9 +467,9 @@ def _fallback_tree(tree: QuadTree, settings: _Settings) -> _Outcome:
     It is :func:`~ib_abstraction_ros.solvers.greedy_tree`, with its fractional knapsack
     bound, a relaxation; every ``milp`` solve starts from it too.
     """
-    budget = {'D': settings.D} if settings.budget_mode == 'rate' else {'D_hat': settings.D_hat}
-    greedy = greedy_tree(tree, **budget)
-    objective = greedy.I_Y if settings.budget_mode == 'rate' else greedy.I_X
+    key = _BUDGET_KEYS[settings.budget_mode]
+    greedy = greedy_tree(tree, **{key: getattr(settings, key)})
+    objective = greedy.I_X if settings.budget_mode == 'relevance' else greedy.I_Y
     return _Outcome(leaves=greedy.leaves, I_X=greedy.I_X, I_Y=greedy.I_Y, I_XY=tree.I_XY,
                     H_X=tree.H_X, status='time_limit', bound=greedy.dual_bound,
                     gap=_gap(greedy.dual_bound, objective), fallback=True)
@@ -459,7 +486,8 @@ def _painted(outcome: _Outcome, occupancy: np.ndarray) -> _Outcome:
 def _solved_tree(tree: QuadTree, settings: _Settings, time_limit: float,
                  start: np.ndarray | None = None) -> tuple[_Outcome, np.ndarray | None]:
     """Return the tree of the settings' method and its expanded nodes, or why there is none."""
-    budget = {'D': settings.D} if settings.budget_mode == 'rate' else {'D_hat': settings.D_hat}
+    key = _BUDGET_KEYS[settings.budget_mode]
+    budget = {key: getattr(settings, key)}
     try:
         abstraction = solve(tree, **budget, method=settings.method, time_limit=time_limit,
                             mip_rel_gap=settings.mip_rel_gap, start=start)
@@ -483,7 +511,7 @@ def _preferred(milp: _Outcome, fallback: _Outcome | None, settings: _Settings) -
     """
     if fallback is None or milp.error or milp.status == 'optimal':
         return milp
-    rate = settings.budget_mode == 'rate'
+    rate = settings.budget_mode != 'relevance'
     better = fallback if (fallback.I_Y > milp.I_Y if rate else fallback.I_X < milp.I_X) else milp
     bounds = [outcome.bound for outcome in (milp, fallback) if outcome.bound is not None]
     bound = (min(bounds) if rate else max(bounds)) if bounds else None
@@ -801,7 +829,11 @@ def _infeasibility(outcome: _Outcome, settings: _Settings) -> str | None:
     """Return why a solved tree must not be published, or None."""
     if outcome.status == 'infeasible':
         return 'the solver found no feasible tree'
-    if settings.budget_mode == 'rate':
+    if settings.budget_mode == 'leaves':
+        if not len(outcome.leaves) <= settings.max_leaves:
+            return (f'the solver returned a tree of {len(outcome.leaves)} leaves, over the '
+                    f'budget max_leaves = {settings.max_leaves!r}')
+    elif settings.budget_mode == 'rate':
         if not outcome.I_X <= settings.D * (1.0 + _FEASIBILITY_TOLERANCE):
             return (f'the solver returned a tree of I_X = {outcome.I_X!r} nats, over the budget '
                     f'D = {settings.D!r}')
@@ -856,6 +888,7 @@ class AbstractionNode(Node):
         self._plane_publisher = self._diagnostic_publisher = None
         self._map_subscription = self._pose_subscription = None
         self._map_service = self._default_timer = None
+        self._plans: PlanServer | None = None
         self._bring_up()
 
     def _bring_up(self) -> None:
@@ -912,6 +945,7 @@ class AbstractionNode(Node):
                                                     MAP_QOS)
         self._diagnostic_publisher = self._create_output(DiagnosticArray, '/diagnostics',
                                                          DIAGNOSTICS_QOS)
+        self._plans = PlanServer(self, self._report_plan)
         self._update_outputs(self._settings)
         self._map_subscription = self.create_subscription(OccupancyGrid, 'map', self._on_map,
                                                           MAP_QOS)
@@ -940,6 +974,9 @@ class AbstractionNode(Node):
             self.destroy_timer(self._default_timer)
         if self._map_service is not None:
             self.destroy_service(self._map_service)
+        if self._plans is not None:
+            self._plans.close()
+            self._plans = None
         for subscription in (self._map_subscription, self._pose_subscription):
             if subscription is not None:
                 self.destroy_subscription(subscription)
@@ -1030,6 +1067,7 @@ class AbstractionNode(Node):
     def _update_outputs(self, settings: _Settings) -> None:
         """Have one grid and one marker publisher per budget, and no others."""
         names = _budget_names(settings) if settings.budgets else []
+        self._plans.track(names)
         with self._outputs_lock:
             if list(self._outputs) == names:
                 return
@@ -1298,6 +1336,9 @@ class AbstractionNode(Node):
             level = DiagnosticStatus.OK if optimal else DiagnosticStatus.WARN
             # The grids first: markers of many leaves take a while to build and to publish.
             targets = [('grid', name)] + ([('grid', '')] if name and index == 0 else [])
+            # get_plan plans on an abstraction from the moment its grid is out.
+            for _, budget in targets:
+                self._plans.offer(budget, msg, outcome.leaves)
             if not self._emit([(target, grid) for target in targets] + [
                     (self._diagnostic_publisher,
                      self._diagnostics(level, summary, values, name))]):
@@ -1329,6 +1370,13 @@ class AbstractionNode(Node):
         if self._emit([(self._diagnostic_publisher,
                         self._diagnostics(DiagnosticStatus.ERROR, reason, values, budget))]):
             self.get_logger().error(f'{reason} (budget {budget})' if budget else reason)
+
+    def _report_plan(self, level: bytes, reason: str, values: dict[str, object],
+                     budget: str) -> None:
+        """Publish why a get_plan request has no path."""
+        name = f'{self.get_name()}: plan' + (f' {budget}' if budget else '')
+        self._emit([(self._diagnostic_publisher, conversions.diagnostics(
+            name, level, reason, values, stamp=self.get_clock().now().to_msg()))])
 
     def _report_focus(self, reason: str, frame: str, msg: PoseStamped | None = None) -> None:
         """Log and publish a focus pose problem as an ERROR status, at most once a second."""
@@ -1392,6 +1440,7 @@ class AbstractionNode(Node):
             'map_stamp': _stamp(msg.header), 'map_frame': _frame_text(msg.header.frame_id),
             'map_width': msg.info.width, 'map_height': msg.info.height,
             'budget_mode': settings.budget_mode, 'D': settings.D, 'D_hat': settings.D_hat,
+            'max_leaves': settings.max_leaves,
             'unknown_policy': settings.unknown_policy, 'time_limit': settings.time_limit,
             'prior': settings.prior,
         }
@@ -1416,6 +1465,11 @@ class AbstractionNode(Node):
     def _budget_text(settings: _Settings) -> str:
         """Describe the budget, e.g. 'rate budget D = 3 nats'."""
         rate = settings.budget_mode == 'rate'
+        if settings.budget_mode == 'leaves':
+            counts = ', '.join(f'{name} {budget:g}' for name, budget in
+                               zip(_budget_names(settings), settings.budgets))
+            return (f'leaf budgets max_leaves {counts}' if settings.budgets else
+                    f'leaf budget max_leaves = {settings.max_leaves}')
         if settings.budgets:
             key = 'D' if rate else 'D_hat'
             each = ', '.join(f'{name} {key} = {budget:g}' for name, budget in

@@ -26,6 +26,7 @@ from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import solve
 import numpy as np
 import pytest
+from reference import path_clear
 
 KEYS = {'I_X', 'I_Y', 'I_XY', 'H_X', 'num_leaves', 'status', 'mip_gap', 'seconds', 'leaves'}
 
@@ -58,6 +59,14 @@ def test_relevance_form_and_other_methods(capsys):
         assert other['I_Y'] >= 0.05 - 1e-9 or method == 'relaxation'
     qtree = run_json(capsys, 'scenario:floorplan:40:2', '--method', 'qtree', '--beta', '20')
     assert qtree['mip_gap'] is None
+
+
+def test_leaf_form(capsys):
+    report = run_json(capsys, 'scenario:floorplan:40:2', '--max-leaves', '30')
+    tree = QuadTree.from_grid(*occupancy_to_probability(make_scenario('floorplan', 40, 2)))
+    expected = solve(tree, max_leaves=30)
+    assert report['num_leaves'] == len(expected.leaves) <= 30
+    assert math.isclose(report['I_Y'], expected.I_Y, rel_tol=1e-12)
 
 
 def test_yaml_and_npy_maps(tmp_path, capsys):
@@ -94,6 +103,7 @@ def test_human_summary(capsys):
     (['map.txt', '--D', '1'], 'MAP must be'),
     (['scenario:terrain:16', '--D-hat', '50'], 'exceeds'),
     (['scenario:terrain:16', '--D', '1', '--unknown-probability', '1.5'], 'unknown'),
+    (['scenario:terrain:16', '--max-leaves', '0'], 'max_leaves'),
 ])
 def test_bad_input_is_one_line_and_exit_1(argv, message, capsys):
     assert cli.main(['solve', *argv]) == 1
@@ -123,3 +133,63 @@ def test_console_script_has_no_traceback_and_clean_stdout():
                            'nowhere.yaml', '--D', '1'], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 1 and 'Traceback' not in done.stderr
+
+
+PLAN_KEYS = {'found', 'path', 'length', 'leaves', 'solve_seconds', 'graph_seconds',
+             'query_seconds'}
+
+
+def run_plan(capsys, *argv):
+    assert cli.main(['plan', *argv, '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_plan_on_npy_and_yaml_maps(tmp_path, capsys):
+    p = np.zeros((20, 30))
+    p[:15, 12] = 1.0
+    p[5, 3] = 0.06
+    np.save(tmp_path / 'wall.npy', p)
+    report = run_plan(capsys, str(tmp_path / 'wall.npy'), '--max-leaves', '12',
+                      '--start', '2.5', '3.5', '--goal', '25.5', '3.5')
+    assert set(report) == PLAN_KEYS and report['found']
+    path = np.array(report['path'])
+    assert path[0].tolist() == [2.5, 3.5] and path[-1].tolist() == [25.5, 3.5]
+    assert path_clear(p >= 0.65, path) and any(y > 15 for _, y in path)
+    assert math.isclose(report['length'], np.hypot(*np.diff(path, axis=0).T).sum())
+    assert report['length'] < 2 * math.hypot(10, 12) + 4
+    occupancy = np.rint(100 * p).astype(np.int8)
+    occupancy[15:, 12] = -1
+    yaml_path = tmp_path / 'wall.yaml'
+    save_map(yaml_path, MapData(occupancy, 0.5, (-2.0, 1.0, 0.0)), mode='raw')
+    assert cli.main(['plan', str(yaml_path), '--D', '3', '--start', '-0.5', '2.5', '--goal',
+                     '11', '2.5', '--json']) == 0
+    out, err = capsys.readouterr()
+    closed = json.loads(out)
+    assert not closed['found'] and closed['path'] == [] and closed['length'] == 0
+    assert 'not reachable' in err
+    opened = run_plan(capsys, str(yaml_path), '--D', '3', '--start', '-0.5', '2.5',
+                      '--goal', '11', '2.5', '--allow-unknown')
+    assert opened['found'] and opened['leaves'] > 0
+    cells = (np.array(opened['path']) - (-2.0, 1.0)) / 0.5
+    assert path_clear(occupancy >= 65, cells)
+    assert cli.main(['plan', str(yaml_path), '--D', '3', '--start', '0', '0',
+                     '--goal', '1', '1']) == 0
+    assert 'none: ' in capsys.readouterr().out
+
+
+def test_plan_on_npy_blocks_exactly_where_100_p_reaches_lethal(tmp_path, capsys):
+    p = np.zeros((6, 9))
+    p[:, 4] = 0.57
+    np.save(tmp_path / 'line.npy', p)
+    argv = [str(tmp_path / 'line.npy'), '--D', '1', '--start', '1.5', '2.5', '--goal', '7.5',
+            '2.5']
+    assert not run_plan(capsys, *argv, '--lethal', '57')['found']
+    assert run_plan(capsys, *argv, '--lethal', '58')['length'] == pytest.approx(6.0)
+
+
+def test_plan_needs_a_budget_and_points(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(['plan', 'scenario:terrain:16', '--start', '1', '1', '--goal', '2', '2'])
+    assert cli.main(['plan', 'scenario:terrain:16', '--D', '1', '--start', '1', 'nan',
+                     '--goal', '2', '2']) == 1
+    assert 'NaN' in capsys.readouterr().err

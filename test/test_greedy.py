@@ -161,3 +161,13 @@ def test_greedy_core_matches_the_tree_and_budgets_are_checked():
         greedy_tree(tree, D=-1.0)
     with pytest.raises(InputError):
         greedy_tree(tree)
+
+
+@pytest.mark.parametrize('max_leaves', [1, 4, 30, 200])
+def test_greedy_leaf_form_keeps_to_its_leaves_and_milp_beats_it(max_leaves):
+    tree = QuadTree.from_grid(*occupancy_to_probability(MAPS['slam']))
+    greedy = solve(tree, method='greedy', max_leaves=max_leaves)
+    milp = solve(tree, max_leaves=max_leaves, time_limit=60.0)
+    assert len(greedy.leaves) <= max_leaves and len(milp.leaves) <= max_leaves
+    assert milp.status == 'optimal' and milp.I_Y >= greedy.I_Y
+    assert milp.I_Y <= greedy.dual_bound * (1 + 1e-9)
