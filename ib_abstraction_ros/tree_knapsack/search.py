@@ -47,9 +47,9 @@ _BEAM = 4
 _BEAM_ASSIGNMENTS = 2
 # The best top assignments whose Lagrangian sets are walked on greedily, the most the DFS
 # lists for them, and the sets walked on per assignment and side of the budget.
-_LAGRANGIAN_ASSIGNMENTS = 4
+_LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
-_LAGRANGIAN_STARTS = 2
+_LAGRANGIAN_STARTS = 1
 # Where, as shares of the gap from the bound to the incumbent, the first verification
 # thresholds lie.
 _THRESHOLD_SHARES = tuple(2.0 ** (-step / 2) for step in range(12, 0, -1))
