@@ -38,10 +38,23 @@ Route.  Dijkstra from the start's vertex gives the vertices u_0..u_k; the route 
 start through the portals to the goal, and the leg through u_i from its entry to its exit
 is straight where that touches no blocked cell, and otherwise 8-connected Dijkstra over u_i's
 cells (no corner cutting), which connects them as u_i is connected. Every piece then touches
-only free cells. String pulling joins each pose to the farthest of the next poses that it
-sees inside the corridor: the straight segment between them touches only cells of the
-route's vertices and of their neighbours of no higher weight, so it crosses no blocked cell
-and no costlier space than the route. A route exists exactly where the free cells connect.
+only free cells. A route exists exactly where the free cells connect.
+
+Gates (eq. gate).  The route may cross from u_i to u_i+1 anywhere on their gate: the gapless
+run of unit pieces of their shared boundary that holds the portal, from the midpoint of its
+first piece to that of its last. Every cell beside a gate belongs to u_i or u_i+1, so a
+segment along it is clear, and a path through a gate's end keeps off the run's end.
+
+Smoothing (eqs. funnel, taut).  The funnel algorithm pulls the route taut through its gates
+(the start, the goal and a detour's cell centres are gates of one point): the shortest
+polyline through them, which bends at gate ends, beside the corners of walls, rather than at
+portal midpoints. It is exact where the route's vertices are convex, as free leaves are; a
+funnel segment that is not clear, across a vertex that a wall makes non-convex, is replaced
+by the route's poses between its ends. String pulling then joins each pose of the taut
+polyline, which has a pose wherever it crosses a gate's line, to the farthest of the next
+ones that it sees inside the corridor: the straight segment between them touches only cells
+of the route's vertices and of their neighbours of no higher weight, so it crosses no blocked
+cell and no costlier space than the route.
 """
 
 from dataclasses import dataclass
@@ -56,8 +69,8 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from .errors import InputError
 from .quadtree import Leaves
 
-__all__ = ['blocked_cells', 'grid_graph', 'LeafGraph', 'Plan', 'route_of', 'segments_clear',
-           'string_pull']
+__all__ = ['blocked_cells', 'funnel', 'grid_graph', 'LeafGraph', 'Plan', 'route_of',
+           'segments_clear', 'string_pull']
 
 # The occupancy an allowed unknown cell counts with in the penalty.
 _UNKNOWN_OCCUPANCY = 50
@@ -269,6 +282,71 @@ def string_pull(clear: Callable[[np.ndarray, np.ndarray], np.ndarray], points: n
     return points[kept]
 
 
+def funnel(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the shortest polyline through a sequence of gates, eq. (funnel).
+
+    Gate i is the segment from left[i] to right[i], its ends named as seen going through
+    it; the first and last gates are points. The polyline is pulled taut like a string: from
+    its last corner, the apex, the gates ahead are seen inside a funnel between a left and a
+    right ray, each narrowed to a gate's end while that end lies inside. A gate end beyond
+    the other ray makes that ray's end the next corner (the simple stupid funnel algorithm).
+    Where the gates bound a convex corridor, no shorter polyline goes through them all.
+
+    Parameters
+    ----------
+    left, right : numpy.ndarray
+        (n, 2) ends (x, y) of the gates, n >= 2.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        The (k,) gate of each corner, increasing, and the (k, 2) corners, each a gate end:
+        the first gate's point first, the last one's last.
+
+    """
+    left_x, left_y = left[:, 0].tolist(), left[:, 1].tolist()
+    right_x, right_y = right[:, 0].tolist(), right[:, 1].tolist()
+
+    def turn(apex: int, end: tuple, x: float, y: float) -> float:
+        """Return > 0 where (x, y) lies left of the ray from the apex through an end."""
+        return (end[0] - corners[apex][0]) * (y - corners[apex][1]) - \
+            (end[1] - corners[apex][1]) * (x - corners[apex][0])
+
+    last = len(left_x) - 1
+    corners, gates = [(left_x[0], left_y[0])], [0]
+    left_end = right_end = corners[0]
+    left_gate = right_gate = 0
+    gate = 1
+    while gate <= last:
+        apex = len(corners) - 1
+        new_right = (right_x[gate], right_y[gate])
+        new_left = (left_x[gate], left_y[gate])
+        corner = None
+        if turn(apex, right_end, *new_right) >= 0:
+            if right_end == corners[apex] or turn(apex, left_end, *new_right) < 0:
+                right_end, right_gate = new_right, gate
+            else:
+                corner = left_end, left_gate
+        if corner is None and turn(apex, left_end, *new_left) <= 0:
+            if left_end == corners[apex] or turn(apex, right_end, *new_left) > 0:
+                left_end, left_gate = new_left, gate
+            else:
+                corner = right_end, right_gate
+        if corner is None:
+            gate += 1
+            continue
+        corners.append(corner[0])
+        gates.append(corner[1])
+        left_end = right_end = corner[0]
+        left_gate = right_gate = corner[1]
+        gate = corner[1] + 1
+    if gates[-1] != last:
+        corners.append((left_x[last], left_y[last]))
+        gates.append(last)
+    return np.array(gates, dtype=np.int64), np.array(corners, dtype=float)
+
+
 @dataclass(frozen=True, eq=False)
 class Plan:
     """
@@ -335,6 +413,9 @@ class LeafGraph:
     portal : numpy.ndarray
         (nnz, 2) portal (x, y) in cell units of every stored edge, in the order of
         ``costs.data``.
+    gate : numpy.ndarray
+        (nnz, 2, 2) the ends (x, y) of every stored edge's gate, eq. (gate), in the order
+        of ``costs.data``.
     seconds : float
         Wall time of the build.
 
@@ -350,6 +431,7 @@ class LeafGraph:
     weight: np.ndarray
     costs: csr_matrix
     portal: np.ndarray
+    gate: np.ndarray
     seconds: float
 
     @property
@@ -429,10 +511,10 @@ class LeafGraph:
         penalty = np.where(occupancy[rows, cols] < 0, _UNKNOWN_OCCUPANCY,
                            occupancy[rows, cols]) / 100.0
         weight = 1.0 + occupancy_weight * np.bincount(vertex, penalty, count) / area
-        costs, portal = _edges(vertex_of, centre, weight, resolution)
+        costs, portal, gate = _edges(vertex_of, centre, weight, resolution)
         return cls(shape=(height, width), resolution=resolution, origin=origin,
                    blocked=blocked, vertex_of=vertex_of, box=box, centre=centre, weight=weight,
-                   costs=costs, portal=portal, seconds=time.perf_counter() - started)
+                   costs=costs, portal=portal, gate=gate, seconds=time.perf_counter() - started)
 
     def to_cells(self, points: np.ndarray) -> np.ndarray:
         """Return map-frame points (x, y) in metres as (x, y) in cell units."""
@@ -501,24 +583,73 @@ class LeafGraph:
                               f'{tolerance:g} m of it')
             target = self._vertex_at(end)
         route = route_of(predecessor, source, target)
-        stops = np.concatenate([start_cell[None], self._portals(route[:-1], route[1:]),
-                                end[None]])
+        edge = self._edges_of(route[:-1], route[1:])
+        stops = np.concatenate([start_cell[None], self.portal[edge], end[None]])
         straight = segments_clear(self.blocked, stops[:-1], stops[1:])
-        legs = [stops[:1]]
+        # Every pose has a gate (left end, right end): a point, or its edge's gate.
+        across = self.gate[edge, 1] - self.gate[edge, 0]
+        onward = self.portal[edge] - self.centre[route[:-1]]
+        ahead_left = onward[:, 0] * across[:, 1] - onward[:, 1] * across[:, 0] > 0
+        gates = np.concatenate([np.repeat(start_cell[None, None], 2, 1),
+                                np.where(ahead_left[:, None, None], self.gate[edge, ::-1],
+                                         self.gate[edge]),
+                                np.repeat(end[None, None], 2, 1)])
+        legs, leg_gates = [stops[:1]], [gates[:1]]
         for index, vertex in enumerate(route.tolist()):
             if not straight[index]:
-                legs.append(self._detour(vertex, stops[index], stops[index + 1]))
+                detour = self._detour(vertex, stops[index], stops[index + 1])
+                legs.append(detour)
+                leg_gates.append(np.repeat(detour[:, None], 2, 1))
             legs.append(stops[index + 1:index + 2])
-        points = np.concatenate(legs)
+            leg_gates.append(gates[index + 1:index + 2])
+        points, gates = np.concatenate(legs), np.concatenate(leg_gates)
         if not segments_clear(self.blocked, points[:-1], points[1:]).all():
             # Only a start or goal on the side of a blocked cell touches it.
             return failed('no route: the start or the goal lies on the side of a blocked cell')
         clear = self._corridor_test(route)
-        points = string_pull(clear, string_pull(clear, points))
+        points = string_pull(clear, string_pull(clear, self._taut(clear, points, gates)))
         poses = self.to_metres(points)
         length = float(np.hypot(*np.diff(poses, axis=0).T).sum())
         return Plan(found=True, poses=poses, length=length, reached_goal=reached_goal,
                     reason='', vertices=route, seconds=time.perf_counter() - started)
+
+    def _taut(self, clear: Callable, points: np.ndarray, gates: np.ndarray) -> np.ndarray:
+        """
+        Return the funnel's polyline through the gates of a clear route's poses, eq. (taut).
+
+        A funnel segment that is not clear, in a vertex that a wall makes non-convex, is
+        replaced by the route's poses between its ends: a corner lies on its pose's gate,
+        whose cells are all of the two vertices it joins, so the way to the pose is clear.
+        The polyline is returned with a pose where it crosses each gate's line, so that
+        string pulling may leave it at any gate, as it may leave the route.
+        """
+        index, corners = funnel(gates[:, 0], gates[:, 1])
+        fine = clear(corners[:-1], corners[1:])
+        if not fine.all():
+            pieces, indices = [corners[:1]], [index[:1]]
+            for corner, straight in enumerate(fine.tolist()):
+                if not straight:
+                    pieces.append(points[index[corner]:index[corner + 1] + 1])
+                    indices.append(np.arange(index[corner], index[corner + 1] + 1))
+                pieces.append(corners[corner + 1:corner + 2])
+                indices.append(index[corner + 1:corner + 2])
+            corners, index = np.concatenate(pieces), np.concatenate(indices)
+        # The gates strictly between consecutive poses, and where their lines cut the segment.
+        between = np.maximum(np.diff(index) - 1, 0)
+        segment = np.repeat(np.arange(index.size - 1), between)
+        gate = index[segment] + 1 + _ragged_arange(between)
+        tail, run = corners[segment], corners[segment + 1] - corners[segment]
+        left, along = gates[gate, 0], gates[gate, 1] - gates[gate, 0]
+        across = along[:, 0] * run[:, 1] - along[:, 1] * run[:, 0]
+        offset = along[:, 0] * (left - tail)[:, 1] - along[:, 1] * (left - tail)[:, 0]
+        cut = np.divide(offset, across, out=np.full(across.shape, 0.5),
+                        where=np.abs(across) > _TOUCH)
+        place = np.arange(index.size) + np.r_[0, np.cumsum(between)]
+        taut = np.empty((index.size + segment.size, 2))
+        taut[place] = corners
+        taut[place[segment] + 1 + _ragged_arange(between)] = \
+            tail + np.clip(cut, 0.0, 1.0)[:, None] * run
+        return taut
 
     def _corridor_test(self, route: np.ndarray) -> Callable:
         """
@@ -611,11 +742,11 @@ class LeafGraph:
         best = np.argmin(np.where(usable, gap, np.inf))
         return np.array([centre_x.flat[best], centre_y.flat[best]])
 
-    def _portals(self, tail: np.ndarray, head: np.ndarray) -> np.ndarray:
-        """Return the portal of each edge (tail, head)."""
-        rows = np.repeat(np.arange(self.num_vertices), np.diff(self.costs.indptr))
-        keys = rows * self.num_vertices + self.costs.indices
-        return self.portal[np.searchsorted(keys, tail * self.num_vertices + head)]
+    def _edges_of(self, tail: np.ndarray, head: np.ndarray) -> np.ndarray:
+        """Return the index in ``costs.data`` of each edge (tail, head)."""
+        degree = np.diff(self.costs.indptr)[tail]
+        slots = np.repeat(self.costs.indptr[tail], degree) + _ragged_arange(degree)
+        return slots[self.costs.indices[slots] == np.repeat(head, degree)]
 
 
 def _text(point) -> str:
@@ -643,10 +774,11 @@ def _components(free: np.ndarray, leaf_of: np.ndarray) -> tuple[np.ndarray, int]
 def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
            resolution: float) -> tuple[csr_matrix, np.ndarray]:
     """
-    Return the edge costs of eq. (cost) and the portals, in the order of the CSR data.
+    Return the edge costs of eq. (cost), the portals and gates, in the order of the CSR data.
 
     Every pair of side-adjacent cells of two vertices is a unit piece of their shared
-    boundary, all on one line; the portal is the midpoint of the middle piece along it.
+    boundary, all on one line; the portal is the midpoint of the middle piece along it, and
+    the gate runs between the midpoints of the end pieces of the gapless run holding it.
     """
     left, right = vertex_of[:, :-1], vertex_of[:, 1:]
     below, above = vertex_of[:-1, :], vertex_of[1:, :]
@@ -669,8 +801,17 @@ def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
         np.zeros(0, dtype=np.int64)
     u, v = keys[starts] // count, keys[starts] % count
     # The pieces of a pair come in order along their line: rows, then columns, ascending.
-    middle = order[starts + np.diff(np.r_[starts, keys.size]) // 2]
-    portal = np.stack([(x0[middle] + x1[middle]) / 2, (y0[middle] + y1[middle]) / 2], axis=1)
+    middle = starts + np.diff(np.r_[starts, keys.size]) // 2
+    centre_x, centre_y = (x0[order] + x1[order]) / 2, (y0[order] + y1[order]) / 2
+    portal = np.stack([centre_x[middle], centre_y[middle]], axis=1)
+    # Runs of pieces that follow one another without a gap; the gate spans the middle one's.
+    along = centre_x + centre_y
+    run = np.cumsum(np.r_[True, (keys[1:] != keys[:-1]) | (np.diff(along) != 1)]) - 1
+    run_first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
+    run_last = np.r_[run_first[1:], keys.size] - 1
+    first_piece, last_piece = run_first[run[middle]], run_last[run[middle]]
+    gate = np.stack([np.stack([centre_x[first_piece], centre_y[first_piece]], axis=1),
+                     np.stack([centre_x[last_piece], centre_y[last_piece]], axis=1)], axis=1)
     cost = resolution * (np.hypot(*(centre[u] - portal).T) * weight[u]
                          + np.hypot(*(portal - centre[v]).T) * weight[v])
     tail, head = np.concatenate([u, v]), np.concatenate([v, u])
@@ -678,4 +819,4 @@ def _edges(vertex_of: np.ndarray, centre: np.ndarray, weight: np.ndarray,
     tail, head = tail[order], head[order]
     indptr = np.concatenate([[0], np.cumsum(np.bincount(tail, minlength=count))])
     costs = csr_matrix((np.concatenate([cost, cost])[order], head, indptr), shape=(count, count))
-    return costs, np.concatenate([portal, portal])[order]
+    return costs, np.concatenate([portal, portal])[order], np.concatenate([gate, gate])[order]

@@ -15,11 +15,12 @@
 """The leaf graph and its plans against loop-based references on the fine grid."""
 
 from collections import deque
+import heapq
 import math
 
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.maps import occupancy_to_probability
-from ib_abstraction_ros.planning import blocked_cells, LeafGraph, segments_clear
+from ib_abstraction_ros.planning import blocked_cells, funnel, LeafGraph, segments_clear
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import floorplan
 from ib_abstraction_ros.solvers import solve
@@ -49,6 +50,29 @@ def components(blocked):
     return label
 
 
+def grid_optimum(blocked, start, goal):
+    """Return the 8-connected shortest path between two cells without corner cutting."""
+    height, width = blocked.shape
+    best, queue = {start: 0.0}, [(0.0, start)]
+    while queue:
+        cost, (row, col) = heapq.heappop(queue)
+        if (row, col) == goal:
+            return cost
+        if cost > best[row, col]:
+            continue
+        for step_row in (-1, 0, 1):
+            for step_col in (-1, 0, 1):
+                near = (row + step_row, col + step_col)
+                if not (0 <= near[0] < height and 0 <= near[1] < width) or blocked[near] \
+                        or blocked[row, near[1]] or blocked[near[0], col] or near == (row, col):
+                    continue
+                step = cost + math.hypot(step_row, step_col)
+                if step < best.get(near, math.inf):
+                    best[near] = step
+                    heapq.heappush(queue, (step, near))
+    return math.inf
+
+
 def abstraction_of(occupancy, **budget):
     """Solve an abstraction of an occupancy grid."""
     p_occupied, prior = occupancy_to_probability(occupancy, 'probability', 0.5)
@@ -68,6 +92,62 @@ def test_segments_clear_matches_clipping():
     expected = [path_clear(blocked, np.array([p, q])) for p, q in zip(start, end)]
     assert segments_clear(blocked, start, end).tolist() == expected
     assert 100 < sum(expected) < len(expected) - 100
+
+
+def staircase(rng, count):
+    """Return gates (left, right) between a chain of rectangles going right or up."""
+    low, high = np.zeros(2), rng.uniform(1, 6, 2)
+    left, right = [], []
+    for _ in range(count):
+        axis = int(rng.integers(2))
+        # The next rectangle shares part of the side at high[axis].
+        span = np.sort(rng.uniform(low[1 - axis], high[1 - axis], 2))
+        ends = np.zeros((2, 2))
+        ends[:, axis], ends[:, 1 - axis] = high[axis], span
+        # Going right, the left end is the upper one; going up, the one of smaller x.
+        left.append(ends[1] if axis == 0 else ends[0])
+        right.append(ends[0] if axis == 0 else ends[1])
+        low = ends[0].copy()
+        low[axis] = high[axis]
+        high = ends[1].copy()
+        high[axis] += rng.uniform(0.5, 6)
+    return low, high, np.array(left), np.array(right)
+
+
+def test_funnel_is_the_shortest_polyline_through_the_gates():
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        count = int(rng.integers(1, 9))
+        first, last = rng.uniform(0, 1, 2), None
+        low, high, left, right = staircase(rng, count)
+        last = rng.uniform(low, high)
+        left = np.concatenate([[first], left, [last]])
+        right = np.concatenate([[first], right, [last]])
+        gates, corners = funnel(left, right)
+        length = np.hypot(*np.diff(corners, axis=0).T).sum()
+        # Every corner is an end of its gate, and every gate is crossed in order.
+        assert gates[0] == 0 and gates[-1] == count + 1 and (np.diff(gates) > 0).all()
+        assert all(np.allclose(corner, left[gate]) or np.allclose(corner, right[gate])
+                   for gate, corner in zip(gates, corners))
+        for gate in range(1, count + 1):
+            segment = np.searchsorted(gates, gate, side='right') - 1
+            tail, head = corners[segment], corners[min(segment + 1, len(corners) - 1)]
+            run, across = head - tail, right[gate] - left[gate]
+            # The segment meets the gate: solve tail + s run = left + t across.
+            matrix = np.array([run, -across]).T
+            s, t = np.linalg.lstsq(matrix, left[gate] - tail, rcond=None)[0]
+            assert np.allclose(tail + s * run, left[gate] + t * across, atol=1e-9)
+            assert -1e-9 <= s <= 1 + 1e-9 and -1e-9 <= t <= 1 + 1e-9
+        # Brute force: the shortest path through 201 points of each gate, by layers.
+        fractions = np.linspace(0, 1, 201)[:, None]
+        best, previous = np.zeros(1), first[None]
+        for gate in range(1, count + 2):
+            samples = left[gate] + fractions * (right[gate] - left[gate])
+            steps = np.hypot(*(samples[None] - previous[:, None]).transpose(2, 0, 1))
+            best, previous = (best[:, None] + steps).min(axis=0), samples
+        spacing = max(np.hypot(*(right - left).T).max() / 200, 1e-12)
+        assert length <= best.min() + 1e-9
+        assert length >= best.min() - count * spacing
 
 
 def test_vertices_are_the_free_components_of_the_leaves_and_edges_join_touching_ones():
@@ -110,6 +190,23 @@ def test_vertices_are_the_free_components_of_the_leaves_and_edges_join_touching_
         else:
             sides = {graph.vertex_of[int(y) - 1, int(x)], graph.vertex_of[int(y), int(x)]}
         assert sides == {u, v}
+        # The gate: the gapless run of unit pieces between u and v that holds the portal,
+        # from the middle of its first piece to that of its last.
+        ends = graph.gate[graph.costs.indptr[u] + position]
+        axis = 0 if x == int(x) else 1
+        assert np.allclose(ends[:, axis], (x, y)[axis])
+        steps = np.arange(ends[0, 1 - axis] - 1, ends[1, 1 - axis] + 1.5)
+        pieces = []
+        for step in steps:
+            point = np.array([x, y])
+            point[1 - axis] = step
+            cells = [(int(point[1]), int(point[0]) - 1), (int(point[1]), int(point[0]))] \
+                if axis == 0 else [(int(point[1]) - 1, int(point[0])),
+                                   (int(point[1]), int(point[0]))]
+            pieces.append(all(0 <= r < height and 0 <= c < width for r, c in cells)
+                          and {graph.vertex_of[cell] for cell in cells} == {u, v})
+        assert pieces == [False] + [True] * (len(steps) - 2) + [False]
+        assert ends[0, 1 - axis] <= (x, y)[1 - axis] <= ends[1, 1 - axis]
         expected = np.hypot(*(graph.centre[u] - (x, y))) * graph.weight[u] + \
             np.hypot(*((x, y) - graph.centre[v])) * graph.weight[v]
         assert costs[u, v] == pytest.approx(expected)
@@ -157,6 +254,43 @@ def test_a_wall_inside_one_leaf_is_not_crossed():
     occupancy[13, 8] = 100
     closed = LeafGraph.build(abstraction.leaves, occupancy).plan((2.5, 2.5), (13.5, 2.5))
     assert not closed.found and 'not reachable' in closed.reason
+
+
+def test_paths_bend_at_the_corners_of_a_wall_not_at_portal_midpoints():
+    occupancy = np.zeros((32, 32), dtype=np.int8)
+    occupancy[:20, 14:18] = 100
+    graph = LeafGraph.build(abstraction_of(occupancy, D=100.0).leaves, occupancy)
+    start, goal = (4.5, 4.5), (27.5, 4.5)
+    plan = graph.plan(start, goal)
+    assert plan.found and path_clear(graph.blocked, plan.poses)
+    # Over the wall's top corners (14, 20) and (18, 20): the shortest way, not attained
+    # since touching a corner is crossing; string pulling between portal midpoints alone,
+    # bent at (16, 22.5) and (28.5, 8), made 44.24.
+    shortest = 2 * math.hypot(14 - 4.5, 20 - 4.5) + 4
+    assert shortest < plan.length < 1.02 * shortest
+    assert plan.length < grid_optimum(graph.blocked, (4, 4), (4, 27))
+    assert np.isclose(plan.poses[1:-1, 1], 20, atol=0.5).all()
+
+
+def test_paths_on_the_99_percent_abstraction_are_near_the_grid_optimum():
+    occupancy = floorplan(96, seed=3)
+    blocked = blocked_cells(occupancy)
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy, 'probability', 0.5))
+    graph = LeafGraph.build(solve(tree, D_hat=0.99 * tree.I_XY).leaves, occupancy)
+    rng = np.random.default_rng(0)
+    free = np.argwhere(~blocked)
+    ratios = []
+    while len(ratios) < 30:
+        first, second = (tuple(cell) for cell in free[rng.integers(len(free), size=2)])
+        optimum = grid_optimum(blocked, first, second)
+        if not 10 < optimum < math.inf:
+            continue
+        plan = graph.plan((first[1] + 0.5, first[0] + 0.5), (second[1] + 0.5, second[0] + 0.5))
+        assert plan.found and path_clear(blocked, plan.poses)
+        ratios.append(plan.length / optimum)
+    # 0.969 mean and 1.026 largest; string pulling between portal midpoints alone made 0.982
+    # and 1.055.
+    assert np.mean(ratios) < 0.975 and max(ratios) < 1.04
 
 
 def test_goal_tolerance_ends_at_the_nearest_reachable_cell():
