@@ -48,6 +48,7 @@ from .errors import InputError, SolverError
 from .quadtree import Leaves, level_offset, QuadTree
 from .tree_knapsack import TreeKnapsack
 from .tree_knapsack.greedy import fractional_bound, ratio_greedy
+from .tree_knapsack.levels import Tree
 
 __all__ = [
     'Abstraction',
@@ -202,6 +203,11 @@ def leaf_costs(tree: QuadTree) -> np.ndarray:
             np.clip(cols - 2 * np.arange(count), 0, 2)[None, :]
         tree.level_of(cost, level)[...] = np.maximum(across - 1, 0)
     return cost
+
+
+def _node_costs(tree: QuadTree, max_leaves) -> np.ndarray:
+    """Return the cost of each node in the budget's form: dIx, or the leaves it adds."""
+    return tree.dIx if max_leaves is None else leaf_costs(tree)
 
 
 def _validate_budget(D, D_hat, max_leaves=None) -> tuple[str, float]:
@@ -419,7 +425,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
 
     """
     form, bound = _validate_budget(D, D_hat, max_leaves)
-    node_cost = tree.dIx if max_leaves is None else leaf_costs(tree)
+    node_cost = _node_costs(tree, max_leaves)
     if start is not None and (np.asarray(start).dtype != bool
                               or np.shape(start) != (tree.num_nodes,)):
         raise InputError(f'start must be a boolean mask of the {tree.num_nodes} interior nodes')
@@ -584,11 +590,11 @@ def greedy_tree(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None) -> Abstr
     form, bound = _validate_budget(D, D_hat, max_leaves)
     started = time.perf_counter()
     core = informative_core(tree)
-    cost = core.cost if max_leaves is None else leaf_costs(tree)[core.ids]
+    cost = _node_costs(tree, max_leaves)[core.ids]
     if form == 'relevance':
         bound = _reachable_floor(tree, bound, math.fsum(core.gain))
     expanded = np.zeros(tree.num_nodes, dtype=bool)
-    expanded[core.ids[ratio_greedy(cost, core.gain, core.parent, form, bound)]] = True
+    expanded[core.ids[ratio_greedy(Tree(cost, core.gain, core.parent), form, bound)]] = True
     return _finish(tree, expanded, method='greedy', status='feasible', form=form,
                    dual_bound=fractional_bound(cost, core.gain, form, bound),
                    seconds=time.perf_counter() - started)

@@ -23,6 +23,7 @@ from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import greedy_tree, informative_core, METHODS, solve
 from ib_abstraction_ros.tree_knapsack.greedy import fractional_bound, greedy_order, ratio_greedy
+from ib_abstraction_ros.tree_knapsack.levels import Tree
 import numpy as np
 import pytest
 from test_tree_knapsack import brute_force, closed_sets, random_instance
@@ -71,7 +72,7 @@ def test_greedy_is_the_best_first_walk(form):
         cost, gain, parent = random_instance(rng, trial)
         total = math.fsum(cost if form == 'rate' else gain)
         bound = float(rng.random() * total)
-        chosen = ratio_greedy(cost, gain, parent, form, bound)
+        chosen = ratio_greedy(Tree(cost, gain, parent), form, bound)
         np.testing.assert_array_equal(chosen, best_first(cost, gain, parent, form, bound),
                                       err_msg=f'trial {trial}')
 
@@ -87,7 +88,7 @@ def test_greedy_walks_on_from_a_start(form):
         bound = float(rng.random() * total)
         if form == 'rate':
             bound = max(bound, math.fsum(cost[start]))
-        chosen = ratio_greedy(cost, gain, parent, form, bound, start=start)
+        chosen = ratio_greedy(Tree(cost, gain, parent), form, bound, start=start)
         assert np.all(chosen[start])
         np.testing.assert_array_equal(chosen, best_first(cost, gain, parent, form, bound, start),
                                       err_msg=f'trial {trial}')
@@ -100,7 +101,7 @@ def test_greedy_is_closed_and_feasible_and_its_bound_holds(form):
         cost, gain, parent = random_instance(rng, trial)
         total = math.fsum(cost if form == 'rate' else gain)
         bound = float(rng.random() * total)
-        chosen = ratio_greedy(cost, gain, parent, form, bound)
+        chosen = ratio_greedy(Tree(cost, gain, parent), form, bound)
         assert all(not chosen[i] or chosen[parent[i]] for i in range(1, len(parent)))
         c, g = math.fsum(cost[chosen]), math.fsum(gain[chosen])
         assert c <= bound if form == 'rate' else g >= bound
@@ -119,7 +120,7 @@ def test_greedy_order_puts_every_node_after_its_parent():
     for trial in range(50):
         cost, gain, parent = random_instance(rng, trial)
         rank = np.empty(len(parent), dtype=np.int64)
-        rank[greedy_order(cost, gain, parent)] = np.arange(len(parent))
+        rank[greedy_order(Tree(cost, gain, parent))] = np.arange(len(parent))
         assert np.all(rank[1:] > rank[parent[1:]])
 
 
@@ -154,7 +155,7 @@ def test_greedy_core_matches_the_tree_and_budgets_are_checked():
     tree = QuadTree.from_grid(*occupancy_to_probability(MAPS['terrain64']))
     core = informative_core(tree)
     result = greedy_tree(tree, D=2.0)
-    chosen = ratio_greedy(core.cost, core.gain, core.parent, 'rate', 2.0)
+    chosen = ratio_greedy(Tree(core.cost, core.gain, core.parent), 'rate', 2.0)
     assert math.isclose(result.I_Y, math.fsum(core.gain[chosen]), rel_tol=1e-12)
     assert 'greedy' in METHODS
     with pytest.raises(InputError):

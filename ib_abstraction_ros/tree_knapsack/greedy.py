@@ -29,19 +29,9 @@ import math
 
 import numpy as np
 
+from .levels import Tree
+
 __all__ = ['fractional_bound', 'greedy_order', 'ratio_greedy']
-
-
-def _depths(parent: np.ndarray) -> np.ndarray:
-    """Return the depth of every node of a tree with ``parent[i] < i``, roots at depth 0."""
-    depth = np.zeros(parent.size, np.int64)
-    ancestor = parent.copy()
-    while True:
-        below_root = ancestor >= 0
-        if not below_root.any():
-            return depth
-        depth[below_root] += 1
-        ancestor[below_root] = parent[ancestor[below_root]]
 
 
 def _ratios(cost: np.ndarray, gain: np.ndarray) -> np.ndarray:
@@ -50,17 +40,14 @@ def _ratios(cost: np.ndarray, gain: np.ndarray) -> np.ndarray:
         return np.where(cost > 0, gain / np.where(cost > 0, cost, 1.0), np.inf)
 
 
-def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray,
-                 start: np.ndarray | None = None) -> np.ndarray:
+def greedy_order(tree: Tree, start: np.ndarray | None = None) -> np.ndarray:
     """
     Return the nodes in the greedy's order: bottleneck ratio down, then index.
 
     Parameters
     ----------
-    cost, gain : numpy.ndarray
-        Non-negative cost and gain per node.
-    parent : numpy.ndarray
-        Parent per node, ``parent[i] < i``, -1 at a root.
+    tree : Tree
+        The tree with its non-negative costs and gains.
     start : numpy.ndarray, optional
         An ancestor-closed set already chosen: its nodes count as free, of infinite ratio.
 
@@ -70,40 +57,31 @@ def greedy_order(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray,
         A permutation of the nodes in which every node comes after its parent.
 
     """
-    depth = _depths(parent)
-    bottleneck = _ratios(cost, gain)
+    bottleneck = _ratios(tree.cost, tree.gain)
     if start is not None:
         bottleneck[start] = np.inf
-    by_depth = np.argsort(depth, kind='stable')
-    starts = np.searchsorted(depth[by_depth], np.arange(int(depth.max(initial=0)) + 2))
-    for level in range(1, starts.size - 1):
-        nodes = by_depth[starts[level]:starts[level + 1]]
-        bottleneck[nodes] = np.minimum(bottleneck[nodes], bottleneck[parent[nodes]])
-    return np.lexsort((np.arange(parent.size), -bottleneck))
+    for nodes in tree.levels[1:]:
+        bottleneck[nodes] = np.minimum(bottleneck[nodes], bottleneck[tree.parent[nodes]])
+    return np.lexsort((np.arange(tree.n), -bottleneck))
 
 
-def _with_subtrees(dropped: np.ndarray, parent: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """Return dropped with every descendant of a dropped node; order has parents first."""
+def _with_subtrees(tree: Tree, dropped: np.ndarray) -> np.ndarray:
+    """Return dropped with every descendant of a dropped node."""
     dropped = dropped.copy()
-    has_parent = order[parent[order] >= 0]
-    while True:
-        below = has_parent[dropped[parent[has_parent]] & ~dropped[has_parent]]
-        if below.size == 0:
-            return dropped
-        dropped[below] = True
+    for nodes in tree.levels[1:]:
+        dropped[nodes] |= dropped[tree.parent[nodes]]
+    return dropped
 
 
-def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
-                 bound: float, start: np.ndarray | None = None) -> np.ndarray:
+def ratio_greedy(tree: Tree, form: str, bound: float,
+                 start: np.ndarray | None = None) -> np.ndarray:
     """
     Return the greedy ratio tree of a budget: an ancestor-closed set of nodes.
 
     Parameters
     ----------
-    cost, gain : numpy.ndarray
-        Non-negative cost and gain per node.
-    parent : numpy.ndarray
-        Parent per node, ``parent[i] < i``, -1 at a root.
+    tree : Tree
+        The tree with its non-negative costs and gains.
     form : str
         ``'rate'`` (cost at most ``bound``) or ``'relevance'`` (gain at least ``bound``).
     bound : float
@@ -120,8 +98,9 @@ def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
         floor, every node if none does.
 
     """
-    order = greedy_order(cost, gain, parent, start)
-    chosen = np.zeros(parent.size, bool) if start is None else start.copy()
+    cost, gain = tree.cost, tree.gain
+    order = greedy_order(tree, start)
+    chosen = np.zeros(tree.n, bool) if start is None else start.copy()
     if form != 'rate':
         missing = bound - math.fsum(gain[chosen])
         if missing <= 0:
@@ -133,7 +112,7 @@ def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
         if math.fsum(gain[chosen]) < bound:
             chosen[:] = True
         return chosen
-    dropped = np.zeros(parent.size, bool)
+    dropped = np.zeros(tree.n, bool)
     # Each round takes the longest prefix of the nodes left that fits, then drops the node
     # that did not fit and whatever can no longer fit, with their subtrees.
     while True:
@@ -142,14 +121,14 @@ def ratio_greedy(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: s
         too_big = left[cost[left] > spare * (1.0 - 1e-12)]
         if too_big.size:
             dropped[too_big] = True
-            dropped = _with_subtrees(dropped, parent, order)
+            dropped = _with_subtrees(tree, dropped)
             left = order[~(chosen | dropped)[order]]
         fits = int(np.searchsorted(np.cumsum(cost[left]), spare * (1.0 - 1e-12), 'right'))
         chosen[left[:fits]] = True
         if fits == left.size:
             break
         dropped[left[fits]] = True
-        dropped = _with_subtrees(dropped, parent, order)
+        dropped = _with_subtrees(tree, dropped)
     # A running sum of many costs may round below the exact one: drop the last nodes taken
     # (children come after their parents) until the exactly rounded sum fits.
     taken = order[chosen[order]]

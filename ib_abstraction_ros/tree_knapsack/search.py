@@ -402,8 +402,7 @@ class TreeKnapsack:
                 break
         if incumbent is None:
             incumbent = self._finish(np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
-        ratio_tree = self._finish(ratio_greedy(tree.cost, tree.gain, tree.parent,
-                                               'rate' if rate else 'relevance', budget))
+        ratio_tree = self._finish(ratio_greedy(tree, 'rate' if rate else 'relevance', budget))
         if _feasible(ratio_tree, budget, rate) and _better(ratio_tree, incumbent, rate):
             incumbent = ratio_tree
         started = False
@@ -544,8 +543,8 @@ class TreeKnapsack:
                 walked = walked[np.argsort(-set_gains[walked])][:_LAGRANGIAN_STARTS]
                 trimmed = np.flatnonzero(set_gains >= budget)
                 trimmed = trimmed[np.argsort(set_costs[trimmed])][:_LAGRANGIAN_STARTS]
-            improved = [ratio_greedy(tree.cost, tree.gain, tree.parent, form_name, budget,
-                                     start=sets[:, column]) for column in walked]
+            improved = [ratio_greedy(tree, form_name, budget, start=sets[:, column])
+                        for column in walked]
             improved += [sets[:, column] for column in trimmed]
             for chosen in improved:
                 solution = self._finish(_greedy(tree, chosen, budget, rate))
