@@ -22,10 +22,11 @@ package_name = 'ib_abstraction_ros'
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test']),
+    packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', ['config/abstraction_node.yaml']),
     ],
     python_requires='>=3.11',
     install_requires=[
@@ -70,9 +71,10 @@ setup(
     entry_points={
         'console_scripts': [
             'ib-abstraction = ib_abstraction_ros.cli:main',
-            'abstraction_node = ib_abstraction_ros.startup:abstraction_node',
-            'abstraction_lifecycle_node = ib_abstraction_ros.startup:abstraction_lifecycle_node',
-            'publish_test_grids = ib_abstraction_ros.player:main',
+            'abstraction_node = ib_abstraction_ros.ros.startup:abstraction_node',
+            'abstraction_lifecycle_node = '
+            'ib_abstraction_ros.ros.startup:abstraction_lifecycle_node',
+            'publish_test_grids = ib_abstraction_ros.ros.player:main',
         ],
     },
 )

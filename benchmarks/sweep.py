@@ -26,7 +26,6 @@ side in one run. The report, stamped with commit, date and CPU, is written to ``
 
 import argparse
 from dataclasses import dataclass
-import math
 from pathlib import Path
 import platform
 import statistics

@@ -27,18 +27,28 @@ tree that expands every interior node of levels 0..L-k-1, the full tree cut at l
 k = 0 is the map itself (I_X = H(X), I_Y = I(X;Y)) and k = L the root alone (0, 0). Blocks
 are aligned with the map's low corner, so where a side of the map is not a multiple of 2^k
 the last blocks are cut short by the map's edge.
+
+The **tradeoff curve** (:func:`tradeoff_curve`) is the upper concave hull of the map's
+information plane: the trees that maximise ``I(T;Y) - lambda I(T;X)`` for some multiplier
+lambda > 0, found exactly by the Lagrangian recursion on the informative core. Each is
+rate-optimal at its own budget: the MILP at ``D = I_X`` of a point keeps exactly its I_Y.
 """
 
+import dataclasses
+import heapq
 import math
+import time
 
 import numpy as np
 
 from .errors import InputError
 from .quadtree import level_offset, QuadTree
 from .solvers import Abstraction, convex_relaxation, informative_core, qtree_search, solve
+from .tree_knapsack import TreeKnapsack
 
 __all__ = [
     'COMPARISONS',
+    'TRADEOFF_COLUMNS',
     'default_betas',
     'default_budgets',
     'dominance_pairs',
@@ -47,11 +57,18 @@ __all__ = [
     'milp_curve',
     'qtree_points',
     'relaxation_points',
+    'tradeoff_curve',
     'uniform_points',
     'uniform_tree',
 ]
 
 COMPARISONS = ('qtree', 'relaxation', 'uniform')
+
+# The columns of a tradeoff curve: rate and relevant information in nats, leaves on the map.
+TRADEOFF_COLUMNS = ('I_X', 'I_Y', 'leaves')
+
+# Relative margin by which a Lagrangian tree must beat a chord to be a new hull vertex.
+_HULL_TOLERANCE = 1e-12
 
 
 def kept_share(i_y: float, i_xy: float) -> float:
@@ -346,3 +363,108 @@ def information_plane(tree: QuadTree, *, methods=COMPARISONS, points: int = 41,
     budgets = default_budgets(tree, points) + [point['I_X'] for point in others]
     curve = milp_curve(tree, budgets, time_limit=time_limit, mip_rel_gap=mip_rel_gap)
     return curve + others
+
+
+@dataclasses.dataclass(frozen=True)
+class _Core:
+    """The informative core with its exact Lagrangian solver and each node's leaf count."""
+
+    cost: np.ndarray
+    gain: np.ndarray
+    solver: TreeKnapsack
+    # One less than the number of a node's children that overlap the map.
+    extra_leaves: np.ndarray
+
+
+def _core(tree: QuadTree) -> _Core:
+    """Return the informative core of a tree, ready for the Lagrangian recursion."""
+    core = informative_core(tree)
+    level, row, col = tree.coordinates(core.ids)
+    height, width = tree.shape
+    child = np.left_shift(1, tree.depth - level - 1)
+    rows = (2 * row * child < height).astype(np.int64) + ((2 * row + 1) * child < height)
+    cols = (2 * col * child < width).astype(np.int64) + ((2 * col + 1) * child < width)
+    solver = TreeKnapsack(core.cost, core.gain, core.parent) if core.ids.size else None
+    return _Core(cost=core.cost, gain=core.gain, solver=solver, extra_leaves=rows * cols - 1)
+
+
+def _lagrangian_point(core: _Core, price: float) -> tuple[float, float, float]:
+    """Return (I_X, I_Y, leaves) of the tree maximising z.dIy - price z.dIx."""
+    chosen = core.solver.lagrangian_sets([price])[:, 0]
+    return (math.fsum(core.cost[chosen]), math.fsum(core.gain[chosen]),
+            float(1 + int(core.extra_leaves[chosen].sum())))
+
+
+def tradeoff_curve(tree: QuadTree, max_points: int = 256,
+                   deadline: float | None = None) -> np.ndarray:
+    """
+    Return the vertices of the upper concave hull of a tree's information plane.
+
+    The vertices are found by chord refinement: between two known vertices, the Lagrangian
+    tree at the chord's slope is a new vertex if it lies above the chord, and the chord is a
+    hull edge otherwise. Every vertex is the tree that maximises ``z.dIy - lambda z.dIx`` for
+    some lambda > 0, so no tree of rate at most its I_X keeps more relevant information: the
+    MILP at ``D = I_X`` keeps exactly its I_Y. Between two vertices the MILP's optimum lies
+    between the lower vertex's I_Y and the chord.
+
+    Parameters
+    ----------
+    tree : QuadTree
+        The full tree with its gains.
+    max_points : int
+        The most points returned, >= 2; the longest chords are refined first.
+    deadline : float, optional
+        A ``time.monotonic()`` time after which no chord is refined further.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``float64`` (n, 3), columns :data:`TRADEOFF_COLUMNS`: I_X and I_Y in nats and the
+        number of leaves that overlap the map, by increasing I_X and I_Y. The first row is
+        the root alone, ``(0, 0, 1)``; then come the hull's vertices, the last of them the
+        whole informative core, which keeps all of I(X;Y); the last row is the full tree,
+        ``(H(X), I(X;Y), H W)``. Rows are distinct.
+
+    Raises
+    ------
+    InputError
+        If max_points < 2.
+
+    """
+    if max_points < 2:
+        raise InputError(f'max_points must be at least 2, got {max_points!r}')
+    height, width = tree.shape
+    root = (0.0, 0.0, 1.0)
+    informative = _core(tree)
+    points, full = [root], (tree.H_X, tree.I_XY, float(height * width))
+    if informative.cost.size and tree.I_XY > 0:
+        core = _lagrangian_point(informative, 0.0)
+        # The sums of the core are exact; H(X) and I(X;Y) may differ from them by rounding.
+        full = (max(tree.H_X, core[0]), core[1], full[2])
+        vertices = {root, core}
+        # Refine the longest chord first, in the plane normalised by its extent.
+        scale_x, scale_y = max(core[0], 1e-300), max(core[1], 1e-300)
+
+        def chord(low, high):
+            length = ((high[0] - low[0]) / scale_x) ** 2 + ((high[1] - low[1]) / scale_y) ** 2
+            return (-length, low, high)
+
+        chords = [chord(root, core)]
+        while chords and len(vertices) + 1 < max_points:
+            if deadline is not None and time.monotonic() > deadline:
+                break
+            _, low, high = heapq.heappop(chords)
+            if not (high[0] > low[0] and high[1] > low[1]):
+                continue
+            slope = (high[1] - low[1]) / (high[0] - low[0])
+            middle = _lagrangian_point(informative, slope)
+            margin = _HULL_TOLERANCE * (high[1] + slope * high[0])
+            if (low[0] < middle[0] < high[0]
+                    and middle[1] - slope * middle[0] > low[1] - slope * low[0] + margin):
+                vertices.add(middle)
+                heapq.heappush(chords, chord(low, middle))
+                heapq.heappush(chords, chord(middle, high))
+        points = sorted(vertices)
+    if full != points[-1]:
+        points.append(full)
+    return np.array(points, dtype=np.float64).reshape(-1, len(TRADEOFF_COLUMNS))

@@ -32,7 +32,8 @@ import numpy as np
 from .errors import InputError
 from .information import entropy, mutual_information, relevant_split_information, xlogx
 
-__all__ = ['Leaves', 'QuadTree', 'level_offset', 'padded_depth']
+__all__ = ['Leaves', 'QuadTree', 'leaf_occupancy', 'level_offset', 'padded_depth',
+           'paint_leaves']
 
 
 def padded_depth(shape: tuple[int, int]) -> int:
@@ -221,23 +222,26 @@ class Leaves:
         """
         Return the (H, W) array that holds, in every cell, the index of its leaf.
 
+        It is built coarse to fine over the map's cells only: level k holds the nodes that
+        overlap the map, each level the one above repeated 2 x 2 with its own leaves written
+        in. A leaf's block holds no other leaf, so every cell ends with its leaf's index.
+
         Returns
         -------
         ndarray of int32
             Indices into the leaf arrays.
 
         """
-        side = 1 << self.depth
-        index = np.empty((side, side), dtype=np.int32)
-        for level in np.unique(self.level):
-            count = 1 << int(level)
-            block = side // count
+        height, width = self.shape
+        index = np.full((1, 1), -1, dtype=np.int32)
+        for level in range(self.depth + 1):
+            block = 1 << (self.depth - level)
+            rows, cols = -(-height // block), -(-width // block)
+            if level:
+                index = index.repeat(2, axis=0)[:rows].repeat(2, axis=1)[:, :cols]
             selected = np.flatnonzero(self.level == level)
-            ids = np.full((count, count), -1, dtype=np.int32)
-            ids[self.row[selected] // block, self.col[selected] // block] = selected
-            view = index.reshape(count, block, count, block)
-            np.copyto(view, ids[:, None, :, None], where=ids[:, None, :, None] >= 0)
-        return index[:self.shape[0], :self.shape[1]]
+            index[self.row[selected] // block, self.col[selected] // block] = selected
+        return index
 
     def paint(self, values: np.ndarray) -> np.ndarray:
         """
@@ -550,3 +554,80 @@ class QuadTree:
         level, row, col, size, mass, occupied = (np.concatenate(a) for a in zip(*parts))
         return Leaves(shape=self.shape, depth=self.depth, level=level, row=row, col=col,
                       size=size, mass=mass, occupied=occupied)
+
+
+def leaf_occupancy(leaves: Leaves, occupancy: np.ndarray) -> np.ndarray:
+    """
+    Return the occupancy value each leaf paints.
+
+    Parameters
+    ----------
+    leaves : Leaves
+        The leaves of an abstraction of ``occupancy``.
+    occupancy : numpy.ndarray
+        The source map, (H, W) values in -1..100.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``int8`` per leaf: ``round(100 p(y=1|t))``, or -1 when all of the leaf's map cells are
+        -1 in ``occupancy`` (so also whenever p(t) = 0).
+
+    Raises
+    ------
+    InputError
+        If the leaves belong to a map of another shape.
+
+    """
+    occupancy = np.asarray(occupancy)
+    _check_shape(leaves, occupancy)
+    return _leaf_occupancy(leaves, occupancy, leaves.index_grid())
+
+
+def paint_leaves(leaves: Leaves, occupancy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return each leaf's occupancy value and the grid the leaves paint.
+
+    Parameters
+    ----------
+    leaves : Leaves
+        The leaves of an abstraction of ``occupancy``.
+    occupancy : numpy.ndarray
+        The source map, (H, W) values in -1..100.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        :func:`leaf_occupancy` per leaf, and the (H, W) ``int8`` grid in which each cell
+        holds its leaf's value: the data of the painted ``nav_msgs/OccupancyGrid``.
+
+    Raises
+    ------
+    InputError
+        If the leaves belong to a map of another shape.
+
+    """
+    occupancy = np.asarray(occupancy)
+    _check_shape(leaves, occupancy)
+    index = leaves.index_grid()
+    values = _leaf_occupancy(leaves, occupancy, index)
+    return values, values[index]
+
+
+def _check_shape(leaves: Leaves, occupancy: np.ndarray) -> None:
+    """Raise InputError unless the leaves tile a map of the occupancy grid's shape."""
+    if tuple(leaves.shape) != occupancy.shape:
+        raise InputError(f'the abstraction is of a map of shape {tuple(leaves.shape)}, the '
+                         f'occupancy grid has shape {occupancy.shape}')
+
+
+def _leaf_occupancy(leaves: Leaves, occupancy: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Return :func:`leaf_occupancy` given the leaf index of every cell."""
+    is_known = occupancy >= 0
+    # Every leaf holds a map cell: on a map without unknown cells, every leaf is known.
+    known = np.full(len(leaves), is_known.all())
+    if not known.all():
+        known[index[is_known]] = True
+    values = np.full(len(leaves), -1, dtype=np.int8)
+    values[known] = np.rint(100.0 * leaves.p_occupied[known])
+    return values

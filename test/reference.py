@@ -52,3 +52,12 @@ def path_clear(blocked, points):
                 if segment_touches(p, q, row, col) and (not inside or blocked[row, col]):
                     return False
     return True
+
+
+def reference_index_grid(leaves):
+    """Return the leaf index of every map cell, leaf by leaf: the reference of index_grid."""
+    index = np.full((1 << leaves.depth, 1 << leaves.depth), -1, dtype=np.int32)
+    for leaf in range(len(leaves)):
+        row, col, size = int(leaves.row[leaf]), int(leaves.col[leaf]), int(leaves.size[leaf])
+        index[row:row + size, col:col + size] = leaf
+    return index[:leaves.shape[0], :leaves.shape[1]]

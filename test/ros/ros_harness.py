@@ -1,0 +1,128 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+What the node tests share: a context per test, and a tester node beside the node under test.
+
+Each test has its own context, executor and namespace, so tests cannot hear each other; the
+node's ``/diagnostics`` is remapped into the namespace.
+"""
+
+from contextlib import contextmanager
+import time
+import uuid
+
+from ib_abstraction_ros.ros.node import AbstractionNode
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
+
+# What the tester subscribes with: it keeps the node's latched outputs and a backlog.
+RESULT_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TIMEOUT = 10.0
+
+
+@contextmanager
+def ros_context(monkeypatch, domain_id):
+    """Yield a fresh rclpy context on a domain of its own, discovery on this host only."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@contextmanager
+def harnessed(monkeypatch, domain_id, harness_class):
+    """Yield ``harness_class(context)`` on a fresh context, closed when the test ends."""
+    with ros_context(monkeypatch, domain_id) as context:
+        harness = harness_class(context)
+        try:
+            yield harness
+        finally:
+            harness.close()
+
+
+class NodeHarness:
+    """A tester node in the test's executor, and the node under test once started."""
+
+    def __init__(self, context, prefix):
+        self.context = context
+        self.executor = SingleThreadedExecutor(context=context)
+        self.namespace = f'/{prefix}_' + uuid.uuid4().hex[:12]
+        self.tester = Node('tester', context=context, namespace=self.namespace)
+        self.executor.add_node(self.tester)
+        self.node = None
+        self.client = None
+
+    def start(self, **parameters):
+        """Create the node under test with parameter overrides (no built-in map: the default)."""
+        self.node = AbstractionNode(
+            context=self.context, namespace=self.namespace,
+            parameter_overrides=[Parameter(name, value=value)
+                                 for name, value in parameters.items()],
+            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
+        self.executor.add_node(self.node)
+        self.client = AsyncParameterClient(self.tester, self.node.get_fully_qualified_name())
+        assert self.client.wait_for_services(timeout_sec=TIMEOUT)
+        return self.node
+
+    def spin_until(self, predicate, timeout=TIMEOUT):
+        """Spin until ``predicate()`` holds; return whether it does."""
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def spin_for(self, seconds):
+        """Spin for a while, collecting whatever arrives."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def set_parameters(self, atomically=False, **values):
+        """Set parameters through the node's service; return the results."""
+        parameters = [value if isinstance(value, Parameter) else Parameter(name, value=value)
+                      for name, value in values.items()]
+        call = self.client.set_parameters_atomically if atomically else \
+            self.client.set_parameters
+        future = call(parameters)
+        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+        assert future.done()
+        result = future.result()
+        return [result.result] if atomically else result.results
+
+    def get_parameters(self, *names):
+        """Get parameter values through the node's service."""
+        future = self.client.get_parameters(list(names))
+        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+        assert future.done()
+        return [parameter_value_to_python(value) for value in future.result().values]
+
+    def close(self):
+        """Destroy the nodes and the executor."""
+        if self.node is not None:
+            self.node.destroy_node()
+        self.tester.destroy_node()
+        self.executor.shutdown()
