@@ -37,7 +37,7 @@ import time
 from ib_abstraction_ros import scenarios
 from ib_abstraction_ros.maps import load_map, occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
-from ib_abstraction_ros.solvers import _solve_highs, informative_core, solve
+from ib_abstraction_ros.solvers import informative_core, solve, solve_core_highs
 import numpy as np
 
 SHARES = (0.02, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.75, 0.9, 0.97)
@@ -93,8 +93,8 @@ def highs_seconds(tree: QuadTree, row: BudgetRow, limit: float) -> tuple[float, 
     core = informative_core(tree)
     form = 'rate' if row.form == 'D' else 'relevance'
     start = time.perf_counter()
-    status, _, _ = _solve_highs(core.cost, core.gain, core.parent, form, row.bound, limit,
-                                MIP_REL_GAP, None)
+    status, _, _ = solve_core_highs(core.cost, core.gain, core.parent, form, row.bound, limit,
+                                    MIP_REL_GAP, None)
     return time.perf_counter() - start, status == 'optimal'
 
 

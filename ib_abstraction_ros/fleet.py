@@ -47,7 +47,7 @@ import numpy as np
 from .errors import InputError
 from .quadtree import QuadTree
 from .solvers import informative_core
-from .tree_knapsack import TreeKnapsack
+from .solvers.tree_knapsack import TreeKnapsack
 
 __all__ = [
     'TRADEOFF_COLUMNS',

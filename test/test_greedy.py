@@ -22,8 +22,9 @@ from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import greedy_tree, informative_core, METHODS, solve
-from ib_abstraction_ros.tree_knapsack.greedy import fractional_bound, greedy_order, ratio_greedy
-from ib_abstraction_ros.tree_knapsack.levels import Tree
+from ib_abstraction_ros.solvers.tree_knapsack.greedy import fractional_bound, greedy_order
+from ib_abstraction_ros.solvers.tree_knapsack.greedy import ratio_greedy
+from ib_abstraction_ros.solvers.tree_knapsack.levels import Tree
 import numpy as np
 import pytest
 from test_tree_knapsack import brute_force, closed_sets, random_instance

@@ -22,6 +22,7 @@ from ib_abstraction_ros.errors import InputError, SolverError
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
+from ib_abstraction_ros.solvers.milp import repair_rounded
 import numpy as np
 import pytest
 
@@ -299,9 +300,9 @@ def test_repair_closes_under_ancestors_and_meets_the_budget():
     cost = np.array([1.0, 1.0, 1.0, 1.0, 2.0, 2.0])
     gain = np.array([0.1, 0.2, 0.3, 0.4, 0.1, 0.1])
     chosen = np.array([True, False, True, True, True, True])
-    repaired = solvers._repair(cost, gain, parent, chosen, 'rate', 3.0)
+    repaired = repair_rounded(cost, gain, parent, chosen, 'rate', 3.0)
     assert repaired.tolist() == [True, False, False, False, True, False]
-    floor = solvers._repair(cost, gain, parent, np.zeros(6, dtype=bool), 'relevance', 0.5)
+    floor = repair_rounded(cost, gain, parent, np.zeros(6, dtype=bool), 'relevance', 0.5)
     assert gain[floor].sum() >= 0.5 and floor[0]
 
 

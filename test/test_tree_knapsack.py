@@ -20,8 +20,8 @@ import time
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
-from ib_abstraction_ros.tree_knapsack import bounds, levels, pareto, search
-from ib_abstraction_ros.tree_knapsack import KnapsackResult, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack import bounds, levels, pareto, search
+from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack
 import numpy as np
 import pytest
 

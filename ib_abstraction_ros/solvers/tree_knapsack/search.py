@@ -28,7 +28,7 @@ from .dp import level_dp, reconstruct
 from .greedy import ratio_greedy
 from .levels import ancestor_closed, lagrangian_sets, Tree
 from .top import enumerate_top_assignments, RankedTop, TopAssignment
-from ..errors import InputError
+from ...errors import InputError
 
 # Negative costs or gains of at most this relative size are rounding noise, read as 0.
 _NOISE = 1e-9
