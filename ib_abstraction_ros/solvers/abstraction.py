@@ -15,9 +15,9 @@
 """
 What every solver returns: an :class:`Abstraction`, made by :func:`make_abstraction`.
 
-Before a tree is returned it is checked exactly: closed under ancestors, and within its budget
-by an exactly rounded sum. It is also made minimal: no expanded node's expanded subtree adds
-zero relevant information.
+Each solver keeps its tree within the budget by exactly rounded sums; :func:`make_abstraction`
+then makes it minimal (no expanded node's expanded subtree adds zero relevant information) and
+checks that it is closed under ancestors.
 """
 
 from dataclasses import dataclass
