@@ -44,7 +44,7 @@ import numpy as np
 from .errors import InputError
 from .quadtree import level_offset, QuadTree
 from .solvers import Abstraction, convex_relaxation, informative_core, qtree_search, solve
-from .tree_knapsack import TreeKnapsack
+from .solvers.tree_knapsack import TreeKnapsack
 
 __all__ = [
     'COMPARISONS',
