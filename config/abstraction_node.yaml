@@ -18,7 +18,7 @@ ib_abstraction:
     # finite, > 0
     time_limit: 10.0
     # finite, >= 0
-    mip_rel_gap: 1e-06
+    mip_rel_gap: 1.0e-06
     # one of: milp, milp-full, qtree, relaxation, greedy
     method: 'milp'
     # >= 1

@@ -64,7 +64,11 @@ def _yaml_value(value: object) -> str:
     if isinstance(value, tuple):
         return '[]' if not value else '[' + ', '.join(map(_yaml_value, value)) + ']'
     if isinstance(value, float):
-        return repr(value)
+        # YAML 1.1 (PyYAML) reads 1e-06 as a string; 1.0e-06 is a float to every reader.
+        mantissa, _, exponent = repr(value).partition('e')
+        if '.' not in mantissa:
+            mantissa += '.0'
+        return mantissa + ('e' + exponent if exponent else '')
     return str(value)
 
 

@@ -26,7 +26,9 @@ travels as a ``std_msgs/Float64MultiArray`` of :data:`TRADEOFF_LAYOUT`.
 import array
 from collections.abc import Mapping
 import copy
+import hashlib
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -66,6 +68,7 @@ __all__ = [
     'plan_to_path',
     'leaves_to_markers',
     'leaves_to_occupancy_grid',
+    'map_digest',
     'multiarray_to_tradeoff',
     'occupancy_grid_to_array',
     'tradeoff_to_multiarray',
@@ -542,3 +545,17 @@ def multiarray_to_tradeoff(msg: Float64MultiArray) -> np.ndarray:
     data = np.frombuffer(msg.data, dtype=np.float64) if isinstance(msg.data, array.array) \
         else np.asarray(msg.data, dtype=np.float64)
     return data[msg.layout.data_offset:].reshape(count, columns).copy()
+
+
+def map_digest(msg: OccupancyGrid) -> bytes:
+    """Return a digest of a map's frame, geometry and data; the stamps are left out."""
+    info = msg.info
+    position, orientation = info.origin.position, info.origin.orientation
+    frame = msg.header.frame_id.encode(errors='surrogatepass')
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(struct.pack('<Q', len(frame)) + frame)
+    digest.update(struct.pack('<2I8d', info.width, info.height, info.resolution, position.x,
+                              position.y, position.z, orientation.x, orientation.y,
+                              orientation.z, orientation.w))
+    digest.update(memoryview(msg.data))
+    return digest.digest()

@@ -49,10 +49,8 @@ published whatever fails.
 
 import dataclasses
 import enum
-import hashlib
 import math
 import signal
-import struct
 import threading
 import time
 
@@ -114,20 +112,6 @@ _MAX_SOLVES = 2
 _POLL_PERIOD = 0.005
 # The same focus pose rejection is reported at most this often, in seconds.
 _FOCUS_REPORT_PERIOD = 1.0
-
-
-def _digest(msg: OccupancyGrid) -> bytes:
-    """Return a digest of a map's frame, geometry and data; the stamps are left out."""
-    info = msg.info
-    position, orientation = info.origin.position, info.origin.orientation
-    frame = msg.header.frame_id.encode(errors='surrogatepass')
-    digest = hashlib.blake2b(digest_size=16)
-    digest.update(struct.pack('<Q', len(frame)) + frame)
-    digest.update(struct.pack('<2I8d', info.width, info.height, info.resolution, position.x,
-                              position.y, position.z, orientation.x, orientation.y,
-                              orientation.z, orientation.w))
-    digest.update(memoryview(msg.data))
-    return digest.digest()
 
 
 def _scenario_map(name: str, header: Header) -> OccupancyGrid:
@@ -369,7 +353,7 @@ class AbstractionNode(Node):
         except InputError as error:
             self._report_error(f'map rejected: {error}', msg)
             return
-        digest = _digest(msg)
+        digest = conversions.map_digest(msg)
         if digest == self._latest_digest:
             self.get_logger().debug('The map is unchanged; not solving it again')
             return

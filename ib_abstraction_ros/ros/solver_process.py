@@ -133,12 +133,12 @@ class SolverProcess:
 
     @property
     def pid(self) -> int | None:
-        """The process id, None before the process starts."""
+        """Return the process id, None before the process starts."""
         return self._process.pid
 
     @property
     def exitcode(self) -> int | None:
-        """The exit code, None while the process runs."""
+        """Return the exit code, None while the process runs."""
         return self._process.exitcode
 
     def reap(self) -> None:

@@ -24,6 +24,7 @@ import time
 import uuid
 
 from ib_abstraction_ros.ros.node import AbstractionNode
+from ib_abstraction_ros.ros.qos import result_qos
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -31,13 +32,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy
-from rclpy.qos import QoSProfile
-from rclpy.qos import ReliabilityPolicy
 
 # What the tester subscribes with: it keeps the node's latched outputs and a backlog.
-RESULT_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RESULT_QOS = result_qos(20)
 TIMEOUT = 10.0
 
 

@@ -164,8 +164,21 @@ def test_installed_package_is_imported_from_the_install(install, tmp_path):
     assert Path(result.stdout.strip()).is_relative_to(base)
 
 
-def test_ros2_run_abstracts_a_published_map(install, ros, monkeypatch, tmp_path):
+def installed_parameters_file(install):
+    """Return the parameters file colcon installed to the package's share directory."""
+    path = install[0] / PACKAGE / 'share' / PACKAGE / 'config' / 'abstraction_node.yaml'
+    assert path.is_file()
+    return path
+
+
+@pytest.mark.parametrize('parameters, D', [
+    (['-p', 'D:=2.0'], 2.0),
+    (['--params-file', 'installed'], 3.0),
+], ids=['D-on-the-command-line', 'installed-parameters-file'])
+def test_ros2_run_abstracts_a_published_map(install, ros, monkeypatch, tmp_path, parameters, D):
     path = executable(install, monkeypatch)
+    parameters = [str(installed_parameters_file(install)) if argument == 'installed'
+                  else argument for argument in parameters]
     node, executor = ros
     namespace = '/ros2_run_' + uuid.uuid4().hex[:12]
     occupancy = make_scenario('terrain', 32, seed=4)
@@ -174,7 +187,7 @@ def test_ros2_run_abstracts_a_published_map(install, ros, monkeypatch, tmp_path)
     grids, diagnostics = [], []
     node.create_subscription(OccupancyGrid, f'{namespace}/abstract_map', grids.append, MAP_QOS)
     node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, MAP_QOS)
-    process, _, err = run_node(path, install[1], tmp_path, '-p', 'D:=2.0',
+    process, _, err = run_node(path, install[1], tmp_path, *parameters,
                                '-r', f'__ns:={namespace}', '-r', f'map:={namespace}/grid')
 
     def answered():
@@ -192,7 +205,8 @@ def test_ros2_run_abstracts_a_published_map(install, ros, monkeypatch, tmp_path)
     assert status.level == DiagnosticStatus.OK
     assert status.name == 'ib_abstraction: map abstraction'
     values = {kv.key: kv.value for kv in status.values}
-    abstraction = solve(QuadTree.from_grid(*occupancy_to_probability(occupancy)), D=2.0)
+    assert float(values['D']) == D
+    abstraction = solve(QuadTree.from_grid(*occupancy_to_probability(occupancy)), D=D)
     assert math.isclose(float(values['I_Y']), abstraction.I_Y, rel_tol=1e-8)
     assert list(grid.data) == abstraction.leaves.paint(
         [round(100 * p) for p in abstraction.leaves.p_occupied]).ravel().tolist()
