@@ -42,13 +42,10 @@ from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
-from rclpy.qos import HistoryPolicy
-from rclpy.qos import QoSProfile
-from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from .qos import map_qos
 from .sequences import DEFAULT_FRAME_ID
 from .sequences import DEFAULT_PERIOD
 from .sequences import Entry
@@ -67,7 +64,6 @@ __all__ = [
     'PROGRAM',
     'Playback',
     'main',
-    'map_qos',
 ]
 
 PROGRAM = 'publish_test_grids'
@@ -83,27 +79,6 @@ _SPIN_STEP = 0.05
 # Seconds between a subscription matching and the first map.
 _MATCH_SETTLE = 0.25
 _NS_PER_S = 1_000_000_000
-
-
-def map_qos(volatile: bool = False) -> QoSProfile:
-    """
-    Return the QoS of the map topic: reliable, keep last 1, transient local.
-
-    Parameters
-    ----------
-    volatile : bool
-        Use volatile durability instead, which a transient local subscriber (such as
-        ``abstraction_node`` or nav2) does not match.
-
-    Returns
-    -------
-    rclpy.qos.QoSProfile
-        The profile.
-
-    """
-    durability = DurabilityPolicy.VOLATILE if volatile else DurabilityPolicy.TRANSIENT_LOCAL
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ def map_qos(volatile: bool = False) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
-def result_qos(depth: int) -> QoSProfile:
+def result_qos(depth: int, volatile: bool = False) -> QoSProfile:
     """
     Return the QoS of a client of the node's outputs: reliable, transient local, a backlog.
 
@@ -62,6 +62,8 @@ def result_qos(depth: int) -> QoSProfile:
     ----------
     depth : int
         How many messages of each topic the client keeps.
+    volatile : bool
+        Use volatile durability instead: the client gets only what is sent after it matched.
 
     Returns
     -------
@@ -69,9 +71,9 @@ def result_qos(depth: int) -> QoSProfile:
         The profile; it matches the node's latched outputs and ``/diagnostics``.
 
     """
+    durability = DurabilityPolicy.VOLATILE if volatile else DurabilityPolicy.TRANSIENT_LOCAL
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
 # The QoS of nav2's map_server: a late subscriber still gets the last map.

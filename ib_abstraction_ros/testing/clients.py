@@ -27,10 +27,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy
-from rclpy.qos import HistoryPolicy
-from rclpy.qos import QoSProfile
-from rclpy.qos import ReliabilityPolicy
 
 from ..ros.qos import MAP_QOS
 from ..ros.qos import result_qos
@@ -69,10 +65,8 @@ class SoakClient:
         self.grids: list[tuple[float, OccupancyGrid]] = []
         self.statuses: list[tuple[float, DiagnosticStatus]] = []
         self.node.create_subscription(OccupancyGrid, 'abstract_map', self._on_grid, RESULT_QOS)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, qos)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics,
+                                      result_qos(5000))
         self.publisher = self.node.create_publisher(OccupancyGrid, 'map', MAP_QOS)
         self.parameters = AsyncParameterClient(self.node, f'{namespace}/{node_name}')
 

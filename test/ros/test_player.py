@@ -39,8 +39,9 @@ from ib_abstraction_ros.ros import player
 from ib_abstraction_ros.ros.conversions import occupancy_grid_to_array
 from ib_abstraction_ros.ros.node import AbstractionNode
 from ib_abstraction_ros.ros.player import GridPlayer
-from ib_abstraction_ros.ros.player import map_qos
 from ib_abstraction_ros.ros.player import Playback
+from ib_abstraction_ros.ros.qos import map_qos
+from ib_abstraction_ros.ros.qos import result_qos
 from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid
 from ib_abstraction_ros.ros.sequences import path_sequence
 from ib_abstraction_ros.ros.sequences import scenario_sequence
@@ -54,8 +55,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
-from rclpy.qos import QoSProfile
-from rclpy.qos import ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from ros_harness import ros_context
 
@@ -64,8 +63,7 @@ DOMAIN_ID = 215 + os.getpid() % 17
 TIMEOUT = 20.0
 GRID_TYPE = 'nav_msgs/msg/OccupancyGrid'
 # Keeps every message the player sends, for counting.
-COLLECT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COLLECT_QOS = result_qos(100)
 
 
 def grid_array(message):
@@ -486,8 +484,7 @@ def test_start_paused_waits_for_a_subscriber(make, topic):
 
     def subscribe_later():
         time.sleep(0.5)
-        collectors.append(make(Collector, topic, qos=QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.RELIABLE)))
+        collectors.append(make(Collector, topic, qos=result_qos(10, volatile=True)))
 
     thread = threading.Thread(target=subscribe_later)
     started = time.monotonic()
@@ -503,8 +500,7 @@ def test_start_paused_waits_for_a_subscriber(make, topic):
 
 def test_volatile_player_does_not_match_the_map_qos(make, topic):
     transient = make(Collector, topic)
-    volatile = make(Collector, topic, qos=QoSProfile(
-        depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    volatile = make(Collector, topic, qos=result_qos(10, volatile=True))
     grid_player = make(GridPlayer, topic, volatile=True)
     assert map_qos(volatile=True).durability == DurabilityPolicy.VOLATILE
     assert map_qos().durability == DurabilityPolicy.TRANSIENT_LOCAL
