@@ -16,10 +16,28 @@
 """
 Information-bottleneck quadtree abstractions of occupancy grid maps.
 
-The package reads map_server maps (:mod:`ib_abstraction_ros.maps`), makes synthetic test maps
-(:mod:`ib_abstraction_ros.scenarios`) and computes quadtree abstractions that keep the most
-relevant information under a compression budget. Importing the package loads nothing heavy:
-import the submodules you need.
+Importing the package loads nothing heavy: import the module you need. The numerical core
+uses no ROS:
+
+``quadtree``
+    :class:`~ib_abstraction_ros.quadtree.QuadTree`, the tree of a map and its gains, and the
+    :class:`~ib_abstraction_ros.quadtree.Leaves` of an abstraction.
+``solvers``
+    :func:`~ib_abstraction_ros.solvers.solve` and its methods: the exact tree knapsack, the
+    paper's MILP in HiGHS, Q-tree search, the relaxation and the greedy tree.
+``maps``, ``scenarios``
+    map_server maps, and synthetic test maps.
+``focus``, ``plane``
+    A robot-centred focus, and the information plane with its tradeoff curve.
+``pipeline``
+    The node's solve pipeline without ROS: settings in, abstractions out.
+``planning``
+    Paths planned on the leaves of an abstraction.
+``cli``, ``render``
+    The ``ib-abstraction`` command and its figures.
+
+:mod:`ib_abstraction_ros.ros` holds the nodes and everything that imports rclpy, and
+:mod:`ib_abstraction_ros.testing` what the tests and tools share.
 """
 
 __all__ = ['__version__']
