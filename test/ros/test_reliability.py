@@ -274,12 +274,15 @@ def test_maps_during_a_long_solve_are_coalesced_and_the_newest_is_solved(ros):
         client.publisher.publish(small(sec, 16))
         client.spin_for(0.02)
         most = max(most, len(processes.solver_processes(os.getpid())))
+    published = time.monotonic()
     assert client.spin_until(lambda: client.grid_for(32), TIMEOUT)
     client.spin_for(0.3)
     stamps = [grid.header.stamp.sec for _, grid in client.grids]
     assert stamps[:2] == [1, 2] and stamps[-1] == 32 and stamps == sorted(set(stamps))
     assert most <= 2
-    if float(values(client.status_for(2)[1])['solve_seconds']) > 1.0:
+    # Maps 3..31 all came during the solve of map 2 (a loaded machine may publish them slower
+    # than it solves): each replaced the one before, and only the newest was published.
+    if client.grid_for(2)[0] > published + 0.2:
         assert stamps == [1, 2, 32]
 
 
