@@ -15,7 +15,7 @@
 """
 Planning benchmark: the abstraction's leaf graph against uniform downsampling and the grid.
 
-``python benchmarks/planning.py [--pairs 100] [--doc doc/planning.md]`` from the checkout.
+``python benchmarks/planning.py [--pairs 100] [--doc docs/planning.md]`` from the checkout.
 
 On each map, seeded random start/goal pairs of free cells are planned, in one run, by
 
@@ -382,7 +382,7 @@ def main(argv=None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--time-limit', type=float, default=60.0,
                         help='seconds each exact solve may take')
-    parser.add_argument('--doc', type=Path, default=ROOT / 'doc' / 'planning.md')
+    parser.add_argument('--doc', type=Path, default=ROOT / 'docs' / 'planning.md')
     args = parser.parse_args(argv)
     started = time.perf_counter()
 
