@@ -137,7 +137,8 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest='command', required=True)
     solve_command = commands.add_parser(
         'solve', help='solve one budget and print the abstraction',
-        description='Solve the rate form (--D) or the relevance form (--D-hat).')
+        description='Solve the rate form (--D), the relevance form (--D-hat) or the leaf form '
+                    '(--max-leaves).')
     _map_arguments(solve_command)
     budget = solve_command.add_mutually_exclusive_group()
     budget.add_argument('--D', type=float, metavar='NATS', dest='D',
@@ -148,7 +149,8 @@ def _parser() -> argparse.ArgumentParser:
                         help='leaf budget: maximise I_Y with at most K leaves over the map')
     solve_command.add_argument('--method', choices=METHODS, default='milp')
     solve_command.add_argument('--beta', type=float,
-                               help='Q-tree search trade-off (required by --method qtree)')
+                               help='Q-tree search trade-off I_Y - I_X / beta (--method qtree; '
+                                    'without it, qtree takes the budget instead)')
     solve_command.add_argument('--mip-rel-gap', type=float, default=1e-6)
     solve_command.add_argument('--json', action='store_true',
                                help='print one JSON object instead of a summary')
