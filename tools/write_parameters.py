@@ -26,6 +26,7 @@ from pathlib import Path
 import sys
 
 from ib_abstraction_ros.ros.parameters import markdown_table
+from ib_abstraction_ros.ros.parameters import parameter_text
 from ib_abstraction_ros.ros.parameters import PARAMETERS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,25 +52,9 @@ def parameters_file_text() -> str:
              f'{NODE_NAME}:', '  ros__parameters:']
     for name, spec in PARAMETERS.items():
         lines.append(f'    # {spec.constraints or "true or false"}')
-        lines.append(f'    {name}: {_yaml_value(spec.default)}')
+        value = parameter_text(spec.default)
+        lines.append(f"    {name}: {repr(value) if isinstance(spec.default, str) else value}")
     return '\n'.join(lines) + '\n'
-
-
-def _yaml_value(value: object) -> str:
-    """Return a default as YAML that rcl reads back as the parameter's type."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, str):
-        return f"'{value}'"
-    if isinstance(value, tuple):
-        return '[]' if not value else '[' + ', '.join(map(_yaml_value, value)) + ']'
-    if isinstance(value, float):
-        # YAML 1.1 (PyYAML) reads 1e-06 as a string; 1.0e-06 is a float to every reader.
-        mantissa, _, exponent = repr(value).partition('e')
-        if '.' not in mantissa:
-            mantissa += '.0'
-        return mantissa + ('e' + exponent if exponent else '')
-    return str(value)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -51,6 +51,7 @@ __all__ = [
     'budget_lists',
     'declare_parameters',
     'markdown_table',
+    'parameter_text',
     'parameter_problem',
     'read_settings',
 ]
@@ -208,7 +209,8 @@ PARAMETERS = {
                     'abstract_map_markers/<name>, all solved on the one tree of the map: rate '
                     'budgets D (budget_mode rate), relevance floors D_hat (relevance) or '
                     'leaf counts max_leaves (leaves, whole numbers). '
-                    'abstract_map carries the first. Empty: the single budget D or D_hat.',
+                    'abstract_map carries the first. Empty: the single budget D, D_hat or '
+                    'max_leaves.',
                     'each finite, >= 0', _budget_values, array=Parameter.Type.DOUBLE_ARRAY),
     'budget_names': Spec(_SOLVE.budget_names,
                          'The names of the budgets in the topics abstract_map/<name>; '
@@ -354,9 +356,33 @@ def _type_name(spec: Spec) -> str:
 
 
 def _default_text(spec: Spec) -> str:
-    """Return a spec's default as a ROS parameter value, e.g. 3.0, true, [] or rate."""
-    if isinstance(spec.default, bool):
-        return 'true' if spec.default else 'false'
-    if spec.array is not None:
-        return '[' + ', '.join(map(str, spec.default)) + ']'
-    return str(spec.default)
+    """Return a spec's default as a ROS parameter value, e.g. 3.0, 1.0e-06, true, [] or rate."""
+    return parameter_text(spec.default)
+
+
+def parameter_text(value: object) -> str:
+    """
+    Return a parameter value as YAML that every reader takes back with its type.
+
+    Parameters
+    ----------
+    value : bool, int, float, str or tuple
+        A default of :data:`PARAMETERS`.
+
+    Returns
+    -------
+    str
+        ``true``/``false``, an integer, a float with a point (YAML 1.1 reads ``1e-06`` as a
+        string, ``1.0e-06`` as a float), a string, or a ``[...]`` list of these.
+
+    """
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, tuple):
+        return '[' + ', '.join(map(parameter_text, value)) + ']'
+    if isinstance(value, float):
+        mantissa, _, exponent = repr(value).partition('e')
+        if '.' not in mantissa:
+            mantissa += '.0'
+        return mantissa + ('e' + exponent if exponent else '')
+    return str(value)
