@@ -53,7 +53,7 @@ def parameters_file_text() -> str:
     for name, spec in PARAMETERS.items():
         lines.append(f'    # {spec.constraints or "true or false"}')
         value = parameter_text(spec.default)
-        lines.append(f"    {name}: {repr(value) if isinstance(spec.default, str) else value}")
+        lines.append(f'    {name}: {repr(value) if isinstance(spec.default, str) else value}')
     return '\n'.join(lines) + '\n'
 
 
