@@ -478,7 +478,7 @@ def tradeoff_to_multiarray(points: np.ndarray) -> Float64MultiArray:
     n and stride 3 n, ``dim[1]`` is labelled ``I_X,I_Y,leaves``, of size and stride 3, and
     ``data_offset`` is 0. Point i is ``data[3 i:3 i + 3]``: I(T;X) and I(T;Y) in nats and
     the number of leaves on the map, as from
-    :func:`~ib_abstraction_ros.fleet.tradeoff_curve`.
+    :func:`~ib_abstraction_ros.plane.tradeoff_curve`.
 
     Parameters
     ----------

@@ -139,5 +139,5 @@ if __name__ == '__main__':
     # As for the node module: solver processes must not run this file as their main module.
     sys.modules[__name__].__spec__ = None
     del sys.modules[__name__].__file__
-    from ib_abstraction_ros.lifecycle_node import main as _main
-    sys.exit(_main())
+    from ib_abstraction_ros.ros.startup import abstraction_lifecycle_node
+    sys.exit(abstraction_lifecycle_node())

@@ -15,7 +15,7 @@
 """
 ``publish_test_grids``: play a timed sequence of occupancy grid maps, like ``ros2 bag play``.
 
-The maps come from :mod:`ib_abstraction_ros.sequences`: a built-in scenario, map_server YAML
+The maps come from :mod:`ib_abstraction_ros.ros.sequences`: a built-in scenario, map_server YAML
 files or rosbag2 recordings. :class:`GridPlayer` publishes them on ``map`` with the map QoS
 (reliable, transient local, depth 1), waits for the subscription to match before the first
 one, keeps their timing (divided by a speed factor), logs one line per map and lets the
