@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-What the tests and the tools share: a fault corpus, node processes, a client over DDS.
+What the tests and the tools share: faults, node processes, a client over DDS, reports.
 
 ``faults``
     Malformed and good ``OccupancyGrid`` messages, the parameter values a node must refuse,
@@ -22,4 +22,6 @@ What the tests and the tools share: a fault corpus, node processes, a client ove
     A node in a process of its own, and its process tree, memory and solver processes.
 ``clients``
     A client node that publishes maps, sets parameters and keeps the node's outputs.
+``report``
+    The stamp (commit, date, CPU) and the Markdown page of every benchmark and soak tool.
 """
