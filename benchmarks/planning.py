@@ -37,11 +37,9 @@ blocked cell. The table goes to a doc page stamped with commit, date and CPU, th
 
 import argparse
 from dataclasses import dataclass
-import datetime
 import math
 from pathlib import Path
 import platform
-import subprocess
 import sys
 import time
 
@@ -51,6 +49,9 @@ from ib_abstraction_ros.planning import route_of, string_pull
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import floorplan, SCENARIO_RESOLUTION
 from ib_abstraction_ros.solvers import solve
+from ib_abstraction_ros.testing.report import command_line
+from ib_abstraction_ros.testing.report import stamp
+from ib_abstraction_ros.testing.report import write_page
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
@@ -238,30 +239,6 @@ def run_map(name: str, count: int, seed: int, time_limit: float, log) -> list[Ro
     return rows
 
 
-def cpu() -> str:
-    """Return the CPU model."""
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                return line.split(':', 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or 'unknown'
-
-
-def commit() -> str:
-    """Return the checkout's commit, marked when the tree has changes."""
-    try:
-        head = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'],
-                              capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(['git', '-C', str(ROOT), 'status', '--porcelain', '--',
-                                'ib_abstraction_ros', 'benchmarks'],
-                               capture_output=True, text=True, check=True).stdout.strip()
-        return head + (' (with uncommitted changes)' if dirty else '')
-    except (OSError, subprocess.CalledProcessError):
-        return 'unknown'
-
-
 def fmt(value, spec: str) -> str:
     """Format a value, '-' for None or NaN."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
@@ -349,16 +326,13 @@ def figure(rows: list[Row], path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
-def write_doc(rows: list[Row], doc: Path, figure_path: Path, pairs: int, seconds: float) -> None:
+def write_doc(rows: list[Row], doc: Path, figure_path: Path, command: str, measured: str,
+              pairs: int, seconds: float) -> None:
     """Write the doc page: stamp, table, targets and figure."""
-    stamp = (f'Written by `benchmarks/planning.py` at commit {commit()} on '
-             f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, CPU '
-             f'{cpu()}, Python {platform.python_version()}, NumPy {np.__version__}; '
-             f'{pairs} seeded start/goal pairs per map, {seconds / 60:.1f} min in all.')
-    text = [
-        '# Planning on the abstraction',
-        '',
-        stamp,
+    setting = (f'Python {platform.python_version()}, NumPy {np.__version__}; {pairs} seeded '
+               f'start/goal pairs per map, {seconds / 60:.1f} min in all.')
+    write_page(doc, 'Planning on the abstraction', command, measured, [
+        setting,
         '',
         METHOD,
         '',
@@ -369,9 +343,7 @@ def write_doc(rows: list[Row], doc: Path, figure_path: Path, pairs: int, seconds
         *targets(rows),
         '',
         f'![length ratio and success against vertices]({figure_path.name})',
-        '',
-    ]
-    doc.write_text('\n'.join(text))
+    ])
 
 
 def main(argv=None) -> int:
@@ -384,7 +356,7 @@ def main(argv=None) -> int:
                         help='seconds each exact solve may take')
     parser.add_argument('--doc', type=Path, default=ROOT / 'docs' / 'planning.md')
     args = parser.parse_args(argv)
-    started = time.perf_counter()
+    started, measured = time.perf_counter(), stamp(ROOT)
 
     def log(row: Row) -> None:
         print(f'{row.name:>15} {row.planner:>8} {row.budget:>26} V {row.vertices:>9,} '
@@ -397,7 +369,8 @@ def main(argv=None) -> int:
         rows += run_map(name, args.pairs, args.seed, args.time_limit, log)
     figure_path = args.doc.with_suffix('.png')
     figure(rows, figure_path)
-    write_doc(rows, args.doc, figure_path, args.pairs, time.perf_counter() - started)
+    write_doc(rows, args.doc, figure_path, command_line('python benchmarks/planning.py', argv),
+              measured, args.pairs, time.perf_counter() - started)
     print(f'wrote {args.doc} and {figure_path}')
     return 0
 

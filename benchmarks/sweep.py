@@ -27,9 +27,7 @@ side in one run. The report, stamped with commit, date and CPU, is written to ``
 import argparse
 from dataclasses import dataclass
 from pathlib import Path
-import platform
 import statistics
-import subprocess
 import sys
 import time
 
@@ -37,13 +35,19 @@ from ib_abstraction_ros import scenarios
 from ib_abstraction_ros.maps import load_map, occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core, solve, solve_core_highs
+from ib_abstraction_ros.testing.report import command_line
+from ib_abstraction_ros.testing.report import page
+from ib_abstraction_ros.testing.report import stamp
+from ib_abstraction_ros.testing.report import write_page
 import numpy as np
 
 SHARES = (0.02, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.75, 0.9, 0.97)
 # Realistic maps must be proven within 2 s; quantised noise within a 1 % gap after 1 s.
 INSTANCES = ('slam-256', 'slam-512', 'terrain-256', 'terrain-512', 'noise-256',
              'tb3_sandbox', 'depot', 'warehouse', 'terrain-128', 'floorplan-2048')
-MAPS = Path(__file__).resolve().parents[1].parent / 'shared' / 'maps'
+ROOT = Path(__file__).resolve().parent.parent
+MAPS = ROOT.parent / 'shared' / 'maps'
+TITLE = 'Every budget: the sweep of the exact solver'
 PROOF_SECONDS = 2.0
 ANYTIME_SECONDS = 1.0
 SLOWEST = 5
@@ -97,23 +101,6 @@ def highs_seconds(tree: QuadTree, row: BudgetRow, limit: float) -> tuple[float, 
     return time.perf_counter() - start, status == 'optimal'
 
 
-def stamp() -> str:
-    """Return the commit, date and CPU the figures were measured on."""
-    try:
-        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
-                                text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = 'unknown'
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open('/proc/cpuinfo') as info:
-            cpu = next(line.split(':', 1)[1].strip() for line in info
-                       if line.startswith('model name'))
-    except (OSError, StopIteration):
-        pass
-    return f'commit {commit}, {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, {cpu}'
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the sweep, print its rows as they come and write the report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
@@ -123,8 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--highs-limit', type=float, default=60.0)
     parser.add_argument('--out', type=Path, default=None, help='the Markdown report')
     args = parser.parse_args(argv)
-    lines = [f'Measured by `python benchmarks/sweep.py`: {stamp()}.', '',
-             '| instance | size | core | p50 s | p90 s | max s | proven in 2 s | unproven | '
+    measured = stamp(ROOT)
+    lines = ['| instance | size | core | p50 s | p90 s | max s | proven in 2 s | unproven | '
              'worst gap | worst gap at 1 s | 5 slowest: ours s | HiGHS s | ratio |',
              '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
     details = ['', '| instance | budget | seconds | status | gap | gap at 1 s | objective |',
@@ -156,11 +143,11 @@ def main(argv: list[str] | None = None) -> int:
             f'{">" if capped else ""}{highs_total:.2f} | '
             f'{">" if capped else ""}{highs_total / max(ours, 1e-9):.1f}x |')
         print(lines[-1], flush=True)
-    report = '\n'.join(lines + details) + '\n'
+    command = command_line('python benchmarks/sweep.py', argv)
     if args.out:
-        args.out.write_text(report)
+        write_page(args.out, TITLE, command, measured, lines + details)
     else:
-        sys.stdout.write(report)
+        sys.stdout.write(page(TITLE, command, measured, lines + details))
     return 0
 
 

@@ -23,10 +23,13 @@ flood of malformed maps; bad parameters through the ``SetParameters`` services, 
 ``ros2 param`` does; solver failures (a relevance floor above I(X;Y), a solver process
 killed by SIGSEGV); maps on short time limits; 1024 x 1024 maps at 10 Hz for 60 s; parameter
 calls during a long solve; and at last SIGINT during a solve. It samples the node's VmRSS
-from ``/proc`` throughout, prints a table of figures and exits 1 if any check failed.
-``--quick`` runs a small version of every phase in about a minute.
+from ``/proc`` throughout, prints a table of figures and exits 1 if any check failed. The
+page of its figures and checks, stamped with commit, date and CPU, is written to ``--out``
+(``docs/soak.md`` by default). ``--quick`` runs a small version of every phase in about a
+minute.
 """
 import argparse
+from dataclasses import asdict
 from dataclasses import dataclass
 from dataclasses import field
 import json
@@ -59,12 +62,37 @@ from ib_abstraction_ros.testing.faults import SOAK_D
 from ib_abstraction_ros.testing.processes import NodeProcess
 from ib_abstraction_ros.testing.processes import process_tree
 from ib_abstraction_ros.testing.processes import rss_kib
+from ib_abstraction_ros.testing.report import command_line
+from ib_abstraction_ros.testing.report import markdown_table
+from ib_abstraction_ros.testing.report import stamp
+from ib_abstraction_ros.testing.report import write_page
 from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import rclpy
 from rclpy.context import Context
 from std_msgs.msg import Header
+
+ROOT = Path(__file__).resolve().parent.parent
+PHASES = ' '.join([
+    'The node runs as a process of its own (`python -m ib_abstraction_ros.node`, on its own',
+    'ROS domain id and namespace), attacked from a client node over DDS in turn by: a seeded',
+    'corpus of malformed maps interleaved with good maps, each good abstraction checked cell',
+    'by cell against the core library; a flood of malformed maps; bad parameters through the',
+    '`SetParameters` services; solver failures (a relevance floor above I(X;Y), a solver',
+    'process killed by SIGSEGV); maps under short time limits; large maps at 10 Hz while solves',
+    'outlast the period; parameter calls during a long solve; and SIGINT during a solve. The',
+    "node's VmRSS is sampled from `/proc` throughout.",
+])
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check of a soak run: what it asserts, whether it passed, and what was seen."""
+
+    name: str
+    passed: bool
+    detail: str
 
 
 @dataclass
@@ -76,17 +104,17 @@ class SoakReport:
     ----------
     figures : dict
         Measured figures by name, in the order measured.
-    checks : list of tuple
-        (name, passed, detail) of every check.
+    checks : list of Check
+        Every check, in the order made.
 
     """
 
     figures: dict[str, object] = field(default_factory=dict)
-    checks: list[tuple[str, bool, str]] = field(default_factory=list)
+    checks: list[Check] = field(default_factory=list)
 
     def check(self, name: str, passed: bool, detail: str = '') -> bool:
         """Record a check."""
-        self.checks.append((name, bool(passed), detail))
+        self.checks.append(Check(name, bool(passed), detail))
         print(f'  [{"ok" if passed else "FAIL"}] {name}' + (f': {detail}' if detail else ''),
               flush=True)
         return bool(passed)
@@ -94,7 +122,20 @@ class SoakReport:
     @property
     def passed(self) -> bool:
         """Whether every check passed."""
-        return all(passed for _, passed, _ in self.checks)
+        return all(check.passed for check in self.checks)
+
+    def page_body(self) -> list[str]:
+        """Return the lines of the soak's page after its stamp: phases, figures, checks."""
+        passed = sum(check.passed for check in self.checks)
+        return [PHASES, '', f'**{passed} of {len(self.checks)} checks passed.**', '',
+                '## Figures', '',
+                *markdown_table(['figure', 'value'],
+                                [[name, '-' if value is None else value]
+                                 for name, value in self.figures.items()]),
+                '', '## Checks', '',
+                *markdown_table(['check', 'result', 'detail'],
+                                [[check.name, 'pass' if check.passed else '**FAIL**',
+                                  check.detail or '-'] for check in self.checks])]
 
 
 def _corpus(client: SoakClient, node: NodeProcess, report: SoakReport, count: int,
@@ -532,25 +573,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--load-time-limit', type=float, default=10.0,
                         help="the node's time_limit during the load, in seconds (default 10)")
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
+    parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'soak.md',
+                        help='the Markdown page of the figures and checks (default '
+                        'docs/soak.md)')
     parser.add_argument('--command', nargs='+',
                         help='start the node with this command instead of python -m '
                         'ib_abstraction_ros.node, e.g. abstraction_node')
     args = parser.parse_args(argv)
-    start = time.monotonic()
+    start, measured = time.monotonic(), stamp(ROOT)
     report = run(args.domain_id, args.seed, args.quick, args.command, args.load_time_limit)
     report.figures['soak duration (s)'] = round(time.monotonic() - start, 1)
     width = max(len(name) for name in report.figures)
     print('\nFigures')
     for name, value in report.figures.items():
         print(f'  {name:<{width}}  {value}')
-    failed = [name for name, passed, _ in report.checks if not passed]
+    failed = [check.name for check in report.checks if not check.passed]
     print(f'\n{len(report.checks) - len(failed)} of {len(report.checks)} checks passed'
           + ''.join(f'\n  FAILED: {name}' for name in failed))
     if args.json:
         args.json.write_text(json.dumps({
             'figures': report.figures,
-            'checks': [{'name': name, 'passed': passed, 'detail': detail}
-                       for name, passed, detail in report.checks]}, indent=2))
+            'checks': [asdict(check) for check in report.checks]}, indent=2))
+    write_page(args.out, 'Soak of abstraction_node', command_line(parser.prog, argv), measured,
+               report.page_body())
+    print(f'wrote {args.out}')
     return 0 if report.passed else 1
 
 

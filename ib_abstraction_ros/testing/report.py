@@ -29,7 +29,7 @@ import time
 
 import ib_abstraction_ros
 
-__all__ = ['command_line', 'cpu_model', 'markdown_table', 'stamp', 'write_page']
+__all__ = ['command_line', 'cpu_model', 'markdown_table', 'page', 'stamp', 'write_page']
 
 # The code whose figures a page holds: a change here marks the commit as not the measured one.
 MEASURED = ('ib_abstraction_ros', 'benchmarks', 'tools')
@@ -113,7 +113,8 @@ def markdown_table(header: list[str], rows: list[list[object]]) -> list[str]:
     header : list of str
         The column names.
     rows : list of list
-        The cells of each row, written with ``str``.
+        The cells of each row, written with ``str``; a ``|`` in a cell is escaped and a line
+        break becomes a space.
 
     Returns
     -------
@@ -121,20 +122,23 @@ def markdown_table(header: list[str], rows: list[list[object]]) -> list[str]:
         The header line, the rule and one line per row.
 
     """
-    if any(len(row) != len(header) for row in rows):
-        raise ValueError(f'a row has not the {len(header)} cells of the header {header}')
-    return ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header),
-            *('| ' + ' | '.join(map(str, row)) + ' |' for row in rows)]
+    def line(cells: list[object]) -> str:
+        return '| ' + ' | '.join(str(cell).replace('|', '\\|').replace('\n', ' ')
+                                 for cell in cells) + ' |'
+
+    for row in rows:
+        if len(row) != len(header):
+            raise ValueError(f'the row {row} has {len(row)} cells, the header {header} has '
+                             f'{len(header)}')
+    return [line(header), '|' + ' --- |' * len(header), *map(line, rows)]
 
 
-def write_page(path: Path, title: str, command: str, measured: str, body: list[str]) -> None:
+def page(title: str, command: str, measured: str, body: list[str]) -> str:
     """
-    Write a tool's Markdown page: its title, the measured-by line, then its body.
+    Return a tool's Markdown page: its title, the measured-by line, then its body.
 
     Parameters
     ----------
-    path : Path
-        The page; its folder is made if need be.
     title : str
         The page's heading.
     command : str
@@ -144,7 +148,27 @@ def write_page(path: Path, title: str, command: str, measured: str, body: list[s
     body : list of str
         The lines of the page after the measured-by line.
 
+    Returns
+    -------
+    str
+        The page, ending in one newline.
+
+    """
+    return '\n'.join([f'# {title}', '', f'Measured by `{command}`: {measured}.', '',
+                      *body]).rstrip('\n') + '\n'
+
+
+def write_page(path: Path, title: str, command: str, measured: str, body: list[str]) -> None:
+    """
+    Write :func:`page` to ``path``, making its folder if need be.
+
+    Parameters
+    ----------
+    path : Path
+        The page.
+    title, command, measured, body
+        As for :func:`page`.
+
     """
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text('\n'.join([f'# {title}', '', f'Measured by `{command}`: {measured}.', '',
-                               *body]).rstrip('\n') + '\n')
+    path.write_text(page(title, command, measured, body))

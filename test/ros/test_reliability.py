@@ -21,6 +21,7 @@ marked ``soak`` run the soak script itself (minutes):
 ``python -m pytest test/ros/test_reliability.py --soak``.
 """
 
+import json
 import math
 import os
 from pathlib import Path
@@ -346,9 +347,14 @@ def test_python_m_runs_the_node_and_a_bad_parameter_exits_1():
 
 @pytest.mark.soak
 def test_soak_script_passes_every_check(tmp_path):
-    figures = tmp_path / 'figures.json'
+    figures, page = tmp_path / 'figures.json', tmp_path / 'soak.md'
     root = Path(__file__).resolve().parents[2]
     result = subprocess.run([sys.executable, str(root / 'tools' / 'soak.py'), '--json',
-                             str(figures), '--domain-id', str(DOMAIN_ID)],
+                             str(figures), '--out', str(page), '--domain-id', str(DOMAIN_ID)],
                             capture_output=True, text=True, timeout=1800, cwd=root)
     assert result.returncode == 0, result.stdout[-5000:] + result.stderr[-5000:]
+    checks = json.loads(figures.read_text())['checks']
+    text = page.read_text()
+    assert text.splitlines()[2].startswith('Measured by `python tools/soak.py --json ')
+    assert f'**{len(checks)} of {len(checks)} checks passed.**' in text
+    assert all(f'\n| {check["name"]} | pass | ' in text for check in checks)
