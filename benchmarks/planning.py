@@ -368,6 +368,7 @@ def main(argv=None) -> int:
     for name in args.maps:
         rows += run_map(name, args.pairs, args.seed, args.time_limit, log)
     figure_path = args.doc.with_suffix('.png')
+    figure_path.parent.mkdir(parents=True, exist_ok=True)
     figure(rows, figure_path)
     write_doc(rows, args.doc, figure_path, command_line('python benchmarks/planning.py', argv),
               measured, args.pairs, time.perf_counter() - started)
