@@ -20,7 +20,7 @@ import time
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
-from ib_abstraction_ros.tree_knapsack import bounds, levels, pareto, search
+from ib_abstraction_ros.tree_knapsack import bounds, levels, pareto, search, top
 from ib_abstraction_ros.tree_knapsack import KnapsackResult, TreeKnapsack
 import numpy as np
 import pytest
@@ -247,6 +247,53 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
                                      ch_g, tree.cost, tree.gain, outside, fc)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_top_assignments_are_every_closed_top_set_that_reaches(seed):
+    # The enumeration against every ancestor-closed subset of the top tree, each bounded whole.
+    rng = np.random.default_rng(500 + seed)
+    for trial in range(12):
+        n = int(rng.integers(2, 40))
+        parent = random_tree(rng, n)
+        tree = levels.Tree(rng.random(n) * (rng.random(n) < 0.9), rng.random(n) ** 3, parent)
+        lams = bounds.coarse_grid(tree)
+        q_plus, outside = tree.lagrangian(lams)
+        top_level = int(rng.integers(0, tree.level_count))
+        while tree.levels_up_to(top_level) > 12:
+            top_level -= 1
+        top_nodes = np.flatnonzero(tree.level <= top_level)
+        slot = np.full(n, -1)
+        slot[top_nodes] = np.arange(top_nodes.size)
+        masks = closed_sets(np.r_[-1, slot[parent[top_nodes[1:]]]])
+        row_of = {tuple(mask): row for row, mask in enumerate(masks)}
+        for form in ('rate', 'relevance'):
+            budget = rng.random() * (tree.cost.sum() if form == 'rate' else tree.gain.sum())
+            objective = bounds.Objective(tree, form, budget, lams, q_plus, outside, None)
+            whole = np.array([bounds.top_bound(objective, *bounds.top_value(
+                tree, q_plus, top_level, mask)) for mask in masks]) - objective.rounding
+            rate = form == 'rate'
+            finite = whole[np.isfinite(whole)]
+            thresholds = [None] + ([float(np.quantile(finite, 0.5))] if finite.size else [])
+            for threshold in thresholds:
+                reaches = (np.isfinite(whole) if threshold is None else
+                           whole >= threshold - objective.tolerance if rate else
+                           whole <= threshold + objective.tolerance)
+                listed = top.enumerate_top_assignments(objective, top_level, threshold,
+                                                       limit=10 ** 6)
+                rows = [row_of[tuple(ranked.mask)] for ranked in listed]
+                assert sorted(rows) == list(np.flatnonzero(reaches))
+                got = np.array([ranked.bound for ranked in listed])
+                assert np.array_equal(got, np.sort(got)[::-1] if rate else np.sort(got))
+                assert np.allclose(got, whole[rows], rtol=1e-12, atol=1e-12)
+                best_bound, best_mask = top.enumerate_top_assignments(
+                    objective, top_level, threshold, limit=10 ** 6, best_only=True)
+                if not listed:
+                    assert best_bound is None and best_mask is None
+                    continue
+                assert best_bound == pytest.approx(listed[0].bound, rel=1e-12, abs=1e-12)
+                assert whole[row_of[tuple(best_mask)]] == pytest.approx(best_bound, rel=1e-12,
+                                                                        abs=1e-12)
 
 
 @pytest.mark.parametrize('rel_gap', [1e-6, 1e-3, 0.05])

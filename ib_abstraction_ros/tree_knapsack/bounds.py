@@ -166,24 +166,31 @@ class Objective:
         return kept
 
 
-def top_bound(objective: Objective, cost: float, gain: float, roots_value: np.ndarray) -> float:
+def top_bound(objective: Objective, cost: float | np.ndarray, gain: float | np.ndarray,
+              roots_value: np.ndarray) -> float | np.ndarray:
     """
-    Bound a partial top assignment: upper bound on gain (rate), lower bound on cost (relevance).
+    Bound partial top assignments: upper bound on gain (rate), lower bound on cost (relevance).
 
-    cost and gain are the totals of its chosen top nodes, roots_value the sum of Q+ over the
-    subtrees still open, per multiplier.
+    cost and gain are the totals of their chosen top nodes, roots_value the sum of Q+ over the
+    subtrees still open, per multiplier: scalars and a vector of K for one assignment (a float
+    is returned), or vectors of S and an (S, K) array for S of them (S bounds are returned).
     """
     lams = objective.lams
     budget = objective.budget
+    single = np.ndim(roots_value) == 1
+    cost, gain = np.atleast_1d(cost), np.atleast_1d(gain)
+    roots_value = np.atleast_2d(roots_value)
     if objective.form == 'rate':
-        if cost > budget:
-            return -math.inf
-        return gain + float(np.min(lams * (budget - cost) + roots_value))
-    if (objective.zero.size
-            and gain + roots_value[objective.zero[0]] < budget - 1e-11 * objective.gain_scale):
-        return math.inf
-    need = float(np.max((budget - gain - roots_value[objective.positive]) * objective.inverse))
-    return cost + max(need, 0.0)
+        bounds = gain + (lams * (budget - cost[:, None]) + roots_value).min(1)
+        bounds[cost > budget] = -math.inf
+    else:
+        need = ((budget - gain[:, None] - roots_value[:, objective.positive])
+                * objective.inverse).max(1)
+        bounds = cost + np.maximum(need, 0.0)
+        if objective.zero.size:
+            bounds[gain + roots_value[:, objective.zero[0]]
+                   < budget - 1e-11 * objective.gain_scale] = math.inf
+    return float(bounds[0]) if single else bounds
 
 
 def coarse_grid(tree: Tree) -> np.ndarray:

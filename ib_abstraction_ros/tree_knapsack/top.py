@@ -138,66 +138,93 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
                               limit: int = _ASSIGNMENT_LIMIT, best_only: bool = False
                               ) -> list[RankedTop] | tuple[float | None, np.ndarray | None]:
     """
-    Enumerate the top assignments whose bound can reach threshold, by DFS over the top tree.
+    Enumerate the top assignments whose bound can reach threshold, a top node at a time.
 
-    The top assignments are the ancestor-closed subsets of {level <= top_level}. Returns the
-    list of RankedTop, best first, or with best_only the pair (bound, mask) of the best one,
-    (None, None) if none. Raises OverflowError if the DFS grows beyond limit.
+    The top assignments are the ancestor-closed subsets of {level <= top_level}. The partial
+    assignments are branched on the top nodes in preorder, all of them at once: a node whose
+    parent is chosen is taken or left, each branch kept if its bound reaches threshold, in the
+    order of a depth-first search (taken first). With best_only, threshold rises to the best
+    bound of a complete assignment at hand: each partial one, its open nodes left. Returns
+    the list of RankedTop, best first, or with best_only the pair (bound, mask) of the best
+    one, (None, None) if none. Raises OverflowError if more than limit assignments reach
+    threshold, or more than twice limit branches are kept.
     """
     tree = objective.tree
     top = np.flatnonzero(tree.level <= top_level)
-    top_size = top.size
-    index_of = {int(node): index for index, node in enumerate(top)}
-    children = [[] for _ in range(top_size)]
+    slot = np.full(tree.n, -1, np.int64)
+    slot[top] = np.arange(top.size)
+    parent_slot = np.where(top > 0, slot[tree.parent[top]], -1)
+    q_plus = objective.q_plus
+    # Per top node, the Q+ of its children: all of them, and those inside the top tree.
+    children = np.zeros((top.size, q_plus.shape[1]))
+    top_children = np.zeros((top.size, q_plus.shape[1]))
     for depth in range(1, min(top_level + 2, tree.level_count)):
         nodes = tree.levels[depth]
-        for child, parent in zip(nodes.tolist(), tree.parent[nodes].tolist()):
-            children[index_of[parent]].append(child)
-    parent_index = np.array([index_of[int(tree.parent[node])] if node != 0 else -1
-                             for node in top])
-    q_plus = objective.q_plus
+        np.add.at(children, slot[tree.parent[nodes]], q_plus[nodes])
+        if depth <= top_level:
+            np.add.at(top_children, slot[tree.parent[nodes]], q_plus[nodes])
     rate = objective.form == 'rate'
     tolerance = objective.tolerance
-    found = []
-    chosen = np.zeros(top_size, bool)
-    visits = 0
 
-    def reaches(bound: float) -> bool:
+    def reaching(bounds: np.ndarray, threshold: float | None) -> np.ndarray:
         if threshold is None:
-            return bound > -math.inf if rate else bound < math.inf
-        return bound >= threshold - tolerance if rate else bound <= threshold + tolerance
+            return bounds > -math.inf if rate else bounds < math.inf
+        return bounds >= threshold - tolerance if rate else bounds <= threshold + tolerance
 
-    def descend(index: int, cost: float, gain: float, roots_value: np.ndarray) -> None:
-        nonlocal threshold, visits
-        visits += 1
-        if len(found) > limit or visits > 2 * limit:
-            raise OverflowError
+    # The partial assignments: chosen top nodes, their totals, the Q+ of the open subtrees
+    # and, of those, the Q+ of the open top nodes not yet branched on.
+    chosen = np.zeros((1, top.size), bool)
+    cost, gain = np.zeros(1), np.zeros(1)
+    roots_value = q_plus[0][None, :].copy()
+    pending = roots_value.copy()
+    branches = 1
+    for index, node in enumerate(top.tolist()):
         check_deadline(objective.deadline)
-        while index < top_size and not (index == 0 or chosen[parent_index[index]]):
-            index += 1
-        if index == top_size:
-            # Bounds as proofs: a relevance bound less the rounding it may carry.
-            bound = top_bound(objective, cost, gain, roots_value) - objective.rounding
-            found.append(RankedTop(bound, chosen.copy(), cost, gain))
-            if best_only and (threshold is None
-                              or (bound > threshold if rate else bound < threshold)):
-                threshold = bound
-            return
-        node = int(top[index])
-        with_value = (roots_value - q_plus[node]
-                      + sum(q_plus[child] for child in children[index])
-                      if children[index] else roots_value - q_plus[node])
-        with_cost, with_gain = cost + tree.cost[node], gain + tree.gain[node]
-        if reaches(top_bound(objective, with_cost, with_gain, with_value)):
-            chosen[index] = True
-            descend(index + 1, with_cost, with_gain, with_value)
-            chosen[index] = False
-        without_value = roots_value - q_plus[node]
-        if reaches(top_bound(objective, cost, gain, without_value)):
-            descend(index + 1, cost, gain, without_value)
-
-    descend(0, 0.0, 0.0, q_plus[0].copy())
-    found.sort(key=lambda ranked: -ranked.bound if rate else ranked.bound)
+        is_open = (np.ones(cost.size, bool) if index == 0
+                   else chosen[:, parent_slot[index]])
+        rows = np.flatnonzero(is_open)
+        if rows.size == 0:
+            continue
+        left_value = roots_value[rows] - q_plus[node]
+        taken_value = left_value + children[index]
+        taken_cost, taken_gain = cost[rows] + tree.cost[node], gain[rows] + tree.gain[node]
+        take = reaching(top_bound(objective, taken_cost, taken_gain, taken_value), threshold)
+        leave = reaching(top_bound(objective, cost[rows], gain[rows], left_value), threshold)
+        branches += int(take.sum() + leave.sum())
+        if branches > 2 * limit:
+            raise OverflowError
+        # Each open row becomes its taken and its left branch, in this order, if kept.
+        first, second = ~is_open, np.zeros(cost.size, bool)
+        first[rows], second[rows] = take, leave
+        kept = np.stack([first, second], 1).ravel()
+        source = np.repeat(np.arange(cost.size), 2)[kept]
+        branch = np.tile([1, 2], cost.size)[kept] * is_open[source]   # 0: not open here
+        open_row = np.full(cost.size, -1, np.int64)
+        open_row[rows] = np.arange(rows.size)
+        taken, left = branch == 1, branch == 2
+        chosen, cost, gain = chosen[source], cost[source], gain[source]
+        roots_value, pending = roots_value[source], pending[source]
+        chosen[taken, index] = True
+        cost[taken] = taken_cost[open_row[source[taken]]]
+        gain[taken] = taken_gain[open_row[source[taken]]]
+        roots_value[taken] = taken_value[open_row[source[taken]]]
+        roots_value[left] = left_value[open_row[source[left]]]
+        pending[taken | left] -= q_plus[node]
+        pending[taken] += top_children[index]
+        if best_only and cost.size:
+            complete = top_bound(objective, cost, gain, roots_value - pending)
+            best = float(complete.max() if rate else complete.min())
+            if threshold is None or (best > threshold if rate else best < threshold):
+                threshold = best
+            alive = reaching(top_bound(objective, cost, gain, roots_value), threshold)
+            chosen, cost, gain = chosen[alive], cost[alive], gain[alive]
+            roots_value, pending = roots_value[alive], pending[alive]
+    if cost.size > limit:
+        raise OverflowError
+    # Bounds as proofs: a relevance bound less the rounding it may carry.
+    bounds = top_bound(objective, cost, gain, roots_value) - objective.rounding
+    order = np.argsort(-bounds if rate else bounds, kind='stable')
     if best_only:
-        return (found[0].bound, found[0].mask) if found else (None, None)
-    return found
+        return (float(bounds[order[0]]), chosen[order[0]]) if order.size else (None, None)
+    return [RankedTop(float(bounds[row]), chosen[row], float(cost[row]), float(gain[row]))
+            for row in order]
