@@ -348,8 +348,10 @@ def test_any_start_leaves_the_optimum():
 
 
 def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
-    # Every verification tries the incumbent early; the first try runs out of its budget.
-    monkeypatch.setattr(search, '_FLAT_RUNS', math.inf)
+    # Every verification tries the incumbent early (its run predicted to take as long as the
+    # last one inside, with no cap on the share); the first try runs out of its budget.
+    monkeypatch.setattr(search, '_WINDOW_POWER', (0.0, 0.0))
+    monkeypatch.setattr(search, '_INCUMBENT_SHARE', math.inf)
     attempt = TreeKnapsack._attempt
     budgets = []
 
@@ -363,9 +365,9 @@ def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatc
         bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
         budgets.clear()
         result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(search, '_FLAT_RUNS', 0.0)
+        monkeypatch.setattr(search, '_INCUMBENT_SHARE', 0.0)
         plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(search, '_FLAT_RUNS', math.inf)
+        monkeypatch.setattr(search, '_INCUMBENT_SHARE', math.inf)
         assert result.optimal and plain.optimal
         assert result.value == plain.value == result.bound
     assert budgets

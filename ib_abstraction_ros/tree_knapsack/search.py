@@ -50,14 +50,19 @@ _BEAM_ASSIGNMENTS = 2
 _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
-# Where, as shares of the gap from the bound to the incumbent, the first verification
-# thresholds lie.
-_THRESHOLD_SHARES = tuple(2.0 ** (-step / 2) for step in range(12, 0, -1))
-# A run inside the bound that takes at most this multiple of the one before costs about the
-# same.
-_FLAT_RUNS = 1.3
-# Runs at the incumbent may take at most this share of the time of the runs inside.
+# The window of a verification run: the distance from its threshold to the bound. The first
+# is this share of the gap from the bound to the incumbent; each next one grows by the factor
+# that should make its run take about _RUN_GROWTH times as long, within _WINDOW_STEPS.
+_FIRST_SHARE = 2.0 ** -6
+_RUN_GROWTH = 2.0
+_WINDOW_STEPS = (2.0 ** 0.25, 4.0)
+# A run's time grows about as a power of its window, measured on the last two runs; the
+# prediction of the run at the incumbent takes the power within these limits.
+_WINDOW_POWER = (1.0, 3.0)
+# Runs at the incumbent may take at most this share of the time of the runs inside, and are
+# given this multiple of their predicted time.
 _INCUMBENT_SHARE = 0.5
+_PREDICTION_SLACK = 2.0
 
 
 @dataclass(frozen=True)
@@ -572,39 +577,55 @@ class TreeKnapsack:
         Prove the incumbent optimal within rel_gap, or find the optimum.
 
         A run at a threshold t finds the optimum if it reaches t, and proves that it does not
-        otherwise. Runs at thresholds near the bound prune far more, so the thresholds go from
-        just inside the bound out towards the incumbent. Where the runs cost about the same
-        whatever the threshold, the incumbent is likely optimal and a run at it (less rel_gap)
-        ends the solve: it is tried between them, stopped after a budget that doubles each
-        time, with at most _INCUMBENT_SHARE of the time of the runs inside. pool lists the
-        top assignments that reach the incumbent, or is None if there are too many: each run
-        then lists its own.
+        otherwise. Runs at thresholds near the bound prune far more, so the windows (from the
+        bound to the threshold) grow from _FIRST_SHARE of the gap out towards the incumbent,
+        each by the factor that should double the time of the run, the time taken as a power
+        of the window measured on the last two runs. A run at the incumbent (less rel_gap)
+        ends the solve whichever way it goes, as it finds the optimum if the incumbent is not:
+        its time is predicted the same way, and it is tried between the runs inside once that
+        is no more than the time they took, given _PREDICTION_SLACK times the prediction and at
+        most _INCUMBENT_SHARE of the time of the runs inside in all. pool lists the top
+        assignments that reach the incumbent, or is None if there are too many: each run then
+        lists its own.
         """
         value = _value(best, rate)
         gap = best_bound - value if rate else value - best_bound
         at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
-        shares = [share for share in _THRESHOLD_SHARES
-                  if share * gap < abs(at_incumbent - best_bound)]
-        times = []
-        spent_incumbent = time_budget = 0.0
+        incumbent_window = abs(at_incumbent - best_bound)
+        window = _FIRST_SHARE * gap
+        times, windows = [], []
+        spent_incumbent = 0.0
         while True:
-            incumbent = not shares or (
-                len(times) >= 2 and times[-1] <= _FLAT_RUNS * times[-2]
-                and spent_incumbent <= _INCUMBENT_SHARE * sum(times))
+            power, predicted = 1.0, math.inf
+            if len(times) >= 2:
+                power = (math.log(max(times[-1], 1e-9) / max(times[-2], 1e-9))
+                         / math.log(windows[-1] / windows[-2]))
+                least, most = _WINDOW_POWER
+                predicted = (times[-1] * (incumbent_window / windows[-1])
+                             ** min(max(power, least), most))
+            if times:
+                least, most = _WINDOW_STEPS
+                window = windows[-1] * min(max(_RUN_GROWTH ** (1.0 / max(power, 1e-9)), least),
+                                           most)
+            inside = window < incumbent_window
+            time_budget = _PREDICTION_SLACK * predicted
+            incumbent = not inside or (
+                predicted <= sum(times)
+                and spent_incumbent + time_budget <= _INCUMBENT_SHARE * sum(times))
             started = time.monotonic()
             if incumbent:
                 threshold = at_incumbent
-                time_budget = max(2.0 * time_budget, 3.0 * times[-1]) if shares else math.inf
-                solution = self._attempt(objective, time_budget, top_level, threshold, budget,
-                                         rate, pool)
+                solution = self._attempt(objective, time_budget if inside else math.inf,
+                                         top_level, threshold, budget, rate, pool)
                 spent_incumbent += time.monotonic() - started
                 if solution is False:
+                    spent_incumbent = math.inf          # the prediction failed: no more tries
                     continue
             else:
-                share = shares.pop(0)
-                threshold = best_bound - share * gap if rate else best_bound + share * gap
+                threshold = best_bound - window if rate else best_bound + window
                 solution = self._run(objective, top_level, threshold, budget, rate, pool=pool)
                 times.append(time.monotonic() - started)
+                windows.append(window)
             if solution is not None:
                 if _better(solution, best, rate):
                     best = solution
