@@ -584,9 +584,9 @@ class TreeKnapsack:
         ends the solve whichever way it goes, as it finds the optimum if the incumbent is not:
         its time is predicted the same way, and it is tried between the runs inside once that
         is no more than the time they took, given _PREDICTION_SLACK times the prediction and at
-        most _INCUMBENT_SHARE of the time of the runs inside in all. pool lists the top
-        assignments that reach the incumbent, or is None if there are too many: each run then
-        lists its own.
+        most _INCUMBENT_SHARE of the time of the runs inside in all; once a try runs out of its
+        time, the next is the ladder's last. pool lists the top assignments that reach the
+        incumbent, or is None if there are too many: each run then lists its own.
         """
         value = _value(best, rate)
         gap = best_bound - value if rate else value - best_bound
@@ -594,7 +594,7 @@ class TreeKnapsack:
         incumbent_window = abs(at_incumbent - best_bound)
         window = _FIRST_SHARE * gap
         times, windows = [], []
-        spent_incumbent = 0.0
+        spent_incumbent, mispredicted = 0.0, False
         while True:
             power, predicted = 1.0, math.inf
             if len(times) >= 2:
@@ -605,12 +605,13 @@ class TreeKnapsack:
                              ** min(max(power, least), most))
             if times:
                 least, most = _WINDOW_STEPS
-                window = windows[-1] * min(max(_RUN_GROWTH ** (1.0 / max(power, 1e-9)), least),
-                                           most)
+                growth = (most if power <= math.log(_RUN_GROWTH) / math.log(most)
+                          else max(_RUN_GROWTH ** (1.0 / power), least))
+                window = windows[-1] * growth
             inside = window < incumbent_window
             time_budget = _PREDICTION_SLACK * predicted
             incumbent = not inside or (
-                predicted <= sum(times)
+                not mispredicted and predicted <= sum(times)
                 and spent_incumbent + time_budget <= _INCUMBENT_SHARE * sum(times))
             started = time.monotonic()
             if incumbent:
@@ -619,7 +620,7 @@ class TreeKnapsack:
                                          top_level, threshold, budget, rate, pool)
                 spent_incumbent += time.monotonic() - started
                 if solution is False:
-                    spent_incumbent = math.inf          # the prediction failed: no more tries
+                    mispredicted = True        # no more tries before the ladder reaches it
                     continue
             else:
                 threshold = best_bound - window if rate else best_bound + window
