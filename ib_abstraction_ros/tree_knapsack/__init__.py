@@ -30,8 +30,9 @@ The algorithm:
    ``Out_t = Out_p + Q_p - max(0, Q_t)``. For any set containing t, the (gain - lam cost) of
    its part outside subtree(t) is at most ``Out_t``.
 2. Top assignments. Much of the Lagrangian gap comes from a few big, low-ratio nodes at the
-   top of the quadtree. A DFS with bound pruning enumerates the ancestor-closed subsets sigma
-   of the top tree ``T0 = {level <= k0}``; each sigma fixes those nodes, and the forest below
+   top of the quadtree. A branching with bound pruning, a top node at a time over all partial
+   assignments at once, enumerates the ancestor-closed subsets sigma of the top tree
+   ``T0 = {level <= k0}``; each sigma fixes those nodes, and the forest below
    has a tighter Lagrangian bound. Once an incumbent is known, the top tree grows a level at a
    time while the enumeration against the incumbent stays small and tightens the bound.
 3. Per top assignment, an exact bottom-up Pareto DP over subtree frontiers, level by level
@@ -46,8 +47,9 @@ The algorithm:
    feasible incumbent. An exact run at a threshold t prunes every point whose bound misses t,
    so it finds the optimum if the optimum reaches t and proves that it does not otherwise.
    Runs at thresholds from just inside the bound out towards the incumbent (a threshold near
-   the bound prunes far more) end with the first that finds a set; runs at the incumbent
-   itself, less the relative gap allowed, are tried between them where the runs cost alike.
+   the bound prunes far more), each window about doubling the run's time, end with the first
+   that finds a set; a run at the incumbent itself, less the relative gap allowed, is tried
+   between them once its time, predicted from theirs, is no more than they took.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 
@@ -82,6 +84,9 @@ round
     A level's merges: round r merges the child r of every node with more than r children.
 threshold run
     A DP run that prunes every point whose bound misses a threshold t.
+window
+    The distance from a threshold run's threshold to the bound; a run's time grows about as
+    a power of it.
 incumbent
     The best feasible set found so far; the threshold runs only need to beat it.
 beam

@@ -36,8 +36,8 @@ _NOISE = 1e-9
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
 # The limit of the enumerations that try one more level of the top tree (one per so many
-# nodes of the tree, as the DFS can cost more than a small tree's DP, but at least the
-# least), and the most nodes the top tree may then have (the DFS recurses once per node).
+# nodes of the tree, as the enumeration can cost more than a small tree's DP, but at least
+# the least), and the most nodes the top tree may then have (one branching step per node).
 _DEEPEN_LIMIT = 1000
 _NODES_PER_ASSIGNMENT = 8
 _DEEPEN_LEAST = 500
@@ -45,8 +45,8 @@ _TOP_NODES_DEEPEST = 400
 # The points the beam keeps per node beyond the bound, and the top assignments it runs on.
 _BEAM = 4
 _BEAM_ASSIGNMENTS = 2
-# The best top assignments whose Lagrangian sets are walked on greedily, the most the DFS
-# lists for them, and the sets walked on per assignment and side of the budget.
+# The best top assignments whose Lagrangian sets are walked on greedily, the most the
+# enumeration lists for them, and the sets walked on per assignment and side of the budget.
 _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1

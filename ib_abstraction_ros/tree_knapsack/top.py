@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""Top assignments: the chosen nodes of the top tree, and their enumeration by DFS."""
+"""Top assignments: the chosen nodes of the top tree, and their enumeration."""
 
 import math
 from typing import NamedTuple
