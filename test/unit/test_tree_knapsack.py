@@ -22,6 +22,7 @@ from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
 from ib_abstraction_ros.solvers.tree_knapsack import bounds, levels, pareto, search, top
 from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily
 import numpy as np
 import pytest
 
@@ -382,7 +383,7 @@ def test_greedy_keeps_a_feasible_closed_set_and_never_worsens_it(form):
         rate = form == 'rate'
         bound = (cost.sum() if rate else math.fsum(gain)) * rng.choice([0.2, 0.5, 0.8])
         start = np.zeros(parent.size, bool) if rate else np.ones(parent.size, bool)
-        chosen = search._greedy(tree, start, bound, rate)
+        chosen = improve_greedily(tree, start, bound, rate)
         assert all(not chosen[i] or chosen[parent[i]] for i in range(1, parent.size))
         if rate:
             assert math.fsum(cost[chosen]) <= bound
@@ -471,6 +472,9 @@ def test_bad_input():
         TreeKnapsack(cost, gain, [-1, 1])
     with pytest.raises(InputError):
         TreeKnapsack(cost[:1], gain, [-1, 0])
+    # 0 -> (1, 2), 1 -> 4, 2 -> 3: level 2 lists node 3 (of parent 2) before node 4 (of 1).
+    with pytest.raises(InputError, match='node 4 of parent 1 comes after node 3 of parent 2'):
+        TreeKnapsack(np.ones(5), np.ones(5), [-1, 0, 0, 2, 1])
     with pytest.raises(InputError):
         TreeKnapsack([1.0, math.inf], gain, [-1, 0])
     with pytest.raises(InputError, match='non-negative'):

@@ -31,7 +31,7 @@ import numpy as np
 
 from .levels import Tree
 
-__all__ = ['fractional_bound', 'greedy_order', 'ratio_greedy']
+__all__ = ['fractional_bound', 'greedy_order', 'improve_greedily', 'ratio_greedy']
 
 
 def _ratios(cost: np.ndarray, gain: np.ndarray) -> np.ndarray:
@@ -156,3 +156,51 @@ def fractional_bound(cost: np.ndarray, gain: np.ndarray, form: str, bound: float
         room = bound - (filled[whole - 1] if whole else 0.0)
         total += value[whole] * min(max(room / weight[whole], 0.0), 1.0)
     return total
+
+
+def improve_greedily(tree: Tree, chosen: np.ndarray, budget: float, rate: bool) -> np.ndarray:
+    """
+    Improve a feasible closed set greedily, a round of nodes at a time.
+
+    Rate: add, best gain per cost first, the unchosen children of chosen nodes that still fit
+    in the budget. Relevance: drop, most cost per gain first, the chosen nodes without chosen
+    children that the gain floor can spare.
+
+    Parameters
+    ----------
+    tree : Tree
+        The tree knapsack.
+    chosen : numpy.ndarray
+        A feasible closed set, bool per node; not changed.
+    budget : float
+        The rate budget or the gain floor.
+    rate : bool
+        The rate form (else the relevance form).
+
+    Returns
+    -------
+    numpy.ndarray
+        The improved set: closed, feasible, and no worse than ``chosen``.
+
+    """
+    chosen = chosen.copy()
+    has_parent = tree.parent >= 0
+    parent = np.maximum(tree.parent, 0)
+    for _ in range(2 * tree.level_count):
+        if rate:
+            spare = budget - math.fsum(tree.cost[chosen])
+            open_ = np.flatnonzero(~chosen & (~has_parent | chosen[parent]) & (tree.gain > 0)
+                                   & (tree.cost <= spare))
+            order = open_[np.argsort(-tree.gain[open_] / np.maximum(tree.cost[open_], 1e-300))]
+            pick = order[np.cumsum(tree.cost[order]) <= spare]
+        else:
+            spare = math.fsum(tree.gain[chosen]) - budget
+            inner = np.zeros(tree.n, bool)
+            inner[tree.parent[chosen & has_parent]] = True
+            ends = np.flatnonzero(chosen & ~inner & (tree.gain <= spare))
+            order = ends[np.argsort(-tree.cost[ends] / np.maximum(tree.gain[ends], 1e-300))]
+            pick = order[np.cumsum(tree.gain[order]) <= spare]
+        if pick.size == 0:
+            break
+        chosen[pick] = rate
+    return chosen

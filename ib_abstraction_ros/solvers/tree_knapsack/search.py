@@ -25,6 +25,7 @@ import numpy as np
 from .bounds import check_deadline, coarse_grid, fine_grid, Objective, refine_multiplier
 from .bounds import Timeout, top_bound
 from .dp import level_dp, reconstruct
+from .greedy import improve_greedily
 from .greedy import ratio_greedy
 from .levels import ancestor_closed, lagrangian_sets, Tree
 from .top import enumerate_top_assignments, RankedTop, TopAssignment
@@ -102,37 +103,6 @@ class Solution(NamedTuple):
     chosen: np.ndarray
     cost: float
     gain: float
-
-
-def _greedy(tree: Tree, chosen: np.ndarray, budget: float, rate: bool) -> np.ndarray:
-    """
-    Improve a feasible set greedily, a round of nodes at a time.
-
-    Rate: add, best gain per cost first, the unchosen children of chosen nodes that still fit
-    in the budget. Relevance: drop, most cost per gain first, the chosen nodes without chosen
-    children that the gain floor can spare.
-    """
-    chosen = chosen.copy()
-    has_parent = tree.parent >= 0
-    parent = np.maximum(tree.parent, 0)
-    for _ in range(2 * tree.level_count):
-        if rate:
-            spare = budget - math.fsum(tree.cost[chosen])
-            open_ = np.flatnonzero(~chosen & (~has_parent | chosen[parent]) & (tree.gain > 0)
-                                   & (tree.cost <= spare))
-            order = open_[np.argsort(-tree.gain[open_] / np.maximum(tree.cost[open_], 1e-300))]
-            pick = order[np.cumsum(tree.cost[order]) <= spare]
-        else:
-            spare = math.fsum(tree.gain[chosen]) - budget
-            inner = np.zeros(tree.n, bool)
-            inner[tree.parent[chosen & has_parent]] = True
-            ends = np.flatnonzero(chosen & ~inner & (tree.gain <= spare))
-            order = ends[np.argsort(-tree.cost[ends] / np.maximum(tree.gain[ends], 1e-300))]
-            pick = order[np.cumsum(tree.gain[order]) <= spare]
-        if pick.size == 0:
-            break
-        chosen[pick] = rate
-    return chosen
 
 
 def _prune_zero(tree: Tree, chosen: np.ndarray) -> np.ndarray:
@@ -227,7 +197,9 @@ class TreeKnapsack:
     gain : array_like
         Gain per node, finite and non-negative; rounding noise as for the cost.
     parent : array_like of int
-        Parent per node in preorder: ``parent[0] = -1`` and ``0 <= parent[i] < i``.
+        Parent per node in preorder: ``parent[0] = -1``, ``0 <= parent[i] < i``, and the
+        nodes of each level, in index order, have non-decreasing parents (as in depth-first
+        or breadth-first order).
 
     Raises
     ------
@@ -240,6 +212,16 @@ class TreeKnapsack:
         checked = _as_parent(parent)
         self._tree = Tree(_as_vector(cost, 'cost', checked.size),
                           _as_vector(gain, 'gain', checked.size), checked)
+        for nodes in self._tree.levels:
+            # The level DP needs the children of a node contiguous in the next level.
+            descent = np.flatnonzero(np.diff(checked[nodes]) < 0)
+            if descent.size:
+                node = int(nodes[descent[0] + 1])
+                raise InputError(
+                    'parent must describe a preorder tree (depth or breadth first): node '
+                    f'{node} of parent {int(checked[node])} comes after node '
+                    f'{int(nodes[descent[0]])} of parent {int(checked[nodes[descent[0]]])} '
+                    'in its level')
         self.stats = {}
         self._best = None
         self._proven = None
@@ -412,7 +394,7 @@ class TreeKnapsack:
             incumbent = ratio_tree
         started = False
         for chosen in (incumbent.chosen,) if start is None else (incumbent.chosen, start):
-            filled = self._finish(_greedy(tree, chosen, budget, rate))
+            filled = self._finish(improve_greedily(tree, chosen, budget, rate))
             if _feasible(filled, budget, rate) and _better(filled, incumbent, rate):
                 incumbent, started = filled, chosen is start
         self._note(incumbent, rate)
@@ -552,7 +534,7 @@ class TreeKnapsack:
                         for column in walked]
             improved += [sets[:, column] for column in trimmed]
             for chosen in improved:
-                solution = self._finish(_greedy(tree, chosen, budget, rate))
+                solution = self._finish(improve_greedily(tree, chosen, budget, rate))
                 if _feasible(solution, budget, rate) and _better(solution, best, rate):
                     best = solution
         self._note(best, rate)
