@@ -341,7 +341,7 @@ def markdown_table() -> str:
             '|---|---|---|---|---|']
     for name, spec in PARAMETERS.items():
         constraints = spec.constraints + ('; read only' if spec.read_only else '')
-        cells = [f'`{name}`', _type_name(spec), f'`{_default_text(spec)}`', constraints,
+        cells = [f'`{name}`', _type_name(spec), f'`{parameter_text(spec.default)}`', constraints,
                  spec.description]
         rows.append('| ' + ' | '.join(cell.replace('|', '\\|') for cell in cells) + ' |')
     return '\n'.join(rows) + '\n'
@@ -353,11 +353,6 @@ def _type_name(spec: Spec) -> str:
         return {Parameter.Type.DOUBLE_ARRAY: 'double[]',
                 Parameter.Type.STRING_ARRAY: 'string[]'}[spec.array]
     return {bool: 'bool', int: 'integer', float: 'double', str: 'string'}[type(spec.default)]
-
-
-def _default_text(spec: Spec) -> str:
-    """Return a spec's default as a ROS parameter value, e.g. 3.0, 1.0e-06, true, [] or rate."""
-    return parameter_text(spec.default)
 
 
 def parameter_text(value: object) -> str:
