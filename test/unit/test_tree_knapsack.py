@@ -20,7 +20,7 @@ import time
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
-from ib_abstraction_ros.solvers.tree_knapsack import bounds, levels, pareto, search, top
+from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, levels, pareto, search, top
 from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily
 import numpy as np
@@ -248,6 +248,95 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
                                      ch_g, tree.cost, tree.gain, outside, fc)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_root_pairs_hold_the_best_pair(seed):
+    # The root's last merge against every pair: the best feasible pair, its ties broken.
+    rng = np.random.default_rng(400 + seed)
+    tree = levels.Tree(np.array([0.1]), np.array([0.2]), np.array([-1]))
+    lams = bounds.coarse_grid(tree)
+    q_plus, outside = tree.lagrangian(lams)
+    for trial in range(20):
+        _, _, acc_c, acc_g = staircases(rng, 1, 30)
+        child_offset, child_length, child_c, child_g = staircases(rng, 2, 30)
+        child = slice(child_offset[1], child_offset[1] + child_length[1])
+        c = (acc_c[:, None] + child_c[None, child]).ravel() + 0.1
+        g = (acc_g[:, None] + child_g[None, child]).ravel() + 0.2
+        for form in ('rate', 'rel'):
+            rate = form == 'rate'
+            budget = float(rng.choice(c if rate else g)) if trial % 2 else float(
+                rng.uniform(c.min(), c.max()) if rate else rng.uniform(g.min(), g.max()))
+            objective = bounds.Objective(tree, form, budget, lams, q_plus, outside, None)
+            feasible = c <= objective.cost_cap if rate else g >= objective.gain_floor
+            if not feasible.any():
+                continue
+            keys = np.where(feasible, -g, np.inf) if rate else np.where(feasible, c, np.inf)
+            ties = np.flatnonzero(keys == keys.min())
+            want = min(ties, key=lambda pair: (c[pair], -g[pair]) if rate
+                       else (-g[pair], c[pair]))
+            got = pareto.best_root_pairs(objective, acc_c, acc_g, int(child_offset[1]),
+                                         int(child_length[1]), child_c, child_g, 0.1, 0.2)
+            segment, acc_point, child_point, got_c, got_g = got
+            assert np.all(segment == 0)
+            assert np.array_equal(got_c, acc_c[acc_point] + child_c[child_point])
+            assert np.array_equal(got_g, acc_g[acc_point] + child_g[child_point])
+            got_c, got_g = got_c + 0.1, got_g + 0.2
+            fits = got_c <= objective.cost_cap if rate else got_g >= objective.gain_floor
+            order = np.lexsort((got_c, -got_g) if rate else (-got_g, got_c))
+            best = order[fits[order]][0]
+            assert (got_c[best], got_g[best]) == (c[want], g[want])
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_tightened_runs_keep_exactly_the_best_set_that_reaches(seed):
+    # A run at a threshold, its levels tightened by the frontiers below, against every
+    # closed set of each top assignment: it finds the best set if it reaches the threshold
+    # and nothing otherwise, and its tightened outside values are never looser than Out.
+    rng = np.random.default_rng(700 + seed)
+    for trial in range(25):
+        cost, gain, parent = random_instance(rng, trial)
+        tree = levels.Tree(cost, gain, parent)
+        sets = closed_sets(parent)
+        lams = bounds.fine_grid(tree, float(gain.sum() / max(cost.sum(), 1e-300)))
+        q_plus, outside = tree.lagrangian(lams)
+        top_level = min(int(trial % 2), tree.level_count - 1)
+        top_nodes = np.flatnonzero(tree.level <= top_level)
+        for form in ('rate', 'rel'):
+            rate = form == 'rate'
+            total = cost.sum() if rate else gain.sum()
+            budget = total * float(rng.choice([0.2, 0.5, 0.8]))
+            objective = bounds.Objective(tree, form, budget, lams, q_plus, outside, None)
+            set_cost, set_gain = sets @ cost, sets @ gain
+            feasible = set_cost <= budget if rate else set_gain >= budget
+            for mask in {tuple(row) for row in sets[:, top_nodes]}:
+                mine = feasible & np.all(sets[:, top_nodes] == mask, axis=1)
+                if not mask[0] or not mine.any():
+                    continue
+                values = set_gain[mine] if rate else set_cost[mine]
+                best = values.max() if rate else values.min()
+                step = 1e-6 * (gain.sum() if rate else cost.sum()) + 2 * objective.tolerance
+                for threshold in (best, best + step if rate else best - step,
+                                  float(np.median(values))):
+                    objective.threshold = threshold
+                    assignment = top.TopAssignment(objective, top_level, np.array(mask))
+                    frontier = dp.level_dp(objective, assignment)
+                    reaches = best >= threshold if rate else best <= threshold
+                    fits = (np.zeros(0, bool) if frontier is None else
+                            frontier[0] <= objective.cost_cap if rate
+                            else frontier[1] >= objective.gain_floor)
+                    if not reaches:
+                        assert not fits.any()
+                        continue
+                    got = frontier[1][fits].max() if rate else frontier[0][fits].min()
+                    assert got == pytest.approx(best, rel=1e-12, abs=1e-12)
+                    active = dp.active_levels(tree, assignment.active)
+                    deepest = max(depth for depth, level in enumerate(active)
+                                  if level.nodes.size)
+                    nodes = active[deepest].nodes
+                    tightened = dp.TightenedValues(objective, assignment, active)
+                    below, _ = tightened.outside(deepest, assignment.values(nodes))
+                    assert np.all(below <= assignment.outside(nodes) + 1e-12)
 
 
 @pytest.mark.parametrize('seed', range(6))

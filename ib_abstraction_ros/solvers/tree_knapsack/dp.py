@@ -16,13 +16,17 @@
 """The level DP of a top assignment, and the reconstruction of its chosen set."""
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .bounds import check_deadline, Objective
 from .levels import Tree
-from .pareto import merge_child, ragged_range, segment_sums
+from .pareto import best_root_pairs, merge_child, ragged_range, segment_sums
 from .top import TopAssignment
+
+# Passes that prune a finished level again at the values its own frontiers give.
+_PRUNE_PASSES = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,42 +88,109 @@ class LevelTrace:
     child_start: np.ndarray
 
 
+class ActiveLevel(NamedTuple):
+    """The active nodes of a level and the row of each one's parent in the level above."""
+
+    nodes: np.ndarray
+    parent_row: np.ndarray
+
+
+def active_levels(tree: Tree, active: np.ndarray) -> list[ActiveLevel]:
+    """Return the active nodes of each level, with their parents' rows (0 at the root)."""
+    levels, row_of = [], np.full(tree.n, -1, np.int64)
+    for nodes in tree.levels:
+        nodes = nodes[active[nodes]]
+        row_of[nodes] = np.arange(nodes.size)
+        parent_row = row_of[tree.parent[nodes]] if levels else np.zeros(nodes.size, np.int64)
+        levels.append(ActiveLevel(nodes, parent_row))
+    return levels
+
+
+class TightenedValues:
+    """
+    The Lagrangian values of a top assignment's active tree, tightened by a finished level.
+
+    Once a level's frontiers are pruned at the threshold, a set that reaches it takes in each
+    subtree of the level one of the root's points, or one they dominate (the empty point
+    included). So the value of such a node t is at most its frontier value
+    ``V_t = max over its points of (g - lam c)``, itself at most Q+_t. Above the level,
+    ``Q'_t = g_t - lam c_t + sum_ch V_ch`` and ``V_t = max(Q'_t, 0)`` (``Q'_t`` if t is forced);
+    top-down, ``Out'_t = Out'_p + Q'_p - V_t`` with ``Out'_root = 0``, a tighter Out.
+    """
+
+    def __init__(self, objective: Objective, assignment: TopAssignment,
+                 levels: list[ActiveLevel]) -> None:
+        self._tree = objective.tree
+        self._lams = objective.lams
+        self._forced = assignment.forced
+        self._levels = levels
+
+    def outside(self, depth: int, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return Out' at depth and at the level above, given the frontier values at depth."""
+        tree, lams, levels = self._tree, self._lams, self._levels
+        level_values, subtree = [values], []
+        for upper in range(depth - 1, -1, -1):
+            nodes = levels[upper].nodes
+            value = np.multiply(tree.cost[nodes][:, None], -lams[None, :])
+            value += tree.gain[nodes][:, None]
+            value += segment_sums(level_values[-1], levels[upper + 1].parent_row, nodes.size)
+            subtree.append(value)
+            level_values.append(np.where(self._forced[nodes][:, None], value,
+                                         np.maximum(value, 0.0)))
+        outside = above = np.zeros((levels[0].nodes.size, lams.size))
+        for lower in range(1, depth + 1):
+            rows = levels[lower].parent_row
+            above = outside
+            outside = (above[rows] + subtree[depth - lower][rows]
+                       - level_values[depth - lower])
+        return outside, above
+
+
+def frontier_values(objective: Objective, frontier: LevelFrontier) -> np.ndarray:
+    """Return V: the best g - lam c of each node's frontier points, shape (nodes, K)."""
+    values = np.multiply(frontier.cost[:, None], -objective.lams[None, :])
+    values += frontier.gain[:, None]
+    return np.maximum.reduceat(values, frontier.offset, axis=0)
+
+
 def level_dp(objective: Objective, assignment: TopAssignment
              ) -> tuple[np.ndarray, np.ndarray, list[LevelTrace | None]] | None:
     """
     Run the exact pruned Pareto DP of a top assignment.
 
+    With a threshold (and no beam), each finished level tightens the values above it
+    (:class:`TightenedValues`): its frontiers are pruned again at them, and the next level is
+    pruned at them. The root's last merge makes only its best pairs (:func:`best_root_pairs`).
     Returns (cost, gain, traces), the root frontier and the back-pointers of every level, or
     None if nothing survives.
     """
     tree = objective.tree
     cost, gain = tree.cost, tree.gain
-    active, forced = assignment.active, assignment.forced
+    forced = assignment.forced
+    levels = active_levels(tree, assignment.active)
+    tightened = (TightenedValues(objective, assignment, levels)
+                 if objective.threshold is not None and not objective.beam else None)
     traces = [None] * tree.level_count
-    below = None
+    below = below_values = above_outside = None
     for depth in range(tree.level_count - 1, -1, -1):
         check_deadline(objective.deadline)
-        nodes = tree.levels[depth]
-        nodes = nodes[active[nodes]]
+        nodes = levels[depth].nodes
         count = nodes.size
         if count == 0:
             if depth == 0:
                 return None
-            below = None
             traces[depth] = None
             continue
         node_cost, node_gain = cost[nodes], gain[nodes]
-        node_outside = assignment.outside(nodes)
+        node_outside = assignment.outside(nodes) if above_outside is None else above_outside
         forced_cost = assignment.forced_cost(nodes)
         is_forced = forced[nodes]
         if below is not None:
-            child_nodes = below.nodes
-            row_of = np.full(tree.levels[depth].size, -1, np.int64)
-            row_of[tree.position[nodes]] = np.arange(count)
-            child_row = row_of[tree.position[tree.parent[child_nodes]]]
+            child_row = levels[depth + 1].parent_row
             child_count = np.bincount(child_row, minlength=count)
             child_start = np.cumsum(child_count) - child_count
-            child_values = assignment.values(child_nodes)
+            child_values = (assignment.values(below.nodes) if below_values is None
+                            else below_values)
         else:
             child_count = np.zeros(count, np.int64)
             child_start = np.zeros(count, np.int64)
@@ -138,10 +209,16 @@ def level_dp(objective: Objective, assignment: TopAssignment
                 merging = np.flatnonzero(child_count > merged)
                 child = child_start[merging] + merged
                 outside[merging] -= child_values[child]
-                segment, acc_point, child_point, c, g = merge_child(
-                    objective, merging, acc_offset[merging], acc_length[merging], acc_cost,
-                    acc_gain, below.offset[child], below.length[child], below.cost,
-                    below.gain, node_cost, node_gain, outside, forced_cost)
+                if depth == 0 and merged == most_children - 1:
+                    segment, acc_point, child_point, c, g = best_root_pairs(
+                        objective, acc_cost, acc_gain, below.offset[child[0]],
+                        below.length[child[0]], below.cost, below.gain, node_cost[0],
+                        node_gain[0])
+                else:
+                    segment, acc_point, child_point, c, g = merge_child(
+                        objective, merging, acc_offset[merging], acc_length[merging],
+                        acc_cost, acc_gain, below.offset[child], below.length[child],
+                        below.cost, below.gain, node_cost, node_gain, outside, forced_cost)
                 new_length = np.bincount(segment, minlength=merging.size)
                 acc_offset = np.zeros(count, np.int64)
                 acc_offset[merging] = np.cumsum(new_length) - new_length
@@ -185,19 +262,30 @@ def level_dp(objective: Objective, assignment: TopAssignment
         kept[taken] = (objective.keep(point_cost[taken], point_gain[taken], node_outside,
                                       forced_cost, point_node[taken])
                        & ((point_gain[taken] > 0) | is_forced[point_node[taken]]))
-        point_node, point_cost, point_gain = point_node[kept], point_cost[kept], point_gain[kept]
-        point_source, point_empty = point_source[kept], point_empty[kept]
         order = np.argsort(point_node, kind='stable')
         point_node, point_cost = point_node[order], point_cost[order]
-        point_gain = point_gain[order]
-        point_source, point_empty = point_source[order], point_empty[order]
-        length = np.bincount(point_node, minlength=count).astype(np.int64)
-        if (length == 0).any():
-            return None     # a forced node lost all its points: the top assignment is dead
-        offset = np.cumsum(length) - length
+        point_gain, point_source = point_gain[order], point_source[order]
+        point_empty, kept = point_empty[order], kept[order]
+        # Pass 0 keeps the points that pass the bounds so far; each next pass, those that pass
+        # the values tightened by this level's frontiers (stale values stay valid bounds).
+        for prune_pass in range(_PRUNE_PASSES + 1 if tightened is not None else 1):
+            if prune_pass:
+                below_values = frontier_values(objective, below)
+                outside_here, above_outside = tightened.outside(depth, below_values)
+                kept = point_empty | objective.keep(point_cost, point_gain, outside_here,
+                                                    forced_cost, point_node)
+                if kept.all():
+                    break
+            point_node, point_cost, point_gain = (point_node[kept], point_cost[kept],
+                                                  point_gain[kept])
+            point_source, point_empty = point_source[kept], point_empty[kept]
+            length = np.bincount(point_node, minlength=count).astype(np.int64)
+            if (length == 0).any():
+                return None     # a forced node lost all its points: the top assignment is dead
+            below = LevelFrontier(nodes, np.cumsum(length) - length, length, point_cost,
+                                  point_gain)
         traces[depth] = LevelTrace(nodes, tuple(merge_round.links for merge_round in rounds),
                                    point_source, point_empty, child_count, child_start)
-        below = LevelFrontier(nodes, offset, length, point_cost, point_gain)
     return below.cost, below.gain, traces
 
 

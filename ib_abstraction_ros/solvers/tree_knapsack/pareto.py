@@ -24,6 +24,8 @@ _PAIR_CHUNK = 1 << 20
 _LEAF_PAIRS = 16
 # Grids of at most this many pairs are made whole: refining them costs more than it saves.
 _DIRECT_PAIRS = 1 << 16
+# The best pairs the root's last merge makes per accumulated point.
+_ROOT_PAIRS = 8
 # The staircase keys: bits of a double dropped, and where the segment starts (a group of
 # rows spans fewer than 2^(63 - _SEG_SHIFT) segments).
 _KEY_BITS = 23
@@ -251,6 +253,43 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
                                                  child_point[selected], c[selected],
                                                  g[selected])
     return segment, acc_point, child_point, c, g
+
+
+def best_root_pairs(objective: Objective, acc_cost: np.ndarray, acc_gain: np.ndarray,
+                    child_offset: int, child_length: int, child_cost: np.ndarray,
+                    child_gain: np.ndarray, node_cost: float, node_gain: float
+                    ) -> MergedPoints:
+    """
+    Merge the root's last child: only the best pairs, as merge_child returns them.
+
+    Nothing is left outside, so a root point is only worth its objective. The child's points
+    are sorted by cost with gains non-decreasing, so for each accumulated point the
+    _ROOT_PAIRS cheapest children that reach the gain floor (relevance), or the
+    _ROOT_PAIRS best that fit the cost cap (rate), hold its best pairs and their tie breaks,
+    the rest being worse and kept only as the rounding fallbacks of the reconstruction.
+    """
+    child = slice(child_offset, child_offset + child_length)
+    if objective.form == 'rate':
+        last = np.searchsorted(child_cost[child], objective.cost_cap - node_cost - acc_cost,
+                               side='right') - 1
+        columns = last[:, None] - np.arange(_ROOT_PAIRS)[None, :]
+        fits = columns >= 0
+    else:
+        first = np.searchsorted(child_gain[child], objective.gain_floor - node_gain - acc_gain,
+                                side='left')
+        columns = first[:, None] + np.arange(_ROOT_PAIRS)[None, :]
+        fits = columns < child_length
+    acc_point, column = np.nonzero(fits)
+    child_point = child_offset + columns[acc_point, column]
+    c = acc_cost[acc_point] + child_cost[child_point]
+    g = acc_gain[acc_point] + child_gain[child_point]
+    segment = np.zeros(acc_point.size, np.int64)
+    selected = segment_pareto(segment, c, g)
+    selected = selected[objective.keep(c[selected] + node_cost, g[selected] + node_gain,
+                                       np.zeros((1, objective.lams.size)), np.zeros(1),
+                                       segment[selected])]
+    return (segment[selected], acc_point[selected], child_point[selected], c[selected],
+            g[selected])
 
 
 def split_blocks(segment: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray,
