@@ -41,7 +41,11 @@ The algorithm:
    the analogous cost bound (relevance), plus the cost cap from forced ancestors. Two
    frontiers are merged by refining their grid of pairs in blocks: a block goes whole when a
    pair already made dominates its cheapest corner or its best corner misses the bound of one
-   multiplier, linear in the pair; pairs are made only in the small blocks left.
+   multiplier, linear in the pair; pairs are made only in the small blocks left. At a
+   threshold, each finished level tightens the values above it: a set that reaches the
+   threshold takes one of each node's points there, so the node is worth at most its frontier
+   value V <= Q+; Q and Out, recomputed above the level with V, prune the level again and the
+   next one. The root's last merge makes only the best pairs of each accumulated point.
 4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
    trimmed (relevance), a given start, and a beam run on the best top assignments give a
    feasible incumbent. An exact run at a threshold t prunes every point whose bound misses t,
@@ -64,6 +68,9 @@ multiplier lam
 Q, Q+
     ``Q_t``: the best gain - lam cost of a rooted part of subtree(t); ``Q+ = max(Q, 0)``, the
     value of subtree(t) to its parent. One column per multiplier.
+frontier value V, tightened values Q', Out'
+    ``V_t``: the best g - lam c of the points of t's frontier at a threshold, at most Q+_t;
+    Q' and Out' are Q and Out with V in place of Q+ at the finished level.
 outside value Out
     The bound on the gain - lam cost of the part of a set outside subtree(t); the outside of
     a partial point also counts the node's children not yet merged.
