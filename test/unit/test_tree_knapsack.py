@@ -141,7 +141,10 @@ def random_instance(rng, trial):
 
 
 @pytest.mark.parametrize('chunk', range(6))
-def test_random_trees_match_brute_force(chunk):
+def test_random_trees_match_brute_force(monkeypatch, chunk):
+    # Every other chunk with every level tightened by its frontiers, however few their points.
+    if chunk % 2:
+        monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
     rng = np.random.default_rng(1000 + chunk)
     for trial in range(50):
         cost, gain, parent = random_instance(rng, trial)
@@ -289,10 +292,11 @@ def test_root_pairs_hold_the_best_pair(seed):
 
 
 @pytest.mark.parametrize('seed', range(6))
-def test_tightened_runs_keep_exactly_the_best_set_that_reaches(seed):
-    # A run at a threshold, its levels tightened by the frontiers below, against every
-    # closed set of each top assignment: it finds the best set if it reaches the threshold
-    # and nothing otherwise, and its tightened outside values are never looser than Out.
+def test_tightened_runs_keep_exactly_the_best_set_that_reaches(monkeypatch, seed):
+    # A run at a threshold, every level tightened by its frontiers, against every closed set
+    # of each top assignment: it finds the best set if it reaches the threshold and nothing
+    # otherwise, and its tightened outside values are never looser than Out.
+    monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
     rng = np.random.default_rng(700 + seed)
     for trial in range(25):
         cost, gain, parent = random_instance(rng, trial)

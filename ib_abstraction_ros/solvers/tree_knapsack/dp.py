@@ -26,7 +26,10 @@ from .pareto import best_root_pairs, merge_child, ragged_range, segment_sums
 from .top import TopAssignment
 
 # Passes that prune a finished level again at the values its own frontiers give.
-_PRUNE_PASSES = 2
+_PRUNE_PASSES = 1
+# A finished level tightens the values only if its frontiers hold more points per node than
+# this: with fewer, the merges above cost less than the tightening.
+_TIGHTEN_POINTS = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,9 +161,10 @@ def level_dp(objective: Objective, assignment: TopAssignment
     """
     Run the exact pruned Pareto DP of a top assignment.
 
-    With a threshold (and no beam), each finished level tightens the values above it
-    (:class:`TightenedValues`): its frontiers are pruned again at them, and the next level is
-    pruned at them. The root's last merge makes only its best pairs (:func:`best_root_pairs`).
+    With a threshold (and no beam), each finished level whose frontiers hold more than
+    _TIGHTEN_POINTS points per node tightens the values above it (:class:`TightenedValues`):
+    its frontiers are pruned again at them, and the next level is pruned at them. The root's
+    last merge makes only its best pairs (:func:`best_root_pairs`).
     Returns (cost, gain, traces), the root frontier and the back-pointers of every level, or
     None if nothing survives.
     """
@@ -268,7 +272,9 @@ def level_dp(objective: Objective, assignment: TopAssignment
         point_empty, kept = point_empty[order], kept[order]
         # Pass 0 keeps the points that pass the bounds so far; each next pass, those that pass
         # the values tightened by this level's frontiers (stale values stay valid bounds).
-        for prune_pass in range(_PRUNE_PASSES + 1 if tightened is not None else 1):
+        below_values = above_outside = None
+        tighten = tightened is not None and kept.sum() > _TIGHTEN_POINTS * count
+        for prune_pass in range(_PRUNE_PASSES + 1 if tighten else 1):
             if prune_pass:
                 below_values = frontier_values(objective, below)
                 outside_here, above_outside = tightened.outside(depth, below_values)
