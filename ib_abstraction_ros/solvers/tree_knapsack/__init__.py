@@ -49,7 +49,8 @@ The algorithm:
    Runs at thresholds from just inside the bound out towards the incumbent (a threshold near
    the bound prunes far more), each window about doubling the run's time, end with the first
    that finds a set; a run at the incumbent itself, less the relative gap allowed, is tried
-   between them once its time, predicted from theirs, is no more than they took.
+   between them once its time, predicted from theirs, is no more than they took. On a small
+   tree, whose runs cost about their fixed work per level, that try comes first.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 

@@ -38,11 +38,13 @@ _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
 # The limit of the enumerations that try one more level of the top tree (one per so many
 # nodes of the tree, as the enumeration can cost more than a small tree's DP, but at least
-# the least), and the most nodes the top tree may then have (one branching step per node).
+# the least), and the most nodes the top tree may then have (one branching step per node),
+# at most one per _CORE_PER_DEEP_TOP nodes of the tree.
 _DEEPEN_LIMIT = 1000
 _NODES_PER_ASSIGNMENT = 8
 _DEEPEN_LEAST = 500
 _TOP_NODES_DEEPEST = 400
+_CORE_PER_DEEP_TOP = 50
 # The points the beam keeps per node beyond the bound, and the top assignments it runs on.
 _BEAM = 4
 _BEAM_ASSIGNMENTS = 2
@@ -64,6 +66,10 @@ _WINDOW_POWER = (1.0, 3.0)
 # given this multiple of their predicted time.
 _INCUMBENT_SHARE = 0.5
 _PREDICTION_SLACK = 2.0
+# On a tree of at most _SMALL_TREE nodes the first run is at the incumbent, given _FIRST_TRY
+# times the time of the beam's run.
+_SMALL_TREE = 5000
+_FIRST_TRY = 1.5
 
 
 @dataclass(frozen=True)
@@ -225,6 +231,7 @@ class TreeKnapsack:
         self.stats = {}
         self._best = None
         self._proven = None
+        self._beam_seconds = None
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
               rel_gap: float = 0.0, start: np.ndarray | None = None) -> KnapsackResult:
@@ -280,6 +287,7 @@ class TreeKnapsack:
                              f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
         self._best = None
         self._proven = None
+        self._beam_seconds = None
         top_level = self._choose_top_level()
         try:
             while True:
@@ -459,8 +467,9 @@ class TreeKnapsack:
         # best top assignment disagrees with the incumbent.
         tops = [(top_level, best_bound)]
         deepen_limit = min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT, _DEEPEN_LEAST))
+        deepest = min(_TOP_NODES_DEEPEST, tree.n // _CORE_PER_DEEP_TOP)
         while (top_level + 2 < tree.level_count
-               and tree.levels_up_to(top_level + 1) <= _TOP_NODES_DEEPEST
+               and tree.levels_up_to(top_level + 1) <= deepest
                and not settled(best_bound, _value(best, rate))):
             value = _value(best, rate)
             try:
@@ -545,11 +554,13 @@ class TreeKnapsack:
         """Return the best of best, the top assignments' greedy walks and the beam's set."""
         best = self._top_lagrangian(objective, top_level, budget, rate, best)
         objective.beam = _BEAM
+        began = time.monotonic()
         try:
             solution = self._run(objective, top_level, best_bound, budget, rate,
                                  most_assignments=_BEAM_ASSIGNMENTS)
         finally:
             objective.beam = 0
+        self._beam_seconds = time.monotonic() - began
         return solution if solution is not None and _better(solution, best, rate) else best
 
     def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
@@ -567,8 +578,11 @@ class TreeKnapsack:
         its time is predicted the same way, and it is tried between the runs inside once that
         is no more than the time they took, given _PREDICTION_SLACK times the prediction and at
         most _INCUMBENT_SHARE of the time of the runs inside in all; once a try runs out of its
-        time, the next is the ladder's last. pool lists the top assignments that reach the
-        incumbent, or is None if there are too many: each run then lists its own.
+        time, the next is the ladder's last. On a tree of at most _SMALL_TREE nodes, whose runs
+        cost about their fixed work per level whatever the window, the first run is a try at
+        the incumbent, given _FIRST_TRY times the beam's run. pool lists the top assignments
+        that reach the incumbent, or is None if there are too many: each run then lists its
+        own.
         """
         value = _value(best, rate)
         gap = best_bound - value if rate else value - best_bound
@@ -577,6 +591,7 @@ class TreeKnapsack:
         window = _FIRST_SHARE * gap
         times, windows = [], []
         spent_incumbent, mispredicted = 0.0, False
+        first_try = self._tree.n <= _SMALL_TREE and self._beam_seconds is not None
         while True:
             power, predicted = 1.0, math.inf
             if len(times) >= 2:
@@ -591,8 +606,9 @@ class TreeKnapsack:
                           else max(_RUN_GROWTH ** (1.0 / power), least))
                 window = windows[-1] * growth
             inside = window < incumbent_window
-            time_budget = _PREDICTION_SLACK * predicted
-            incumbent = not inside or (
+            time_budget = (_FIRST_TRY * self._beam_seconds if first_try
+                           else _PREDICTION_SLACK * predicted)
+            incumbent = not inside or first_try or (
                 not mispredicted and predicted <= sum(times)
                 and spent_incumbent + time_budget <= _INCUMBENT_SHARE * sum(times))
             started = time.monotonic()
@@ -602,7 +618,9 @@ class TreeKnapsack:
                                          top_level, threshold, budget, rate, pool)
                 spent_incumbent += time.monotonic() - started
                 if solution is False:
-                    mispredicted = True        # no more tries before the ladder reaches it
+                    # After a failed prediction, no more tries before the ladder reaches it.
+                    mispredicted = mispredicted or not first_try
+                    first_try = False
                     continue
             else:
                 threshold = best_bound - window if rate else best_bound + window
