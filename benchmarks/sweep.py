@@ -52,6 +52,8 @@ PROOF_SECONDS = 2.0
 ANYTIME_SECONDS = 1.0
 SLOWEST = 5
 MIP_REL_GAP = 1e-6
+README_BEGIN = '<!-- sweep: begin (written by benchmarks/sweep.py --readme; do not edit) -->'
+README_END = '<!-- sweep: end -->'
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='seconds for a budget the 1 s solve did not prove')
     parser.add_argument('--highs-limit', type=float, default=60.0)
     parser.add_argument('--out', type=Path, default=None, help='the Markdown report')
+    parser.add_argument('--readme', type=Path, default=None,
+                        help='a README whose sweep block gets the per-instance table')
     args = parser.parse_args(argv)
     measured = stamp(ROOT)
     lines = ['| instance | size | core | p50 s | p90 s | max s | proven in 2 s | unproven | '
@@ -148,7 +152,16 @@ def main(argv: list[str] | None = None) -> int:
         write_page(args.out, TITLE, command, measured, lines + details)
     else:
         sys.stdout.write(page(TITLE, command, measured, lines + details))
+    if args.readme:
+        args.readme.write_text(readme_text(args.readme.read_text(), command, measured, lines))
     return 0
+
+
+def readme_text(readme: str, command: str, measured: str, lines: list[str]) -> str:
+    """Return the README with its sweep block replaced by the stamp and the table lines."""
+    start, end = readme.index(README_BEGIN) + len(README_BEGIN), readme.index(README_END)
+    block = [f'Measured by `{command}`: {measured}.', '', *lines]
+    return readme[:start] + '\n' + '\n'.join(block) + '\n' + readme[end:]
 
 
 if __name__ == '__main__':

@@ -99,3 +99,17 @@ def test_figures_are_stamped_by_their_tool(name):
     head = '\n'.join(page.read_text().splitlines()[:5])
     assert tool in head, f'{name} does not name {tool} at its top'
     assert re.search(r'commit [0-9a-f]{7}', head), f'{name} has no commit stamp at its top'
+
+
+def test_readme_sweep_table_is_the_one_of_docs_sweep():
+    # benchmarks/sweep.py --readme writes it from the same run as docs/sweep.md.
+    readme = README.read_text()
+    begin = '<!-- sweep: begin (written by benchmarks/sweep.py --readme; do not edit) -->'
+    block = readme[readme.index(begin) + len(begin):readme.index('<!-- sweep: end -->')]
+    block_lines = block.strip('\n').splitlines()
+    sweep = (ROOT / 'docs' / 'sweep.md').read_text().splitlines()
+    stamp = sweep[2]
+    table = sweep[4:sweep.index('', 4)]
+    assert block_lines[0].split(': ', 1)[1] == stamp.split(': ', 1)[1]
+    assert block_lines[2:] == table
+    assert table[0].startswith('| instance |') and 'p50 s' in table[0] and 'unproven' in table[0]
