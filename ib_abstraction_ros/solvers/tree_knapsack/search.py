@@ -67,7 +67,7 @@ _WINDOW_POWER = (1.0, 3.0)
 _INCUMBENT_SHARE = 0.5
 _PREDICTION_SLACK = 2.0
 # On a tree of at most _SMALL_TREE nodes the first run is at the incumbent, given _FIRST_TRY
-# times the time of the beam's run.
+# times the beam's time per DP for each top assignment it runs.
 _SMALL_TREE = 5000
 _FIRST_TRY = 1.5
 
@@ -231,7 +231,7 @@ class TreeKnapsack:
         self.stats = {}
         self._best = None
         self._proven = None
-        self._beam_seconds = None
+        self._beam_run_seconds = None
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
               rel_gap: float = 0.0, start: np.ndarray | None = None) -> KnapsackResult:
@@ -287,7 +287,7 @@ class TreeKnapsack:
                              f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
         self._best = None
         self._proven = None
-        self._beam_seconds = None
+        self._beam_run_seconds = None
         top_level = self._choose_top_level()
         try:
             while True:
@@ -460,8 +460,8 @@ class TreeKnapsack:
             return certified(incumbent.chosen, incumbent_value, best_bound)
         # 1) Beam heuristic on the best top assignments: a feasible incumbent, often the
         # optimum. A start that beats the Lagrangian incumbent is taken as the beam's would be.
-        best = incumbent if started else self._beam(objective, top_level, best_bound, budget,
-                                                    rate, incumbent)
+        best = incumbent if started else self._beam(
+            objective, top_level, RankedTop(best_bound, best_mask), budget, rate, incumbent)
         # 2) Deeper top trees, their assignments enumerated against that incumbent (which
         # prunes them hard), as long as they tighten the bound; the beam runs again where the
         # best top assignment disagrees with the incumbent.
@@ -486,7 +486,8 @@ class TreeKnapsack:
             tops.append((top_level, best_bound))
             self._note_bound(best_bound, rate)
             if not np.array_equal(best.chosen[tree.level <= top_level], mask):
-                best = self._beam(objective, top_level, best_bound, budget, rate, best)
+                best = self._beam(objective, top_level, RankedTop(best_bound, mask), budget,
+                                  rate, best)
         value = _value(best, rate)
         if settled(best_bound, value):
             return certified(best.chosen, value, best_bound)
@@ -503,29 +504,34 @@ class TreeKnapsack:
         return certified(*self._verify(objective, top_level, budget, rate, best, best_bound,
                                        rel_gap, pool))
 
-    def _top_lagrangian(self, objective: Objective, top_level: int, budget: float,
-                        rate: bool, best: Solution) -> Solution:
+    def _top_lagrangian(self, objective: Objective, top_level: int, best_top: RankedTop,
+                        budget: float, rate: bool,
+                        best: Solution) -> tuple[Solution, list[RankedTop]]:
         """
-        Return the better of best and the greedy walks on from the best top assignments.
+        Return the better of best and the greedy walks on, and the best top assignments.
 
         A top assignment fixes the top tree; below it, each multiplier's Lagrangian set is the
         closure of Q > 0 under the chosen top nodes. Those sets lie far closer to the budget
         than the Lagrangian sets of the whole tree, whose big, low-ratio top nodes make them
         jump over it. The sets within the budget that gain most (rate), or below the floor
         that gain most (relevance), are walked on by the greedy ratio tree; in the relevance
-        form the cheapest sets above the floor are also trimmed greedily.
+        form the cheapest sets above the floor are also trimmed greedily. The top assignments
+        are those the incumbent's enumeration lists first, or best_top alone (the best) if it
+        lists too many.
         """
         tree = self._tree
         value = _value(best, rate)
         try:
-            masks = [ranked.mask for ranked in enumerate_top_assignments(
-                objective, top_level, value, limit=_LAGRANGIAN_LIMIT)[:_LAGRANGIAN_ASSIGNMENTS]]
+            tops = enumerate_top_assignments(objective, top_level, value,
+                                             limit=_LAGRANGIAN_LIMIT)
+            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _BEAM_ASSIGNMENTS)]
         except OverflowError:
-            masks = [enumerate_top_assignments(objective, top_level, value, best_only=True)[1]]
+            tops = [best_top]
+        masks = [ranked.mask for ranked in tops[:_LAGRANGIAN_ASSIGNMENTS]]
         top = np.flatnonzero(tree.level <= top_level)
         below = (objective.q_plus > 0) & (tree.level > top_level)[:, None]
         form_name = 'rate' if rate else 'relevance'
-        for mask in (mask for mask in masks if mask is not None):
+        for mask in masks:
             candidates = below.copy()
             candidates[top[mask]] = True
             sets = ancestor_closed(tree, candidates)
@@ -547,20 +553,25 @@ class TreeKnapsack:
                 if _feasible(solution, budget, rate) and _better(solution, best, rate):
                     best = solution
         self._note(best, rate)
-        return best
+        return best, tops
 
-    def _beam(self, objective: Objective, top_level: int, best_bound: float, budget: float,
+    def _beam(self, objective: Objective, top_level: int, best_top: RankedTop, budget: float,
               rate: bool, best: Solution) -> Solution:
-        """Return the best of best, the top assignments' greedy walks and the beam's set."""
-        best = self._top_lagrangian(objective, top_level, budget, rate, best)
+        """
+        Return the best of best, the top assignments' greedy walks and the beam's set.
+
+        best_top is the best top assignment; the beam runs at its bound.
+        """
+        best, tops = self._top_lagrangian(objective, top_level, best_top, budget, rate, best)
         objective.beam = _BEAM
-        began = time.monotonic()
+        began, runs = time.monotonic(), self.stats['dp_runs']
         try:
-            solution = self._run(objective, top_level, best_bound, budget, rate,
-                                 most_assignments=_BEAM_ASSIGNMENTS)
+            solution = self._run(objective, top_level, best_top.bound, budget, rate,
+                                 most_assignments=_BEAM_ASSIGNMENTS, pool=tops)
         finally:
             objective.beam = 0
-        self._beam_seconds = time.monotonic() - began
+        self._beam_run_seconds = ((time.monotonic() - began)
+                                  / max(self.stats['dp_runs'] - runs, 1))
         return solution if solution is not None and _better(solution, best, rate) else best
 
     def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
@@ -580,7 +591,8 @@ class TreeKnapsack:
         most _INCUMBENT_SHARE of the time of the runs inside in all; once a try runs out of its
         time, the next is the ladder's last. On a tree of at most _SMALL_TREE nodes, whose runs
         cost about their fixed work per level whatever the window, the first run is a try at
-        the incumbent, given _FIRST_TRY times the beam's run. pool lists the top assignments
+        the incumbent, given _FIRST_TRY times the beam's time per DP for each assignment of
+        the pool. pool lists the top assignments
         that reach the incumbent, or is None if there are too many: each run then lists its
         own.
         """
@@ -591,7 +603,8 @@ class TreeKnapsack:
         window = _FIRST_SHARE * gap
         times, windows = [], []
         spent_incumbent, mispredicted = 0.0, False
-        first_try = self._tree.n <= _SMALL_TREE and self._beam_seconds is not None
+        first_try = (self._tree.n <= _SMALL_TREE and self._beam_run_seconds is not None
+                     and pool is not None)
         while True:
             power, predicted = 1.0, math.inf
             if len(times) >= 2:
@@ -606,7 +619,7 @@ class TreeKnapsack:
                           else max(_RUN_GROWTH ** (1.0 / power), least))
                 window = windows[-1] * growth
             inside = window < incumbent_window
-            time_budget = (_FIRST_TRY * self._beam_seconds if first_try
+            time_budget = (_FIRST_TRY * self._beam_run_seconds * len(pool) if first_try
                            else _PREDICTION_SLACK * predicted)
             incumbent = not inside or first_try or (
                 not mispredicted and predicted <= sum(times)
@@ -665,7 +678,7 @@ class TreeKnapsack:
         ranked = (enumerate_top_assignments(objective, top_level, threshold) if pool is None
                   else pool)
         found = None
-        for top_bound_value, mask, _, _ in ranked[:most_assignments]:
+        for top_bound_value, mask in ranked[:most_assignments]:
             check_deadline(objective.deadline)
             if ((rate and top_bound_value < threshold - tolerance)
                     or (not rate and top_bound_value > threshold + tolerance)):

@@ -126,12 +126,10 @@ class TopAssignment:
 
 
 class RankedTop(NamedTuple):
-    """A top assignment listed by the enumeration, with its bound and its totals."""
+    """A top assignment listed by the enumeration, with its bound."""
 
     bound: float
     mask: np.ndarray
-    cost: float
-    gain: float
 
 
 def enumerate_top_assignments(objective: Objective, top_level: int, threshold: float | None,
@@ -226,5 +224,4 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
     order = np.argsort(-bounds if rate else bounds, kind='stable')
     if best_only:
         return (float(bounds[order[0]]), chosen[order[0]]) if order.size else (None, None)
-    return [RankedTop(float(bounds[row]), chosen[row], float(cost[row]), float(gain[row]))
-            for row in order]
+    return [RankedTop(float(bounds[row]), chosen[row]) for row in order]
