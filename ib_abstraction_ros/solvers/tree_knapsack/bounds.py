@@ -52,7 +52,8 @@ class Objective:
         The incumbent the points must reach: a lower bound on the gain (rate) or an upper
         bound on the cost (relevance); None keeps every feasible point.
     beam : int
-        If > 0, heuristic mode: each node also keeps its best ``beam`` points.
+        If > 0, heuristic mode: each node also keeps its best ``beam`` points by each of the
+        rankings of :meth:`keep`.
     cost_cap, gain_floor : float
         The budget with the rounding slack of plainly summed points.
     positive, inverse, zero : numpy.ndarray
@@ -145,25 +146,27 @@ class Objective:
         else:
             kept = scores <= self.threshold + self.tolerance
         if self.beam and c.size:
+            # Heuristic: each node also keeps its best dropped points by their bound and by
+            # their Lagrangian value at the screen multiplier (near the tangent of its
+            # frontier, where sets within the budget are made), and its cheapest (rate) or
+            # max-gain (relevance) point, so that a feasible root point survives.
             dropped = np.flatnonzero(np.isfinite(scores) & ~kept)
-            if dropped.size:
-                order = dropped[np.lexsort((-scores[dropped] if rate else scores[dropped],
-                                            rows[dropped]))]
-                ordered_rows = rows[order]
-                starts = np.r_[0, np.flatnonzero(ordered_rows[1:] != ordered_rows[:-1]) + 1]
-                lengths = np.diff(np.r_[starts, ordered_rows.size])
-                rank = np.arange(ordered_rows.size) - np.repeat(starts, lengths)
-                kept[order[rank < self.beam]] = True
-            if not rate:
-                # Relevance: also keep each node's max-gain point so a feasible root point
-                # survives.
-                finite = np.flatnonzero(np.isfinite(scores))
-                if finite.size:
-                    order = finite[np.lexsort((-g[finite], rows[finite]))]
-                    ordered_rows = rows[order]
-                    first = np.r_[True, ordered_rows[1:] != ordered_rows[:-1]]
-                    kept[order[first]] = True
+            lam = self.lams[self.screen]
+            for ranking in (-scores[dropped] if rate else scores[dropped],
+                            lam * c[dropped] - g[dropped]):
+                kept[dropped[best_per_row(ranking, rows[dropped], self.beam)]] = True
+            finite = np.flatnonzero(np.isfinite(scores))
+            kept[finite[best_per_row(c[finite] if rate else -g[finite], rows[finite], 1)]] = True
         return kept
+
+
+def best_per_row(ranking: np.ndarray, rows: np.ndarray, count: int) -> np.ndarray:
+    """Return the indices of the count lowest-ranked entries of each row (ties by index)."""
+    order = np.lexsort((ranking, rows))
+    ordered_rows = rows[order]
+    starts = np.r_[0, np.flatnonzero(ordered_rows[1:] != ordered_rows[:-1]) + 1]
+    rank = np.arange(order.size) - np.repeat(starts, np.diff(np.r_[starts, order.size]))
+    return order[rank < count]
 
 
 def top_bound(objective: Objective, cost: float | np.ndarray, gain: float | np.ndarray,

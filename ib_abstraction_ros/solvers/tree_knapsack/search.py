@@ -45,8 +45,9 @@ _NODES_PER_ASSIGNMENT = 8
 _DEEPEN_LEAST = 500
 _TOP_NODES_DEEPEST = 400
 _CORE_PER_DEEP_TOP = 50
-# The points the beam keeps per node beyond the bound, and the top assignments it runs on.
-_BEAM = 4
+# The points the beam keeps per node beyond the bound, by each of its two rankings, and the
+# top assignments it runs on.
+_BEAM = 2
 _BEAM_ASSIGNMENTS = 2
 # The best top assignments whose Lagrangian sets are walked on greedily, the most the
 # enumeration lists for them, and the sets walked on per assignment and side of the budget.
