@@ -51,10 +51,12 @@ The algorithm:
    feasible incumbent. An exact run at a threshold t prunes every point whose bound misses t,
    so it finds the optimum if the optimum reaches t and proves that it does not otherwise.
    Runs at thresholds from just inside the bound out towards the incumbent (a threshold near
-   the bound prunes far more), each window about doubling the run's time, end with the first
-   that finds a set; a run at the incumbent itself, less the relative gap allowed, is tried
-   between them once its time, predicted from theirs, is no more than they took. On a small
-   tree, whose runs cost about their fixed work per level, that try comes first.
+   the bound prunes far more), each window about doubling the run's time and at most
+   doubling itself (a run that finds nothing stops early, so its time understates the last
+   run's), end with the first that finds a set; a run at the incumbent itself, less the
+   relative gap allowed, is tried between them once its time, predicted from theirs, is no
+   more than they took. On a small tree, whose runs cost about their fixed work per level,
+   that try comes first.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 

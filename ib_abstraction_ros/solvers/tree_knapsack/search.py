@@ -56,10 +56,11 @@ _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
 # The window of a verification run: the distance from its threshold to the bound. The first
 # is this share of the gap from the bound to the incumbent; each next one grows by the factor
-# that should make its run take about _RUN_GROWTH times as long, within _WINDOW_STEPS.
+# that should make its run take about _RUN_GROWTH times as long, within _WINDOW_STEPS: at
+# most a doubling, as runs that find nothing stop early and understate the last run's time.
 _FIRST_SHARE = 2.0 ** -6
 _RUN_GROWTH = 2.0
-_WINDOW_STEPS = (2.0 ** 0.25, 4.0)
+_WINDOW_STEPS = (2.0 ** 0.25, 2.0)
 # A run's time grows about as a power of its window, measured on the last two runs; the
 # prediction of the run at the incumbent takes the power within these limits.
 _WINDOW_POWER = (1.0, 3.0)
