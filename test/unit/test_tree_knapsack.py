@@ -157,24 +157,11 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
 
 
 @pytest.mark.parametrize('small_tree', [0, 10 ** 9])
-def test_both_verification_starts_match_brute_force(monkeypatch, small_tree):
+@pytest.mark.parametrize('seed', range(8))
+def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree):
     # Small trees verify at the incumbent first; with _SMALL_TREE = 0 every tree climbs the
     # ladder from the bound instead.
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
-    rng = np.random.default_rng(3000)
-    for seed in range(4):
-        p = rng.random((8, 8))
-        p[rng.random((8, 8)) < 0.3] = 0.5
-        core = informative_core(QuadTree.from_grid(p))
-        sets = closed_sets(core.parent)
-        for form in ('rate', 'relevance'):
-            total = core.cost.sum() if form == 'rate' else math.fsum(core.gain)
-            for fraction in (0.1, 0.4, 0.7, 0.9):
-                check(core.cost, core.gain, core.parent, sets, form, fraction * total)
-
-
-@pytest.mark.parametrize('seed', range(8))
-def test_quadtree_core_matches_brute_force(seed):
     rng = np.random.default_rng(seed)
     p = rng.random((8, 8))
     p[rng.random((8, 8)) < 0.3] = 0.5
