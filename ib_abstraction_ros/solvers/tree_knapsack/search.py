@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""The solve schedule of TreeKnapsack: incumbents, the beam, verification, the input checks."""
+"""The solve schedule of TreeKnapsack: incumbents, the beam, deeper top trees, verification."""
 
 from dataclasses import dataclass
 import math
@@ -27,12 +27,11 @@ from .bounds import Timeout, top_bound
 from .dp import level_dp, reconstruct
 from .greedy import improve_greedily
 from .greedy import ratio_greedy
+from .inputs import as_mask, checked_tree
 from .levels import ancestor_closed, lagrangian_sets, Tree
 from .top import enumerate_top_assignments, RankedTop, TopAssignment
 from ...errors import InputError
 
-# Negative costs or gains of at most this relative size are rounding noise, read as 0.
-_NOISE = 1e-9
 # The least and most nodes of the enumerated top tree, and the tree nodes per top node.
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
@@ -141,50 +140,9 @@ def _better(first: Solution, second: Solution, rate: bool) -> bool:
     return first.cost < second.cost or (first.cost == second.cost and first.gain > second.gain)
 
 
-def _as_mask(values: np.ndarray, n: int) -> np.ndarray:
-    """Return values as a boolean vector of length n, or raise InputError."""
-    mask = np.asarray(values)
-    if mask.dtype != bool or mask.shape != (n,):
-        raise InputError(f'start must be a boolean vector with one entry per node ({n})')
-    return mask
-
-
 def _inside(rel_gap: float) -> float:
     """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
     return float(rel_gap) * (1.0 - 1e-9)
-
-
-def _as_vector(values: np.ndarray, name: str, n: int) -> np.ndarray:
-    """Return values as a float64 vector of length n, or raise InputError."""
-    try:
-        vector = np.array(values, dtype=np.float64).reshape(-1) + 0.0
-    except (TypeError, ValueError) as error:
-        raise InputError(f'{name} must be an array of numbers: {error}') from None
-    if np.ndim(values) != 1 or vector.size != n:
-        raise InputError(f'{name} must be a vector with one entry per node ({n})')
-    if not np.all(np.isfinite(vector)):
-        raise InputError(f'{name} must be finite')
-    if np.any(vector < -_NOISE * max(1.0, float(np.abs(vector).max()))):
-        raise InputError(f'{name} must be non-negative')
-    return np.maximum(vector, 0.0) + 0.0
-
-
-def _as_parent(parent: np.ndarray) -> np.ndarray:
-    """Return parent as an int64 preorder parent vector, or raise InputError."""
-    try:
-        raw = np.asarray(parent)
-        checked = raw.astype(np.int64)
-    except (TypeError, ValueError) as error:
-        raise InputError(f'parent must be an array of integers: {error}') from None
-    if raw.ndim != 1 or checked.size == 0:
-        raise InputError('parent must be a non-empty vector')
-    if not np.array_equal(checked, raw):
-        raise InputError('parent must hold integers')
-    if (checked[0] != -1 or np.any(checked[1:] < 0)
-            or np.any(checked[1:] >= np.arange(1, checked.size))):
-        raise InputError('parent must describe a preorder tree: parent[0] = -1 and '
-                         '0 <= parent[i] < i')
-    return checked
 
 
 class TreeKnapsack:
@@ -217,19 +175,7 @@ class TreeKnapsack:
     """
 
     def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> None:
-        checked = _as_parent(parent)
-        self._tree = Tree(_as_vector(cost, 'cost', checked.size),
-                          _as_vector(gain, 'gain', checked.size), checked)
-        for nodes in self._tree.levels:
-            # The level DP needs the children of a node contiguous in the next level.
-            descent = np.flatnonzero(np.diff(checked[nodes]) < 0)
-            if descent.size:
-                node = int(nodes[descent[0] + 1])
-                raise InputError(
-                    'parent must describe a preorder tree (depth or breadth first): node '
-                    f'{node} of parent {int(checked[node])} comes after node '
-                    f'{int(nodes[descent[0]])} of parent {int(checked[nodes[descent[0]]])} '
-                    'in its level')
+        self._tree = checked_tree(cost, gain, parent)
         self.stats = {}
         self._best = None
         self._proven = None
@@ -282,7 +228,7 @@ class TreeKnapsack:
         if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
             raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
         if start is not None:
-            start = ancestor_closed(self._tree, _as_mask(start, self._tree.n))
+            start = ancestor_closed(self._tree, as_mask(start, self._tree.n))
         rate = form == 'rate'
         if not rate and budget > math.fsum(self._tree.gain):
             raise InputError(f'D_hat = {budget!r} exceeds the total gain '
