@@ -472,7 +472,7 @@ class TreeKnapsack:
         try:
             tops = enumerate_top_assignments(objective, top_level, value,
                                              limit=_LAGRANGIAN_LIMIT)
-            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _BEAM_ASSIGNMENTS)]
+            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _BEAM_ASSIGNMENTS)] or [best_top]
         except OverflowError:
             tops = [best_top]
         masks = [ranked.mask for ranked in tops[:_LAGRANGIAN_ASSIGNMENTS]]
