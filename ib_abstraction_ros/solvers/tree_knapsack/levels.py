@@ -41,8 +41,6 @@ class Tree:
         The number of levels.
     levels : list of numpy.ndarray
         The nodes of each level, in index order.
-    position : numpy.ndarray
-        The index of each node in its level's list.
     ancestor_cost : numpy.ndarray
         The total cost of each node's proper ancestors.
 
@@ -64,10 +62,6 @@ class Tree:
         self.level = level
         self.level_count = int(level.max()) + 1
         self.levels = [np.flatnonzero(level == depth) for depth in range(self.level_count)]
-        position = np.empty(n, np.int64)
-        for nodes in self.levels:
-            position[nodes] = np.arange(nodes.size)
-        self.position = position
         ancestor_cost = np.zeros(n)
         for depth in range(1, self.level_count):
             nodes = self.levels[depth]
