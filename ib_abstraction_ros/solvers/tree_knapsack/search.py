@@ -68,9 +68,11 @@ _WINDOW_POWER = (1.0, 3.0)
 _INCUMBENT_SHARE = 0.5
 _PREDICTION_SLACK = 2.0
 # On a tree of at most _SMALL_TREE nodes the first run is at the incumbent, given _FIRST_TRY
-# times the beam's time per DP for each top assignment it runs.
+# times the beam's time per DP for each top assignment it runs, of at most _FIRST_TRY_RUNS (a
+# poor incumbent is reached by many, and its window makes each run far slower than the beam's).
 _SMALL_TREE = 5000
 _FIRST_TRY = 1.5
+_FIRST_TRY_RUNS = 4
 
 
 @dataclass(frozen=True)
@@ -540,9 +542,8 @@ class TreeKnapsack:
         time, the next is the ladder's last. On a tree of at most _SMALL_TREE nodes, whose runs
         cost about their fixed work per level whatever the window, the first run is a try at
         the incumbent, given _FIRST_TRY times the beam's time per DP for each assignment of
-        the pool. pool lists the top assignments
-        that reach the incumbent, or is None if there are too many: each run then lists its
-        own.
+        the pool, of at most _FIRST_TRY_RUNS. pool lists the top assignments that reach the
+        incumbent, or is None if there are too many: each run then lists its own.
         """
         value = _value(best, rate)
         gap = best_bound - value if rate else value - best_bound
@@ -567,8 +568,9 @@ class TreeKnapsack:
                           else max(_RUN_GROWTH ** (1.0 / power), least))
                 window = windows[-1] * growth
             inside = window < incumbent_window
-            time_budget = (_FIRST_TRY * self._beam_run_seconds * len(pool) if first_try
-                           else _PREDICTION_SLACK * predicted)
+            time_budget = (
+                _FIRST_TRY * self._beam_run_seconds * min(len(pool), _FIRST_TRY_RUNS)
+                if first_try else _PREDICTION_SLACK * predicted)
             incumbent = not inside or first_try or (
                 not mispredicted and predicted <= sum(times)
                 and spent_incumbent + time_budget <= _INCUMBENT_SHARE * sum(times))
