@@ -156,12 +156,13 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
             check(cost, gain, parent, sets, form, bound)
 
 
-@pytest.mark.parametrize('small_tree', [0, 10 ** 9])
+@pytest.mark.parametrize('small_tree, near_gap', [(0, 0.0), (0, math.inf), (10 ** 9, 0.0)])
 @pytest.mark.parametrize('seed', range(8))
-def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree):
-    # Small trees verify at the incumbent first; with _SMALL_TREE = 0 every tree climbs the
-    # ladder from the bound instead.
+def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap):
+    # Each start of the verification: the ladder from the bound, a try at the incumbent as a
+    # large tree makes it when the gap is small, and a small tree's try.
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
+    monkeypatch.setattr(search, '_NEAR_GAP', near_gap)
     rng = np.random.default_rng(seed)
     p = rng.random((8, 8))
     p[rng.random((8, 8)) < 0.3] = 0.5

@@ -67,12 +67,17 @@ _WINDOW_POWER = (1.0, 3.0)
 # given this multiple of their predicted time.
 _INCUMBENT_SHARE = 0.5
 _PREDICTION_SLACK = 2.0
-# On a tree of at most _SMALL_TREE nodes the first run is at the incumbent, given _FIRST_TRY
-# times the beam's time per DP for each top assignment it runs, of at most _FIRST_TRY_RUNS (a
-# poor incumbent is reached by many, and its window makes each run far slower than the beam's).
+# The first run is a try at the incumbent on a tree of at most _SMALL_TREE nodes, given
+# _FIRST_TRY times the beam's time per DP for each top assignment it runs, of at most
+# _FIRST_TRY_RUNS (a poor incumbent is reached by many, and its window makes each run far
+# slower than the beam's); on a larger tree, when the incumbent is within _NEAR_GAP of the
+# bound (relative), given _NEAR_TRY times the beam's time per DP: a try that proves an
+# optimal incumbent takes 0.3-0.7 of it, one that finds a better set 0.5-10 times.
 _SMALL_TREE = 5000
 _FIRST_TRY = 1.5
 _FIRST_TRY_RUNS = 4
+_NEAR_GAP = 1e-3
+_NEAR_TRY = 0.75
 
 
 @dataclass(frozen=True)
@@ -542,8 +547,10 @@ class TreeKnapsack:
         time, the next is the ladder's last. On a tree of at most _SMALL_TREE nodes, whose runs
         cost about their fixed work per level whatever the window, the first run is a try at
         the incumbent, given _FIRST_TRY times the beam's time per DP for each assignment of
-        the pool, of at most _FIRST_TRY_RUNS. pool lists the top assignments that reach the
-        incumbent, or is None if there are too many: each run then lists its own.
+        the pool, of at most _FIRST_TRY_RUNS; on a larger tree too when the incumbent is
+        within _NEAR_GAP of the bound, given _NEAR_TRY times the beam's time per DP. pool
+        lists the top assignments that reach the incumbent, or is None if there are too many:
+        each run then lists its own.
         """
         value = _value(best, rate)
         gap = best_bound - value if rate else value - best_bound
@@ -552,8 +559,9 @@ class TreeKnapsack:
         window = _FIRST_SHARE * gap
         times, windows = [], []
         spent_incumbent, mispredicted = 0.0, False
-        first_try = (self._tree.n <= _SMALL_TREE and self._beam_run_seconds is not None
-                     and pool is not None)
+        small = self._tree.n <= _SMALL_TREE
+        first_try = ((small or gap <= _NEAR_GAP * abs(value))
+                     and self._beam_run_seconds is not None and pool is not None)
         while True:
             power, predicted = 1.0, math.inf
             if len(times) >= 2:
@@ -568,8 +576,8 @@ class TreeKnapsack:
                           else max(_RUN_GROWTH ** (1.0 / power), least))
                 window = windows[-1] * growth
             inside = window < incumbent_window
-            time_budget = (
-                _FIRST_TRY * self._beam_run_seconds * min(len(pool), _FIRST_TRY_RUNS)
+            time_budget = (self._beam_run_seconds * (
+                _FIRST_TRY * min(len(pool), _FIRST_TRY_RUNS) if small else _NEAR_TRY)
                 if first_try else _PREDICTION_SLACK * predicted)
             incumbent = not inside or first_try or (
                 not mispredicted and predicted <= sum(times)
