@@ -185,29 +185,31 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
             continue
         left_value = roots_value[rows] - q_plus[node]
         taken_value = left_value + children[index]
-        taken_cost, taken_gain = cost[rows] + tree.cost[node], gain[rows] + tree.gain[node]
-        take = reaching(top_bound(objective, taken_cost, taken_gain, taken_value), threshold)
+        take = reaching(top_bound(objective, cost[rows] + tree.cost[node],
+                                  gain[rows] + tree.gain[node], taken_value), threshold)
         leave = reaching(top_bound(objective, cost[rows], gain[rows], left_value), threshold)
         branches += int(take.sum() + leave.sum())
         if branches > 2 * limit:
             raise OverflowError
-        # Each open row becomes its taken and its left branch, in this order, if kept.
-        first, second = ~is_open, np.zeros(cost.size, bool)
-        first[rows], second[rows] = take, leave
-        kept = np.stack([first, second], 1).ravel()
-        source = np.repeat(np.arange(cost.size), 2)[kept]
-        branch = np.tile([1, 2], cost.size)[kept] * is_open[source]   # 0: not open here
-        open_row = np.full(cost.size, -1, np.int64)
-        open_row[rows] = np.arange(rows.size)
-        taken, left = branch == 1, branch == 2
+        # Each open row becomes its taken and its left branch, in this order, if kept; the
+        # others stay as they are.
+        copies = (~is_open).astype(np.int64)
+        copies[rows] = take.astype(np.int64) + leave
+        source = np.repeat(np.arange(cost.size), copies)
+        takes = np.zeros(cost.size, bool)
+        takes[rows] = take
+        first_copy = np.ones(source.size, bool)
+        first_copy[1:] = source[1:] != source[:-1]
+        taken = takes[source] & first_copy
+        branched = is_open[source]
         chosen, cost, gain = chosen[source], cost[source], gain[source]
         roots_value, pending = roots_value[source], pending[source]
         chosen[taken, index] = True
-        cost[taken] = taken_cost[open_row[source[taken]]]
-        gain[taken] = taken_gain[open_row[source[taken]]]
-        roots_value[taken] = taken_value[open_row[source[taken]]]
-        roots_value[left] = left_value[open_row[source[left]]]
-        pending[taken | left] -= q_plus[node]
+        cost[taken] += tree.cost[node]
+        gain[taken] += tree.gain[node]
+        roots_value[branched] -= q_plus[node]
+        roots_value[taken] += children[index]
+        pending[branched] -= q_plus[node]
         pending[taken] += top_children[index]
         if best_only and cost.size:
             complete = top_bound(objective, cost, gain, roots_value - pending)
