@@ -142,9 +142,12 @@ def random_instance(rng, trial):
 
 @pytest.mark.parametrize('chunk', range(6))
 def test_random_trees_match_brute_force(monkeypatch, chunk):
-    # Every other chunk with every level tightened by its frontiers, however few their points.
+    # Every other chunk with every level tightened by its frontiers, however few their points;
+    # the first three with the top tree as deep as it goes (a tiny tree's is the root alone).
     if chunk % 2:
         monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
+    if chunk < 3:
+        monkeypatch.setattr(search, '_TINY_PER_TOP', 1)
     rng = np.random.default_rng(1000 + chunk)
     for trial in range(50):
         cost, gain, parent = random_instance(rng, trial)
@@ -163,6 +166,8 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     # large tree makes it when the gap is small, and a small tree's try.
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
     monkeypatch.setattr(search, '_NEAR_GAP', near_gap)
+    if seed % 2:
+        monkeypatch.setattr(search, '_TINY_PER_TOP', 1)     # a top tree of up to 40 nodes
     rng = np.random.default_rng(seed)
     p = rng.random((8, 8))
     p[rng.random((8, 8)) < 0.3] = 0.5
@@ -396,7 +401,9 @@ def test_top_assignments_are_every_closed_top_set_that_reaches(seed):
 
 
 @pytest.mark.parametrize('rel_gap', [1e-6, 1e-3, 0.05])
-def test_rel_gap_stops_within_the_gap_of_the_optimum(rel_gap):
+def test_rel_gap_stops_within_the_gap_of_the_optimum(monkeypatch, rel_gap):
+    # Top trees as deep as they go, whose bounds settle within a wide gap before any DP.
+    monkeypatch.setattr(search, '_TINY_PER_TOP', 1)
     rng = np.random.default_rng(41)
     stopped_early = 0
     for trial in range(60):

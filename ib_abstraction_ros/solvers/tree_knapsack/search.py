@@ -35,6 +35,9 @@ from ...errors import InputError
 # The least and most nodes of the enumerated top tree, and the tree nodes per top node.
 _TOP_NODES = (40, 100)
 _CORE_PER_TOP = 100
+# A tiny tree has at most one top node per _TINY_PER_TOP of its nodes: with the least top tree
+# most of it is top, and its many top assignments are as many DPs (141 on a 57-node tree).
+_TINY_PER_TOP = 16
 # The limit of the enumerations that try one more level of the top tree (one per so many
 # nodes of the tree, as the enumeration can cost more than a small tree's DP, but at least
 # the least), and the most nodes the top tree may then have (one branching step per node),
@@ -321,10 +324,12 @@ class TreeKnapsack:
         Return the deepest level with at most so many nodes at levels up to it.
 
         Enumerating a larger top tree costs more and tightens the bounds of a larger DP: the
-        top may have one node per _CORE_PER_TOP nodes of the tree, within _TOP_NODES.
+        top may have one node per _CORE_PER_TOP nodes of the tree, within _TOP_NODES, and at
+        most one per _TINY_PER_TOP.
         """
         least, most = _TOP_NODES
-        top = min(max(self._tree.n // _CORE_PER_TOP, least), most)
+        top = min(max(self._tree.n // _CORE_PER_TOP, least), most,
+                  max(self._tree.n // _TINY_PER_TOP, 1))
         counts = np.cumsum([nodes.size for nodes in self._tree.levels])
         top_level = int(np.searchsorted(counts, top, side='right')) - 1
         return max(0, min(top_level, self._tree.level_count - 2))
