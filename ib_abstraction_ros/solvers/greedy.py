@@ -68,7 +68,8 @@ def greedy_tree(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None) -> Abstr
     if form == 'relevance':
         bound = reachable_floor(tree, bound, math.fsum(core.gain))
     expanded = np.zeros(tree.num_nodes, dtype=bool)
-    expanded[core.ids[ratio_greedy(Tree(cost, core.gain, core.parent), form, bound)]] = True
+    if core.ids.size:       # a map without information has an empty core and the root leaf
+        expanded[core.ids[ratio_greedy(Tree(cost, core.gain, core.parent), form, bound)]] = True
     return make_abstraction(tree, expanded, method='greedy', status='feasible', form=form,
                             dual_bound=fractional_bound(cost, core.gain, form, bound),
                             seconds=time.perf_counter() - started)

@@ -165,6 +165,23 @@ def test_greedy_core_matches_the_tree_and_budgets_are_checked():
         greedy_tree(tree)
 
 
+@pytest.mark.parametrize('occupancy', [np.full((8, 8), 50, np.int8),
+                                       np.full((60, 80), -1, np.int8)],
+                         ids=['uniform', 'unknown'])
+def test_every_method_keeps_the_root_leaf_of_a_map_without_information(occupancy):
+    # An empty informative core: the root leaf is the tree at every budget.
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    assert tree.I_XY == 0.0
+    for method in METHODS:
+        budgets = [{'D': 0.0}, {'D': 1.0}, {'D_hat': 0.0}]
+        if method in ('milp', 'milp-full', 'greedy'):
+            budgets.append({'max_leaves': 4})
+        for budget in budgets:
+            result = solve(tree, method=method, **budget)
+            assert not result.expanded.any() and len(result.leaves) == 1, (method, budget)
+            assert result.I_X == 0.0 and result.I_Y == 0.0
+
+
 @pytest.mark.parametrize('max_leaves', [1, 4, 30, 200])
 def test_greedy_leaf_form_keeps_to_its_leaves_and_milp_beats_it(max_leaves):
     tree = QuadTree.from_grid(*occupancy_to_probability(MAPS['slam']))

@@ -51,6 +51,17 @@ def test_a_solver_error_is_reported_not_the_fallback(monkeypatch):
     assert pipeline.preferred(outcome, fallback, settings()) is outcome
 
 
+@pytest.mark.parametrize('method', ['milp', 'greedy'])
+def test_an_unknown_map_gets_the_root_leaf(method):
+    # Every SLAM start: no cell known yet, so no information to keep.
+    sent = []
+    pipeline.solve_map(np.full((60, 80), -1, np.int8), settings(method=method),
+                       time.monotonic(), lambda final, outcome: sent.append((final, outcome)))
+    assert sent and sent[-1][0]
+    for _, outcome in sent:
+        assert outcome.error is None and len(outcome.leaves) == 1 and outcome.I_Y == 0.0
+
+
 @pytest.mark.parametrize('occupancy', [
     make_scenario('terrain', 64), make_scenario('floorplan', 128), make_scenario('terrain', 7),
     np.where(make_scenario('floorplan', (40, 90), 2) == 100, 100, -1).astype(np.int8),
