@@ -22,7 +22,7 @@ import numpy as np
 
 from .abstraction import Abstraction, make_abstraction
 from .highs import precedence_model, run_highs
-from .problem import informative_core, reachable_floor, validate_budget
+from .problem import informative_core, reachable_budget, reachable_floor, validate_budget
 from ..errors import InputError, SolverError
 from ..quadtree import QuadTree
 
@@ -69,6 +69,8 @@ def qtree_search(tree: QuadTree, beta=None, *, D=None, D_hat=None) -> Abstractio
         form, bound = validate_budget(D, D_hat)
         if form == 'relevance':
             bound = reachable_floor(tree, bound, math.fsum(tree.dIy[tree.informative]))
+        else:
+            bound = reachable_budget(bound, math.fsum(informative_core(tree).cost))
         expanded = _lagrangian_tree_within(tree, form, bound)
         return make_abstraction(tree, expanded, method='qtree', status='optimal', form=form,
                                 dual_bound=None, seconds=time.perf_counter() - start)
@@ -120,6 +122,8 @@ def convex_relaxation(tree: QuadTree, *, D=None, D_hat=None,
     total_gain = math.fsum(core.gain)
     if form == 'relevance':
         bound = reachable_floor(tree, bound, total_gain)
+    else:
+        bound = reachable_budget(bound, math.fsum(core.cost))
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     status, lp_bound = 'optimal', 0.0
     if core.ids.size and total_gain > 0 and bound > 0:

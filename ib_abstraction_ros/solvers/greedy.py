@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from .abstraction import Abstraction, make_abstraction
-from .problem import informative_core, node_costs, reachable_floor, validate_budget
+from .problem import informative_core, node_costs, reachable_budget, reachable_floor
+from .problem import validate_budget
 from .tree_knapsack.greedy import fractional_bound, ratio_greedy
 from .tree_knapsack.levels import Tree
 from ..quadtree import QuadTree
@@ -67,6 +68,8 @@ def greedy_tree(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None) -> Abstr
     cost = node_costs(tree, max_leaves)[core.ids]
     if form == 'relevance':
         bound = reachable_floor(tree, bound, math.fsum(core.gain))
+    else:
+        bound = reachable_budget(bound, math.fsum(cost))
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     if core.ids.size:       # a map without information has an empty core and the root leaf
         expanded[core.ids[ratio_greedy(Tree(cost, core.gain, core.parent), form, bound)]] = True

@@ -25,7 +25,8 @@ import numpy as np
 
 from .abstraction import Abstraction, make_abstraction
 from .highs import precedence_model, run_highs
-from .problem import informative_core, node_costs, reachable_floor, validate_budget
+from .problem import informative_core, node_costs, reachable_budget, reachable_floor
+from .problem import validate_budget
 from .tree_knapsack import TreeKnapsack
 from ..errors import InputError, SolverError
 from ..quadtree import QuadTree
@@ -112,6 +113,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
     total_gain = math.fsum(gain)
     if form == 'relevance':
         bound = reachable_floor(tree, bound, total_gain)
+    else:
+        bound = reachable_budget(bound, math.fsum(cost))
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:

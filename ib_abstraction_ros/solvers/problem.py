@@ -45,11 +45,13 @@ __all__ = [
     'informative_core',
     'leaf_costs',
     'node_costs',
+    'reachable_budget',
     'reachable_floor',
     'validate_budget',
 ]
 
-# D_hat = I(X;Y) may come out of another summation order a few ulps above the tree's gain.
+# D_hat = I(X;Y) may come out of another summation order a few ulps above the tree's gain, and
+# D = H(X) a few below the whole tree's cost.
 _SUM_TOLERANCE = 1e-12
 
 
@@ -161,6 +163,11 @@ def validate_budget(D, D_hat, max_leaves=None) -> tuple[str, float]:
     if not math.isfinite(bound) or bound < 0:
         raise InputError(f'{name} must be finite and >= 0 nats, got {bound!r}')
     return form, bound
+
+
+def reachable_budget(bound: float, total_cost: float) -> float:
+    """Return D, raised to the cost of the whole tree when it is rounding below it."""
+    return total_cost if total_cost * (1 - _SUM_TOLERANCE) <= bound < total_cost else bound
 
 
 def reachable_floor(tree: QuadTree, bound: float, total_gain: float) -> float:

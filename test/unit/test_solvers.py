@@ -176,6 +176,19 @@ def test_budget_above_entropy_keeps_all_information():
     assert math.isclose(floor.I_X, result.I_X, rel_tol=1e-12)
 
 
+@pytest.mark.parametrize('seed', [186, 150, 151, 152])
+def test_budget_of_exactly_the_entropy_keeps_all_information(seed):
+    # The whole tree's summed dIx may come out an ulp above H(X); D = H(X) still buys it.
+    rng = np.random.default_rng(seed)
+    occupancy = rng.integers(-1, 101, size=rng.integers(4, 25, size=2)).astype(np.int8)
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    for method in solvers.METHODS:
+        result = solvers.solve(tree, D=tree.H_X, method=method)
+        assert math.isclose(result.I_Y, tree.I_XY, rel_tol=1e-12), method
+        assert result.I_X <= tree.H_X * (1 + 1e-12)
+    assert solvers.solve(tree, D=tree.H_X * (1 - 1e-9)).I_Y < tree.I_XY
+
+
 def test_exact_zero_and_one_probabilities():
     p = np.zeros((8, 8))
     p[:4, :4] = 1.0

@@ -112,6 +112,8 @@ def ratio_greedy(tree: Tree, form: str, bound: float,
         if math.fsum(gain[chosen]) < bound:
             chosen[:] = True
         return chosen
+    if math.fsum(cost.tolist()) <= bound:        # the whole tree fits
+        return np.ones(tree.n, bool)
     dropped = np.zeros(tree.n, bool)
     # Each round takes the longest prefix of the nodes left that fits, then drops the node
     # that did not fit and whatever can no longer fit, with their subtrees.
