@@ -38,6 +38,8 @@ _EXACT_SHARE = 0.5
 # HiGHS keeps to its time limit on cores up to about this many nodes.
 _HIGHS_FALLBACK_NODES = 5000
 _MIN_HIGHS_SECONDS = 0.05
+# The rounding, relative to the total gain or cost, a proven bound may carry beyond its gap.
+_GAP_ROUNDING = 1e-10
 
 
 def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
@@ -144,8 +146,13 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
         chosen[:] = True
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     expanded[ids[chosen]] = True
+    value = math.fsum(gain[chosen]) if form == 'rate' else math.fsum(cost[chosen])
     if dual_bound is None:
-        dual_bound = math.fsum(gain[chosen]) if form == 'rate' else math.fsum(cost[chosen])
+        dual_bound = value
+    allowed = mip_rel_gap * abs(value) + _GAP_ROUNDING * (
+        total_gain if form == 'rate' else math.fsum(cost))
+    if status == 'optimal' and abs(dual_bound - value) > allowed:
+        status = 'feasible'     # HiGHS's optimum was cut back into the budget
     return make_abstraction(tree, expanded, method=method, status=status, form=form,
                             dual_bound=dual_bound, seconds=time.perf_counter() - started)
 

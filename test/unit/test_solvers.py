@@ -189,6 +189,22 @@ def test_budget_of_exactly_the_entropy_keeps_all_information(seed):
     assert solvers.solve(tree, D=tree.H_X * (1 - 1e-9)).I_Y < tree.I_XY
 
 
+def test_a_tree_cut_back_into_its_budget_is_not_reported_optimal():
+    # A budget on a tie (D = 4.5 log 2 = 36 cost units of log(2) / 8): HiGHS's optimum costs
+    # an ulp more than D by the plain sum, is cut back to 35 units, and is 6.7% short of
+    # HiGHS's bound, far beyond mip_rel_gap.
+    rows = ['5544', '5445', '4555', '5444', '4454', '5445', '5444', '5444', '4445', '5545',
+            '5555', '5555', '5445', '4445', '5544', '4544']
+    occupancy = np.array([[55 if c == '5' else 40 for c in row] for row in rows], np.int8)
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    result = solvers.solve(tree, D=0.75 * tree.H_X, method='milp-full')
+    assert result.I_X <= 0.75 * tree.H_X
+    assert result.status == 'feasible' and result.gap > 0.05
+    exact = solvers.solve(tree, D=0.75 * tree.H_X)
+    assert exact.status == 'optimal' and exact.gap <= 1e-6
+    assert exact.I_Y == pytest.approx(result.I_Y, rel=1e-12)
+
+
 def test_exact_zero_and_one_probabilities():
     p = np.zeros((8, 8))
     p[:4, :4] = 1.0
