@@ -528,6 +528,24 @@ def test_deadline_passed_returns_feasible_incumbent():
         check_timed_out(result, solver.solve(form, bound), core, form, bound)
 
 
+def test_plain_ends_are_proven_before_any_deadline():
+    # The whole tree within the budget, the root over it, the floor at the total gain.
+    rng = np.random.default_rng(77)
+    past = time.monotonic() - 1.0
+    for trial in range(60):
+        cost, gain, parent = random_instance(rng, trial)
+        cost[0] = max(cost[0], 1e-3)
+        sets = closed_sets(parent)
+        total_cost, total_gain = math.fsum(cost), math.fsum(gain)
+        for form, bound in (('rate', total_cost), ('rate', total_cost * 2.0),
+                            ('rate', cost[0] * 0.5), ('relevance', total_gain)):
+            result = TreeKnapsack(cost, gain, parent).solve(form, bound, deadline=past)
+            assert result.optimal and result.bound == result.value
+            best = brute_force(cost, gain, sets, form, bound)[0]
+            assert result.value == pytest.approx(best if form == 'rate' else -best,
+                                                 rel=1e-12, abs=1e-15)
+
+
 @pytest.mark.parametrize('checks', [1, 2, 5, 10, 20, 40, 80])
 def test_deadline_during_solve(monkeypatch, checks):
     # A clock that passes the deadline after a given number of deadline checks.

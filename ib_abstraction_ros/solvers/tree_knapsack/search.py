@@ -243,6 +243,9 @@ class TreeKnapsack:
         if not rate and budget > math.fsum(self._tree.gain):
             raise InputError(f'D_hat = {budget!r} exceeds the total gain '
                              f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
+        ends = self._at_an_end(budget, rate)
+        if ends is not None:
+            return ends
         self._best = None
         self._proven = None
         self._beam_run_seconds = None
@@ -268,6 +271,25 @@ class TreeKnapsack:
             bound_value = float(max(proven, value) if rate else min(proven, value))
             return KnapsackResult(chosen=self._best.chosen, value=value, bound=bound_value,
                                   optimal=False)
+
+    def _at_an_end(self, budget: float, rate: bool) -> KnapsackResult | None:
+        """
+        Return the optimum at once where it is plain, or None.
+
+        Within a rate budget of at least the total cost it is the whole tree, under the root's
+        cost the empty set; at a gain floor of the total gain, every node that gains and its
+        ancestors. No tables are made, so a short deadline does not cut it off.
+        """
+        tree = self._tree
+        if rate and tree.cost[0] > budget:
+            solution = Solution(np.zeros(tree.n, bool), 0.0, 0.0)
+        elif (math.fsum(tree.cost.tolist()) <= budget if rate
+              else math.fsum(tree.gain.tolist()) <= budget):
+            solution = self._finish(np.ones(tree.n, bool))
+        else:
+            return None
+        value = _value(solution, rate)
+        return KnapsackResult(chosen=solution.chosen, value=value, bound=value, optimal=True)
 
     def lagrangian_sets(self, prices: np.ndarray) -> np.ndarray:
         """
