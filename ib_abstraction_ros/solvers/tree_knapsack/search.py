@@ -18,7 +18,6 @@
 from dataclasses import dataclass
 import math
 import time
-from typing import NamedTuple
 
 import numpy as np
 
@@ -28,7 +27,8 @@ from .dp import level_dp, reconstruct
 from .greedy import improve_greedily
 from .greedy import ratio_greedy
 from .inputs import as_mask, checked_tree
-from .levels import ancestor_closed, lagrangian_sets, Tree
+from .levels import ancestor_closed, lagrangian_sets
+from .solutions import finished, Solution
 from .top import enumerate_top_assignments, RankedTop, TopAssignment
 from ...errors import InputError
 
@@ -112,42 +112,6 @@ class KnapsackResult:
     value: float
     bound: float
     optimal: bool
-
-
-class Solution(NamedTuple):
-    """A feasible candidate set with its exactly rounded (``math.fsum``) cost and gain."""
-
-    chosen: np.ndarray
-    cost: float
-    gain: float
-
-
-def _prune_zero(tree: Tree, chosen: np.ndarray) -> np.ndarray:
-    """Remove the chosen nodes whose chosen subtree has total gain exactly 0."""
-    has_gain = chosen & (tree.gain > 0)
-    for depth in range(tree.level_count - 1, 0, -1):
-        nodes = tree.levels[depth]
-        gaining = nodes[has_gain[nodes]]
-        has_gain[tree.parent[gaining]] = True
-    return chosen & has_gain
-
-
-def _value(solution: Solution, rate: bool) -> float:
-    """Return the objective of a solution: its gain (rate) or its cost (relevance)."""
-    return solution.gain if rate else solution.cost
-
-
-def _feasible(solution: Solution, budget: float, rate: bool) -> bool:
-    """Whether a solution meets the budget, by its exactly rounded sums."""
-    return solution.cost <= budget if rate else solution.gain >= budget
-
-
-def _better(first: Solution, second: Solution, rate: bool) -> bool:
-    """Whether first beats second, with the tie rule of the form."""
-    if rate:
-        return first.gain > second.gain or (
-            first.gain == second.gain and first.cost < second.cost)
-    return first.cost < second.cost or (first.cost == second.cost and first.gain > second.gain)
 
 
 def _inside(rel_gap: float) -> float:
@@ -264,7 +228,7 @@ class TreeKnapsack:
                         raise
                     top_level -= 1
         except Timeout:
-            value = _value(self._best, rate)
+            value = self._best.value(rate)
             proven = self._proven
             if proven is None or not math.isfinite(proven):
                 proven = math.inf if rate else value
@@ -285,10 +249,10 @@ class TreeKnapsack:
             solution = Solution(np.zeros(tree.n, bool), 0.0, 0.0)
         elif (math.fsum(tree.cost.tolist()) <= budget if rate
               else math.fsum(tree.gain.tolist()) <= budget):
-            solution = self._finish(np.ones(tree.n, bool))
+            solution = finished(tree, np.ones(tree.n, bool))
         else:
             return None
-        value = _value(solution, rate)
+        value = solution.value(rate)
         return KnapsackResult(chosen=solution.chosen, value=value, bound=value, optimal=True)
 
     def lagrangian_sets(self, prices: np.ndarray) -> np.ndarray:
@@ -322,17 +286,9 @@ class TreeKnapsack:
         return Objective(self._tree, form, budget, lams, self._tree.q_plus(lams), None,
                          deadline)
 
-    def _finish(self, chosen: np.ndarray) -> Solution:
-        """Return chosen without its gainless nodes, with its exactly rounded sums."""
-        tree = self._tree
-        chosen = _prune_zero(tree, chosen)
-        # fsum of a list is about 1.6x faster than of an array, whose items it boxes one by one.
-        return Solution(chosen, math.fsum(tree.cost[chosen].tolist()),
-                        math.fsum(tree.gain[chosen].tolist()))
-
     def _note(self, solution: Solution, rate: bool) -> None:
         """Keep solution as the timeout incumbent if it beats the current one."""
-        if self._best is None or _better(solution, self._best, rate):
+        if self._best is None or solution.beats(self._best, rate):
             self._best = solution
 
     def _note_bound(self, bound: float | None, rate: bool) -> None:
@@ -375,24 +331,24 @@ class TreeKnapsack:
             fitting = fitting[np.lexsort((-set_gains[fitting], set_costs[fitting]))]
         incumbent = None
         for column in fitting[:16]:              # exact (fsum) feasibility check
-            solution = self._finish(take[:, column])
-            if _feasible(solution, budget, rate):
+            solution = finished(tree, take[:, column])
+            if solution.meets(budget, rate):
                 incumbent = solution
                 break
         if incumbent is None:
-            incumbent = self._finish(np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
-        ratio_tree = self._finish(ratio_greedy(tree, 'rate' if rate else 'relevance', budget))
-        if _feasible(ratio_tree, budget, rate) and _better(ratio_tree, incumbent, rate):
+            incumbent = finished(tree, np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
+        ratio_tree = finished(tree, ratio_greedy(tree, 'rate' if rate else 'relevance', budget))
+        if ratio_tree.meets(budget, rate) and ratio_tree.beats(incumbent, rate):
             incumbent = ratio_tree
         started = False
         for chosen in (incumbent.chosen,) if start is None else (incumbent.chosen, start):
-            filled = self._finish(improve_greedily(tree, chosen, budget, rate))
-            if _feasible(filled, budget, rate) and _better(filled, incumbent, rate):
+            filled = finished(tree, improve_greedily(tree, chosen, budget, rate))
+            if filled.meets(budget, rate) and filled.beats(incumbent, rate):
                 incumbent, started = filled, chosen is start
         self._note(incumbent, rate)
         self._note_bound(top_bound(objective, 0.0, 0.0, objective.q_plus[0])
                          - objective.rounding, rate)
-        incumbent_value = _value(incumbent, rate)
+        incumbent_value = incumbent.value(rate)
         value_tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
 
         def settled(bound: float, value: float) -> bool:
@@ -454,8 +410,8 @@ class TreeKnapsack:
         deepest = min(_TOP_NODES_DEEPEST, tree.n // _CORE_PER_DEEP_TOP)
         while (top_level + 2 < tree.level_count
                and tree.levels_up_to(top_level + 1) <= deepest
-               and not settled(best_bound, _value(best, rate))):
-            value = _value(best, rate)
+               and not settled(best_bound, best.value(rate))):
+            value = best.value(rate)
             try:
                 deeper, mask = enumerate_top_assignments(objective, top_level + 1, value,
                                                          limit=deepen_limit, best_only=True)
@@ -472,7 +428,7 @@ class TreeKnapsack:
             if not np.array_equal(best.chosen[tree.level <= top_level], mask):
                 best = self._beam(objective, top_level, RankedTop(best_bound, mask), budget,
                                   rate, best)
-        value = _value(best, rate)
+        value = best.value(rate)
         if settled(best_bound, value):
             return certified(best.chosen, value, best_bound)
         # 3) Verification on the top assignments that reach the incumbent, from the deepest
@@ -504,7 +460,7 @@ class TreeKnapsack:
         lists too many.
         """
         tree = self._tree
-        value = _value(best, rate)
+        value = best.value(rate)
         try:
             tops = enumerate_top_assignments(objective, top_level, value,
                                              limit=_LAGRANGIAN_LIMIT)
@@ -533,8 +489,8 @@ class TreeKnapsack:
                         for column in walked]
             improved += [sets[:, column] for column in trimmed]
             for chosen in improved:
-                solution = self._finish(improve_greedily(tree, chosen, budget, rate))
-                if _feasible(solution, budget, rate) and _better(solution, best, rate):
+                solution = finished(tree, improve_greedily(tree, chosen, budget, rate))
+                if solution.meets(budget, rate) and solution.beats(best, rate):
                     best = solution
         self._note(best, rate)
         return best, tops
@@ -556,7 +512,7 @@ class TreeKnapsack:
             objective.beam = 0
         self._beam_run_seconds = ((time.monotonic() - began)
                                   / max(self.stats['dp_runs'] - runs, 1))
-        return solution if solution is not None and _better(solution, best, rate) else best
+        return solution if solution is not None and solution.beats(best, rate) else best
 
     def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
                 best: Solution, best_bound: float, rel_gap: float,
@@ -581,7 +537,7 @@ class TreeKnapsack:
         lists the top assignments that reach the incumbent, or is None if there are too many:
         each run then lists its own.
         """
-        value = _value(best, rate)
+        value = best.value(rate)
         gap = best_bound - value if rate else value - best_bound
         at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
         incumbent_window = abs(at_incumbent - best_bound)
@@ -628,9 +584,9 @@ class TreeKnapsack:
                 times.append(time.monotonic() - started)
                 windows.append(window)
             if solution is not None:
-                if _better(solution, best, rate):
+                if solution.beats(best, rate):
                     best = solution
-                found = _value(best, rate)
+                found = best.value(rate)
                 return best.chosen, found, found
             self._note_bound(threshold, rate)
             if incumbent or abs(value - threshold) <= rel_gap * abs(value):
@@ -686,15 +642,15 @@ class TreeKnapsack:
                 candidates = candidates[np.lexsort((-root_gain[candidates],
                                                     root_cost[candidates]))]
             for point in candidates[:8]:
-                solution = self._finish(reconstruct(tree, traces, point))
-                if _feasible(solution, budget, rate):
+                solution = finished(tree, reconstruct(tree, traces, point))
+                if solution.meets(budget, rate):
                     break
             else:
                 continue
-            if found is None or _better(solution, found, rate):
+            if found is None or solution.beats(found, rate):
                 found = solution
             self._note(found, rate)
-            value = _value(found, rate)
+            value = found.value(rate)
             if not objective.beam:
                 threshold = max(threshold, value) if rate else min(threshold, value)
         return found
