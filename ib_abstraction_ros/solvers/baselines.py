@@ -70,7 +70,7 @@ def qtree_search(tree: QuadTree, beta=None, *, D=None, D_hat=None) -> Abstractio
         if form == 'relevance':
             bound = reachable_floor(tree, bound, math.fsum(tree.dIy[tree.informative]))
         else:
-            bound = reachable_budget(bound, math.fsum(informative_core(tree).cost))
+            bound = reachable_budget(bound, math.fsum(tree.dIx[tree.informative]))
         expanded = _lagrangian_tree_within(tree, form, bound)
         return make_abstraction(tree, expanded, method='qtree', status='optimal', form=form,
                                 dual_bound=None, seconds=time.perf_counter() - start)

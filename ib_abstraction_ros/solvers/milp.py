@@ -112,11 +112,11 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
         core = informative_core(tree)
         ids, parent = core.ids, core.parent
     cost, gain = node_cost[ids], tree.dIy[ids]
-    total_gain = math.fsum(gain)
+    total_gain, total_cost = math.fsum(gain.tolist()), math.fsum(cost.tolist())
     if form == 'relevance':
         bound = reachable_floor(tree, bound, total_gain)
     else:
-        bound = reachable_budget(bound, math.fsum(cost))
+        bound = reachable_budget(bound, total_cost)
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:
@@ -150,7 +150,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
     if dual_bound is None:
         dual_bound = value
     allowed = mip_rel_gap * abs(value) + _GAP_ROUNDING * (
-        total_gain if form == 'rate' else math.fsum(cost))
+        total_gain if form == 'rate' else total_cost)
     if status == 'optimal' and abs(dual_bound - value) > allowed:
         status = 'feasible'     # HiGHS's optimum was cut back into the budget
     return make_abstraction(tree, expanded, method=method, status=status, form=form,
