@@ -173,6 +173,9 @@ def reachable_budget(bound: float, total_cost: float) -> float:
 def reachable_floor(tree: QuadTree, bound: float, total_gain: float) -> float:
     """Return D_hat, capped at the gain of the whole tree when it is rounding above it."""
     if bound > total_gain * (1 + _SUM_TOLERANCE):
-        raise SolverError(f'the relevance floor D_hat = {bound:.6g} nats exceeds the '
-                          f'information of the map, I(X;Y) = {tree.I_XY:.6g} nats')
+        digits = 6          # or as many as it takes to tell the two apart
+        while digits < 17 and f'{bound:.{digits}g}' == f'{tree.I_XY:.{digits}g}':
+            digits += 1
+        raise SolverError(f'the relevance floor D_hat = {bound:.{digits}g} nats exceeds the '
+                          f'information of the map, I(X;Y) = {tree.I_XY:.{digits}g} nats')
     return min(bound, total_gain)

@@ -16,6 +16,7 @@
 
 import functools
 import math
+import re
 
 from ib_abstraction_ros import solvers
 from ib_abstraction_ros.errors import InputError, SolverError
@@ -237,6 +238,11 @@ def test_relevance_floor_above_information_is_an_error():
     tree, _, _, _ = brute_force((4, 4), 0)
     with pytest.raises(SolverError, match='exceeds the information'):
         solvers.solve(tree, D_hat=tree.I_XY * 1.01)
+    # Just above it, the message still tells the two numbers apart.
+    with pytest.raises(SolverError) as raised:
+        solvers.solve(tree, D_hat=tree.I_XY * (1 + 1e-9))
+    floor, information = re.findall(r'= ([-+.e0-9]+) nats', str(raised.value))
+    assert float(floor) > float(information)
 
 
 @pytest.mark.parametrize('kwargs,match', [
