@@ -56,7 +56,7 @@ The algorithm:
    run's), end with the first that finds a set; a run at the incumbent itself, less the
    relative gap allowed, is tried between them once its time, predicted from theirs, is no
    more than they took. On a small tree, whose runs cost about their fixed work per level,
-   that try comes first, and on a large one when the incumbent is within 1e-3 of the bound.
+   that try comes first, and on a large one when the incumbent is within 3e-4 of the bound.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 

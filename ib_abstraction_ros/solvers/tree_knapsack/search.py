@@ -75,11 +75,12 @@ _PREDICTION_SLACK = 2.0
 # _FIRST_TRY_RUNS (a poor incumbent is reached by many, and its window makes each run far
 # slower than the beam's); on a larger tree, when the incumbent is within _NEAR_GAP of the
 # bound (relative), given _NEAR_TRY times the beam's time per DP: a try that proves an
-# optimal incumbent takes 0.3-0.7 of it, one that finds a better set 0.5-10 times.
+# optimal incumbent takes 0.25-0.65 of it, one that finds a better set 0.5-25 times, and
+# most incumbents within 3e-4 of the bound were optimal, most from there to 1e-3 not.
 _SMALL_TREE = 5000
 _FIRST_TRY = 1.5
 _FIRST_TRY_RUNS = 4
-_NEAR_GAP = 1e-3
+_NEAR_GAP = 3e-4
 _NEAR_TRY = 0.75
 
 
