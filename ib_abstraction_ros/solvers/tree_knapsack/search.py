@@ -205,10 +205,12 @@ class TreeKnapsack:
         if start is not None:
             start = ancestor_closed(self._tree, as_mask(start, self._tree.n))
         rate = form == 'rate'
-        if not rate and budget > math.fsum(self._tree.gain):
-            raise InputError(f'D_hat = {budget!r} exceeds the total gain '
-                             f'{math.fsum(self._tree.gain)!r}: no tree reaches it')
-        ends = self._at_an_end(budget, rate)
+        # The total cost (rate) or gain (relevance) of the whole tree.
+        total = math.fsum((self._tree.cost if rate else self._tree.gain).tolist())
+        if not rate and budget > total:
+            raise InputError(f'D_hat = {budget!r} exceeds the total gain {total!r}: no tree '
+                             'reaches it')
+        ends = self._at_an_end(budget, rate, total)
         if ends is not None:
             return ends
         self._best = None
@@ -237,19 +239,19 @@ class TreeKnapsack:
             return KnapsackResult(chosen=self._best.chosen, value=value, bound=bound_value,
                                   optimal=False)
 
-    def _at_an_end(self, budget: float, rate: bool) -> KnapsackResult | None:
+    def _at_an_end(self, budget: float, rate: bool, total: float) -> KnapsackResult | None:
         """
         Return the optimum at once where it is plain, or None.
 
         Within a rate budget of at least the total cost it is the whole tree, under the root's
         cost the empty set; at a gain floor of the total gain, every node that gains and its
-        ancestors. No tables are made, so a short deadline does not cut it off.
+        ancestors. No tables are made, so a short deadline does not cut it off. total is the
+        exactly rounded total cost (rate) or gain (relevance).
         """
         tree = self._tree
         if rate and tree.cost[0] > budget:
             solution = Solution(np.zeros(tree.n, bool), 0.0, 0.0)
-        elif (math.fsum(tree.cost.tolist()) <= budget if rate
-              else math.fsum(tree.gain.tolist()) <= budget):
+        elif total <= budget:
             solution = finished(tree, np.ones(tree.n, bool))
         else:
             return None
