@@ -21,7 +21,8 @@ package and imported next to the working tree's, and both solve the same informa
 times each with a ``--limit`` seconds deadline and ``rel_gap`` 1e-6, so that the machine's
 load falls on both alike. Per budget it prints the median seconds, the median proven gap and
 whether every run proved the optimum, for the revision and for the working tree, and the
-ratio of the medians.
+ratio of the medians. The revision's solver runs in one process; ``--workers N`` gives the
+working tree's N (``HEAD --workers 2`` compares one process with two, same code).
 """
 
 import argparse
@@ -69,13 +70,13 @@ def core_of(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float
     return core.cost, core.gain, core.parent, tree.H_X, tree.I_XY
 
 
-def run(solver: type, core: tuple, form: str, budget: float,
-        limit: float) -> tuple[float, float, bool, float]:
+def run(solver: type, core: tuple, form: str, budget: float, limit: float,
+        **options) -> tuple[float, float, bool, float]:
     """Solve one budget; return the seconds, the proven gap, optimality and the value."""
     cost, gain, parent = core[:3]
     started = time.perf_counter()
     result = solver(cost, gain, parent).solve(form, budget, deadline=time.monotonic() + limit,
-                                              rel_gap=MIP_REL_GAP)
+                                              rel_gap=MIP_REL_GAP, **options)
     seconds = time.perf_counter() - started
     gap = abs(result.bound - result.value) / max(abs(result.value), 1e-300)
     return seconds, gap, result.optimal, result.value
@@ -88,10 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('budgets', nargs='+', help='INSTANCE:FORM:SHARE, FORM D or D_hat')
     parser.add_argument('--limit', type=float, default=30.0, help='seconds per solve')
     parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--workers', type=int, default=1,
+                        help="processes of the working tree's solver")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as folder:
         before = import_revision(args.revision, Path(folder))
-        print(f'| budget | {args.revision} s | {args.revision} gap | now s | now gap | '
+        now = 'now' if args.workers == 1 else f'now, {args.workers} workers,'
+        print(f'| budget | {args.revision} s | {args.revision} gap | {now} s | {now} gap | '
               f'ratio | same optimum |')
         print('| --- | --- | --- | --- | --- | --- | --- |')
         cores = {}
@@ -104,8 +108,9 @@ def main(argv: list[str] | None = None) -> int:
             budget = float(share) * (core[3] if form == 'rate' else core[4])
             runs = {before: [], TreeKnapsack: []}
             for _ in range(args.repeats):
-                for solver in runs:
-                    runs[solver].append(run(solver, core, form, budget, args.limit))
+                runs[before].append(run(before, core, form, budget, args.limit))
+                runs[TreeKnapsack].append(run(TreeKnapsack, core, form, budget, args.limit,
+                                              workers=args.workers))
             cells = []
             for solver in runs:
                 seconds = statistics.median(row[0] for row in runs[solver])

@@ -22,6 +22,8 @@ ib_abstraction:
     # one of: milp, milp-full, qtree, relaxation, greedy
     method: 'milp'
     # >= 1
+    workers: 2
+    # >= 1
     max_cells: 16777216
     # true or false
     publish_borders: false

@@ -127,6 +127,8 @@ def _map_arguments(command: argparse.ArgumentParser) -> None:
     command.add_argument('--unknown-probability', type=float, default=0.5, metavar='P')
     command.add_argument('--time-limit', type=float, default=60.0, metavar='S',
                          help='seconds each solve may take')
+    command.add_argument('--workers', type=int, default=2, metavar='N',
+                         help="processes each 'milp' solve may use at once (1: one core)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -279,7 +281,7 @@ def _solve(args: argparse.Namespace) -> int:
     tree = QuadTree.from_grid(p_occupied, prior)
     result = solve(tree, D=args.D, D_hat=args.D_hat, max_leaves=args.max_leaves,
                    method=args.method, beta=args.beta, time_limit=args.time_limit,
-                   mip_rel_gap=args.mip_rel_gap)
+                   mip_rel_gap=args.mip_rel_gap, workers=args.workers)
     seconds = time.perf_counter() - start
     if args.json:
         print(json.dumps(_report(result, seconds)))
@@ -300,7 +302,7 @@ def _render(args: argparse.Namespace) -> int:
     panels = []
     for bound in bounds:
         result = solve(tree, method=args.method, time_limit=args.time_limit,
-                       mip_rel_gap=args.mip_rel_gap, **{form: bound})
+                       mip_rel_gap=args.mip_rel_gap, workers=args.workers, **{form: bound})
         panels.append((f'{form} = {bound:g} nats{suffix}', result))
     render_abstractions(tree, p_occupied, panels, args.output, unknown=unknown, title=args.map,
                         dpi=args.dpi)
@@ -356,7 +358,8 @@ def _plane(args: argparse.Namespace) -> int:
     tree = QuadTree.from_grid(p_occupied, prior)
     points = information_plane(tree, methods=args.methods, points=args.points,
                                betas=args.betas, relaxations=args.relaxations,
-                               time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap)
+                               time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap,
+                               workers=args.workers)
     seconds = time.perf_counter() - start
     written = []
     if args.json_path is not None:
@@ -391,7 +394,8 @@ def _plan(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     tree = QuadTree.from_grid(p_occupied, prior)
     result = solve(tree, D=args.D, D_hat=args.D_hat, max_leaves=args.max_leaves,
-                   time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap)
+                   time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap,
+                   workers=args.workers)
     solve_seconds = time.perf_counter() - started
     occupancy, resolution, origin = _placed_occupancy(args.map, p_occupied)
     graph = LeafGraph.build(result.leaves, occupancy, resolution=resolution, origin=origin,

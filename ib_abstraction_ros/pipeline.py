@@ -116,6 +116,7 @@ class Settings:
     focus_sigma: float = 5.0
     focus_floor: float = 0.01
     method: str = 'milp'
+    workers: int = 2
     focus: Focus | None = None
     max_leaves: int = 1000
 
@@ -201,7 +202,8 @@ def _solved_tree(tree: QuadTree, settings: Settings, time_limit: float,
     budget = {key: getattr(settings, key)}
     try:
         abstraction = solve(tree, **budget, method=settings.method, time_limit=time_limit,
-                            mip_rel_gap=settings.mip_rel_gap, start=start)
+                            mip_rel_gap=settings.mip_rel_gap, start=start,
+                            workers=settings.workers)
     except AbstractionError as error:
         return Outcome(error=str(error)), None
     except Exception as error:  # a solver bug is reported like any failed solve

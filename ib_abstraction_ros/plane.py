@@ -208,7 +208,7 @@ def default_betas(tree: QuadTree, count: int) -> list[float]:
 
 
 def milp_curve(tree: QuadTree, budgets, *, time_limit: float = 60.0,
-               mip_rel_gap: float = 0.0) -> list[dict]:
+               mip_rel_gap: float = 0.0, workers: int = 2) -> list[dict]:
     """
     Solve the rate-form MILP at each budget: the MILP's information-plane curve.
 
@@ -222,6 +222,9 @@ def milp_curve(tree: QuadTree, budgets, *, time_limit: float = 60.0,
         Seconds each solve may take.
     mip_rel_gap : float
         Relative gap tolerance; 0 proves every point optimal, so that the curve is exact.
+    workers : int
+        The most processes each solve may use at once, as in
+        :func:`~ib_abstraction_ros.solvers.solve_milp`.
 
     Returns
     -------
@@ -230,7 +233,8 @@ def milp_curve(tree: QuadTree, budgets, *, time_limit: float = 60.0,
 
     """
     return [_point('milp', 'D', budget,
-                   solve(tree, D=budget, time_limit=time_limit, mip_rel_gap=mip_rel_gap))
+                   solve(tree, D=budget, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
+                         workers=workers))
             for budget in sorted({float(budget) for budget in budgets})]
 
 
@@ -307,7 +311,7 @@ def dominance_pairs(points: list[dict]) -> list[tuple[dict, dict]]:
 
 def information_plane(tree: QuadTree, *, methods=COMPARISONS, points: int = 41,
                       betas: int = 40, relaxations: int = 12, time_limit: float = 60.0,
-                      mip_rel_gap: float = 0.0) -> list[dict]:
+                      mip_rel_gap: float = 0.0, workers: int = 2) -> list[dict]:
     """
     Return the information-plane points of the MILP and the comparison methods.
 
@@ -331,6 +335,8 @@ def information_plane(tree: QuadTree, *, methods=COMPARISONS, points: int = 41,
         Seconds each solve may take.
     mip_rel_gap : float
         Relative gap tolerance of the MILP solves.
+    workers : int
+        The most processes each MILP solve may use at once.
 
     Returns
     -------
@@ -361,7 +367,8 @@ def information_plane(tree: QuadTree, *, methods=COMPARISONS, points: int = 41,
     if 'uniform' in methods:
         others += uniform_points(tree)
     budgets = default_budgets(tree, points) + [point['I_X'] for point in others]
-    curve = milp_curve(tree, budgets, time_limit=time_limit, mip_rel_gap=mip_rel_gap)
+    curve = milp_curve(tree, budgets, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
+                       workers=workers)
     return curve + others
 
 

@@ -199,6 +199,10 @@ PARAMETERS = {
                    "within the budget, 'relaxation' the paper's LP relaxation rounded at 0.5 "
                    "(a tree over the budget is reported, not published), 'greedy' the greedy "
                    'ratio tree.', 'one of: ' + ', '.join(METHODS), _one_of(*METHODS)),
+    'workers': Spec(_SOLVE.workers, "Processes the 'milp' solver may use at once, at most the "
+                    'cores available: with 2 or more, a slow proof runs that many of its '
+                    'threshold runs at a time (forked, on Linux). 1 keeps each solve on one '
+                    'core. The optimum is the same.', '>= 1', _at_least_one),
     'max_cells': Spec(_SOLVE.max_cells, "Largest map accepted, in cells of the quadtree's "
                       'padded 2^L x 2^L square; larger maps are rejected.', '>= 1',
                       _at_least_one),

@@ -31,7 +31,7 @@ METHODS = ('milp', 'milp-full', 'qtree', 'relaxation', 'greedy')
 def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 'milp',
           beta=None,
           time_limit: float = 60.0, mip_rel_gap: float = 1e-6,
-          start: np.ndarray | None = None) -> Abstraction:
+          start: np.ndarray | None = None, workers: int = 2) -> Abstraction:
     """
     Solve with any of :data:`METHODS`.
 
@@ -54,6 +54,9 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
         Relative gap tolerance of the MILP.
     start : numpy.ndarray, optional
         For ``milp``: the expanded mask of a tree to start from, as in :func:`solve_milp`.
+    workers : int
+        For ``milp``: the most processes its exact solver may use at once, as in
+        :func:`solve_milp`.
 
     Returns
     -------
@@ -79,4 +82,5 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
     if method == 'greedy':
         return greedy_tree(tree, D=D, D_hat=D_hat, max_leaves=max_leaves)
     return solve_milp(tree, D=D, D_hat=D_hat, max_leaves=max_leaves, time_limit=time_limit,
-                      mip_rel_gap=mip_rel_gap, full=method == 'milp-full', start=start)
+                      mip_rel_gap=mip_rel_gap, full=method == 'milp-full', start=start,
+                      workers=workers)

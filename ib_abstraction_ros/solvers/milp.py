@@ -28,6 +28,7 @@ from .highs import precedence_model, run_highs
 from .problem import informative_core, node_costs, reachable_budget, reachable_floor
 from .problem import validate_budget
 from .tree_knapsack import TreeKnapsack
+from .tree_knapsack.inputs import checked_workers
 from ..errors import InputError, SolverError
 from ..quadtree import QuadTree
 
@@ -45,7 +46,7 @@ _GAP_ROUNDING = 1e-10
 def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
                time_limit: float = 60.0,
                mip_rel_gap: float = 1e-6, full: bool = False,
-               start: np.ndarray | None = None) -> Abstraction:
+               start: np.ndarray | None = None, workers: int = 2) -> Abstraction:
     """
     Solve the rate or the relevance form of the MILP exactly.
 
@@ -80,6 +81,11 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
         The ``expanded`` mask of a tree to start from, typically the solution of the same map
         before a local change: its nodes in the core, closed under ancestors and greedily
         filled or trimmed, are an incumbent if they are feasible. Ignored by ``milp-full``.
+    workers : int
+        The most processes the exact solver may use at once, at most the cores available:
+        with two, a slow proof runs two of its threshold runs at a time, in forked processes
+        (Linux only; cores of up to 250,000 nodes). The optimum is the same. Ignored by
+        ``milp-full``.
 
     Returns
     -------
@@ -103,6 +109,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
         raise InputError(f'time_limit must be > 0 seconds, got {time_limit!r}')
     if not mip_rel_gap >= 0:
         raise InputError(f'mip_rel_gap must be >= 0, got {mip_rel_gap!r}')
+    workers = checked_workers(workers)
     method = 'milp-full' if full else 'milp'
     started = time.perf_counter()
     if full:
@@ -128,7 +135,8 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
             share = _EXACT_SHARE if ids.size <= _HIGHS_FALLBACK_NODES else 1.0
             exact = TreeKnapsack(cost, gain, parent).solve(
                 form, bound, deadline=time.monotonic() + share * time_limit,
-                rel_gap=mip_rel_gap, start=None if start is None else np.asarray(start)[ids])
+                rel_gap=mip_rel_gap, start=None if start is None else np.asarray(start)[ids],
+                workers=workers)
             if exact.optimal:
                 chosen, dual_bound = exact.chosen, exact.bound
             elif share < 1.0:

@@ -154,6 +154,7 @@ BAD_PARAMETERS = [
     ('mip_rel_gap', -1e-3), ('mip_rel_gap', math.nan), ('mip_rel_gap', math.inf),
     ('mip_rel_gap', -math.inf),
     ('max_cells', 0), ('max_cells', -5), ('max_cells', 1.5),
+    ('workers', 0), ('workers', -2), ('workers', 2.0),
     ('publish_borders', 'yes'),
     ('default_map', 'terrain'), ('default_map_delay', 1.0),
     ('no_such_parameter', 1.0),

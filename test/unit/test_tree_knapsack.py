@@ -20,8 +20,9 @@ import time
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
-from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, levels, pareto, search, top
+from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, ladder, levels, pareto, search
 from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack import top
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily
 import numpy as np
 import pytest
@@ -100,11 +101,11 @@ def brute_force(cost, gain, sets, form, bound):
     return best if best is not None else exact_best(cost, gain, sets, candidates, form, bound)
 
 
-def check(cost, gain, parent, sets, form, bound):
+def check(cost, gain, parent, sets, form, bound, workers=1):
     """Solve one instance and compare it with brute force."""
     expected = brute_force(cost, gain, sets, form, bound)
     assert expected is not None
-    result = TreeKnapsack(cost, gain, parent).solve(form, bound)
+    result = TreeKnapsack(cost, gain, parent).solve(form, bound, workers=workers)
     assert isinstance(result, KnapsackResult)
     chosen = result.chosen
     assert chosen.dtype == bool and chosen.shape == (len(parent),)
@@ -159,13 +160,17 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
             check(cost, gain, parent, sets, form, bound)
 
 
-@pytest.mark.parametrize('small_tree, near_gap', [(0, 0.0), (0, math.inf), (10 ** 9, 0.0)])
+@pytest.mark.parametrize('small_tree, near_gap, workers', [
+    (0, 0.0, 1), (0, math.inf, 1), (10 ** 9, 0.0, 1), (0, 0.0, 2), (10 ** 9, 0.0, 2)])
 @pytest.mark.parametrize('seed', range(8))
-def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap):
+def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap, workers):
     # Each start of the verification: the ladder from the bound, a try at the incumbent as a
-    # large tree makes it when the gap is small, and a small tree's try.
+    # large tree makes it when the gap is small, and a small tree's try; in-process, and with
+    # every step of the ladder in two workers (whatever the cores).
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
     monkeypatch.setattr(search, '_NEAR_GAP', near_gap)
+    monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
+    monkeypatch.setattr(search, 'available_cores', lambda: 2)
     if seed % 2:
         monkeypatch.setattr(search, '_TINY_PER_TOP', 1)     # a top tree of up to 40 nodes
     rng = np.random.default_rng(seed)
@@ -178,7 +183,7 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     for form in ('rate', 'relevance'):
         for fraction in (0.05, 0.3, 0.6, 0.95):
             bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
-            check(core.cost, core.gain, core.parent, sets, form, bound)
+            check(core.cost, core.gain, core.parent, sets, form, bound, workers)
 
 
 @pytest.mark.parametrize('seed', range(3))
@@ -456,8 +461,8 @@ def test_any_start_leaves_the_optimum():
 def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
     # Every verification tries the incumbent early (its run predicted to take as long as the
     # last one inside, with no cap on the share); the first try runs out of its budget.
-    monkeypatch.setattr(search, '_WINDOW_POWER', (0.0, 0.0))
-    monkeypatch.setattr(search, '_INCUMBENT_SHARE', math.inf)
+    monkeypatch.setattr(ladder, '_WINDOW_POWER', (0.0, 0.0))
+    monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', math.inf)
     attempt = TreeKnapsack._attempt
     budgets = []
 
@@ -471,9 +476,9 @@ def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatc
         bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
         budgets.clear()
         result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(search, '_INCUMBENT_SHARE', 0.0)
+        monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', 0.0)
         plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(search, '_INCUMBENT_SHARE', math.inf)
+        monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', math.inf)
         assert result.optimal and plain.optimal
         assert result.value == plain.value == result.bound
     assert budgets

@@ -57,6 +57,9 @@ The algorithm:
    relative gap allowed, is tried between them once its time, predicted from theirs, is no
    more than they took. On a small tree, whose runs cost about their fixed work per level,
    that try comes first, and on a large one when the incumbent is within 3e-4 of the bound.
+   With workers, once a rung takes 50 ms the rungs run in forked worker processes, as many
+   at once: each next one a step beyond the widest running, the first to find a set ends the
+   solve (it has found the optimum), and one that finds nothing stops those inside it.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 
@@ -99,6 +102,11 @@ window
     a power of it.
 incumbent
     The best feasible set found so far; the threshold runs only need to beat it.
+rung, try, ladder
+    A rung is a threshold run inside the incumbent's window; a try is a run at the incumbent
+    less the gap allowed, which ends the solve either way; the ladder is their sequence.
+worker
+    A forked process that runs one step of the ladder and sends back its result.
 beam
     The heuristic mode of a run: each node also keeps its best few points past the bound.
 
@@ -106,8 +114,9 @@ Modules: :mod:`.levels` (the level structure and the tables Q+, Out), :mod:`.bou
 objective, its bounds, the multiplier grids), :mod:`.pareto` (staircases and the merge),
 :mod:`.top` (top assignments), :mod:`.dp` (the level DP and the reconstruction),
 :mod:`.greedy` (the greedy ratio tree and its fractional bound), :mod:`.search`
-(:class:`TreeKnapsack`: the solve schedule), :mod:`.solutions` (candidate sets, their exact
-sums and the tie rule), :mod:`.inputs` (the checks of the input arrays).
+(:class:`TreeKnapsack`: the solve schedule), :mod:`.ladder` (the verification's thresholds),
+:mod:`.workers` (tasks in forked worker processes), :mod:`.solutions` (candidate sets, their
+exact sums and the tie rule), :mod:`.inputs` (the checks of the input arrays).
 """
 
 from .search import KnapsackResult, TreeKnapsack

@@ -24,6 +24,13 @@ from ...errors import InputError
 _NOISE = 1e-9
 
 
+def checked_workers(workers: int) -> int:
+    """Return the number of worker processes asked for, an integer >= 1."""
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f'workers must be an integer >= 1, not {workers!r}')
+    return int(workers)
+
+
 def as_mask(values: np.ndarray, n: int) -> np.ndarray:
     """Return values as a boolean vector of length n, or raise InputError."""
     mask = np.asarray(values)

@@ -26,10 +26,12 @@ from .bounds import Timeout, top_bound
 from .dp import level_dp, reconstruct
 from .greedy import improve_greedily
 from .greedy import ratio_greedy
-from .inputs import as_mask, checked_tree
+from .inputs import as_mask, checked_tree, checked_workers
+from .ladder import Ladder, Step
 from .levels import ancestor_closed, lagrangian_sets
 from .solutions import finished, Solution
 from .top import enumerate_top_assignments, RankedTop, TopAssignment
+from .workers import available_cores, Workers
 from ...errors import InputError
 
 # The least and most nodes of the enumerated top tree, and the tree nodes per top node.
@@ -56,20 +58,6 @@ _BEAM_ASSIGNMENTS = 2
 _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
-# The window of a verification run: the distance from its threshold to the bound. The first
-# is this share of the gap from the bound to the incumbent; each next one grows by the factor
-# that should make its run take about _RUN_GROWTH times as long, within _WINDOW_STEPS: at
-# most a doubling, as runs that find nothing stop early and understate the last run's time.
-_FIRST_SHARE = 2.0 ** -6
-_RUN_GROWTH = 2.0
-_WINDOW_STEPS = (2.0 ** 0.25, 2.0)
-# A run's time grows about as a power of its window, measured on the last two runs; the
-# prediction of the run at the incumbent takes the power within these limits.
-_WINDOW_POWER = (1.0, 3.0)
-# Runs at the incumbent may take at most this share of the time of the runs inside, and are
-# given this multiple of their predicted time.
-_INCUMBENT_SHARE = 0.5
-_PREDICTION_SLACK = 2.0
 # The first run is a try at the incumbent on a tree of at most _SMALL_TREE nodes, given
 # _FIRST_TRY times the beam's time per DP for each top assignment it runs, of at most
 # _FIRST_TRY_RUNS (a poor incumbent is reached by many, and its window makes each run far
@@ -82,6 +70,12 @@ _FIRST_TRY = 1.5
 _FIRST_TRY_RUNS = 4
 _NEAR_GAP = 3e-4
 _NEAR_TRY = 0.75
+# With more than one worker, the ladder's steps run in worker processes, as many at once,
+# once a rung has taken _FORK_SECONDS (forking and reaping one takes about 5 ms, and two runs
+# at once each run about 20% slower), on trees of at most _FORK_NODES nodes (each worker's
+# tables are its own, so the memory grows with the workers).
+_FORK_SECONDS = 0.05
+_FORK_NODES = 250_000
 
 
 @dataclass(frozen=True)
@@ -155,9 +149,11 @@ class TreeKnapsack:
         self._best = None
         self._proven = None
         self._beam_run_seconds = None
+        self._workers = 1
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
-              rel_gap: float = 0.0, start: np.ndarray | None = None) -> KnapsackResult:
+              rel_gap: float = 0.0, start: np.ndarray | None = None,
+              workers: int = 1) -> KnapsackResult:
         """
         Solve the rate or the relevance form of the tree knapsack.
 
@@ -179,6 +175,10 @@ class TreeKnapsack:
             A set to start from, e.g. the solution of a slightly different tree: closed under
             ancestors and filled (rate) or trimmed (relevance) greedily, it is an incumbent if
             it is feasible, and it is ignored otherwise.
+        workers : int
+            The most processes the verification runs on at once (at most the cores this
+            process may use): with more than one, its slow threshold runs go to forked worker
+            processes, on Linux, on trees of up to 250,000 nodes. The result is the same.
 
         Returns
         -------
@@ -188,8 +188,8 @@ class TreeKnapsack:
         Raises
         ------
         InputError
-            If the form, the bound, rel_gap or start is invalid, or D_hat exceeds the total
-            gain.
+            If the form, the bound, rel_gap, start or workers is invalid, or D_hat exceeds the
+            total gain.
 
         """
         if form not in ('rate', 'relevance'):
@@ -202,6 +202,7 @@ class TreeKnapsack:
             raise InputError(f'bound must be finite and non-negative, not {bound!r}')
         if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
             raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
+        workers = checked_workers(workers)
         if start is not None:
             start = ancestor_closed(self._tree, as_mask(start, self._tree.n))
         rate = form == 'rate'
@@ -216,6 +217,7 @@ class TreeKnapsack:
         self._best = None
         self._proven = None
         self._beam_run_seconds = None
+        self._workers = min(workers, available_cores())
         top_level = self._choose_top_level()
         try:
             while True:
@@ -521,79 +523,107 @@ class TreeKnapsack:
                 best: Solution, best_bound: float, rel_gap: float,
                 pool: list[RankedTop] | None) -> tuple[np.ndarray, float, float]:
         """
-        Prove the incumbent optimal within rel_gap, or find the optimum.
+        Prove the incumbent optimal within rel_gap, or find the optimum, up the ladder.
 
-        A run at a threshold t finds the optimum if it reaches t, and proves that it does not
-        otherwise. Runs at thresholds near the bound prune far more, so the windows (from the
-        bound to the threshold) grow from _FIRST_SHARE of the gap out towards the incumbent,
-        each by the factor that should double the time of the run, the time taken as a power
-        of the window measured on the last two runs. A run at the incumbent (less rel_gap)
-        ends the solve whichever way it goes, as it finds the optimum if the incumbent is not:
-        its time is predicted the same way, and it is tried between the runs inside once that
-        is no more than the time they took, given _PREDICTION_SLACK times the prediction and at
-        most _INCUMBENT_SHARE of the time of the runs inside in all; once a try runs out of its
-        time, the next is the ladder's last. On a tree of at most _SMALL_TREE nodes, whose runs
-        cost about their fixed work per level whatever the window, the first run is a try at
-        the incumbent, given _FIRST_TRY times the beam's time per DP for each assignment of
-        the pool, of at most _FIRST_TRY_RUNS; on a larger tree too when the incumbent is
-        within _NEAR_GAP of the bound, given _NEAR_TRY times the beam's time per DP. pool
-        lists the top assignments that reach the incumbent, or is None if there are too many:
-        each run then lists its own.
+        On a tree of at most _SMALL_TREE nodes, whose runs cost about their fixed work per
+        level whatever the window, the ladder's first step is a try at the incumbent, given
+        _FIRST_TRY times the beam's time per DP for each assignment of the pool, of at most
+        _FIRST_TRY_RUNS; on a larger tree too when the incumbent is within _NEAR_GAP of the
+        bound, given _NEAR_TRY times the beam's time per DP. With workers, the steps run in
+        as many worker processes at once once a rung is slow (_FORK_SECONDS): the first to
+        find a set has found the optimum, and a rung that finds nothing stops those inside it.
+        pool lists the top assignments that reach the incumbent, or is None if there are too
+        many: each run then lists its own.
         """
         value = best.value(rate)
         gap = best_bound - value if rate else value - best_bound
-        at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
-        incumbent_window = abs(at_incumbent - best_bound)
-        window = _FIRST_SHARE * gap
-        times, windows = [], []
-        spent_incumbent, mispredicted = 0.0, False
-        small = self._tree.n <= _SMALL_TREE
-        first_try = ((small or gap <= _NEAR_GAP * abs(value))
-                     and self._beam_run_seconds is not None and pool is not None)
-        while True:
-            power, predicted = 1.0, math.inf
-            if len(times) >= 2:
-                power = (math.log(max(times[-1], 1e-9) / max(times[-2], 1e-9))
-                         / math.log(windows[-1] / windows[-2]))
-                least, most = _WINDOW_POWER
-                predicted = (times[-1] * (incumbent_window / windows[-1])
-                             ** min(max(power, least), most))
-            if times:
-                least, most = _WINDOW_STEPS
-                growth = (most if power <= math.log(_RUN_GROWTH) / math.log(most)
-                          else max(_RUN_GROWTH ** (1.0 / power), least))
-                window = windows[-1] * growth
-            inside = window < incumbent_window
-            time_budget = (self._beam_run_seconds * (
-                _FIRST_TRY * min(len(pool), _FIRST_TRY_RUNS) if small else _NEAR_TRY)
-                if first_try else _PREDICTION_SLACK * predicted)
-            incumbent = not inside or first_try or (
-                not mispredicted and predicted <= sum(times)
-                and spent_incumbent + time_budget <= _INCUMBENT_SHARE * sum(times))
-            started = time.monotonic()
-            if incumbent:
-                threshold = at_incumbent
-                solution = self._attempt(objective, time_budget if inside else math.inf,
-                                         top_level, threshold, budget, rate, pool)
-                spent_incumbent += time.monotonic() - started
-                if solution is False:
-                    # After a failed prediction, no more tries before the ladder reaches it.
-                    mispredicted = mispredicted or not first_try
-                    first_try = False
-                    continue
-            else:
-                threshold = best_bound - window if rate else best_bound + window
-                solution = self._run(objective, top_level, threshold, budget, rate, pool=pool)
-                times.append(time.monotonic() - started)
-                windows.append(window)
-            if solution is not None:
-                if solution.beats(best, rate):
-                    best = solution
-                found = best.value(rate)
-                return best.chosen, found, found
-            self._note_bound(threshold, rate)
-            if incumbent or abs(value - threshold) <= rel_gap * abs(value):
-                return best.chosen, value, threshold
+        first_try = None
+        if self._beam_run_seconds is not None and pool is not None:
+            if self._tree.n <= _SMALL_TREE:
+                first_try = (self._beam_run_seconds * _FIRST_TRY
+                             * min(len(pool), _FIRST_TRY_RUNS))
+            elif gap <= _NEAR_GAP * abs(value):
+                first_try = self._beam_run_seconds * _NEAR_TRY
+        ladder = Ladder(best_bound, value, rate, rel_gap, first_try)
+        width = self._workers if self._tree.n <= _FORK_NODES else 1
+        running: dict[int, Step] = {}
+        with Workers() as workers:
+            while True:
+                if running or (width > 1 and ladder.slowest_rung >= _FORK_SECONDS):
+                    finished = self._in_workers(objective, top_level, budget, rate, pool,
+                                                ladder, workers, running, width)
+                else:
+                    step, started = ladder.next_step(), time.monotonic()
+                    solution = self._step(objective, top_level, budget, rate, pool, step)
+                    finished = [(step, solution, time.monotonic() - started)]
+                for step, solution, seconds in finished:
+                    if step.at_incumbent:
+                        ladder.tried(step, seconds, ran_out=solution is False)
+                    if solution is False:
+                        continue
+                    if solution is not None:
+                        if solution.beats(best, rate):
+                            best = solution
+                        self._note(best, rate)
+                        found = best.value(rate)
+                        return best.chosen, found, found
+                    self._note_bound(step.threshold, rate)
+                    if ladder.ends(step):
+                        return best.chosen, value, step.threshold
+                    ladder.failed(step, seconds)
+                    for key, other in list(running.items()):
+                        # A rung inside would find nothing either; one far out is too slow.
+                        if ((not other.at_incumbent and other.window < step.window)
+                                or ladder.beyond_reach(other)):
+                            workers.stop(key)
+                            del running[key]
+
+    def _in_workers(self, objective: Objective, top_level: int, budget: float, rate: bool,
+                    pool: list[RankedTop] | None, ladder: Ladder, workers: Workers,
+                    running: dict[int, Step], width: int
+                    ) -> list[tuple[Step, Solution | None | bool, float]]:
+        """
+        Start the ladder's next steps in workers, up to width, and return those that finish.
+
+        running maps the workers' keys to their steps; a finished step leaves it. A worker's
+        error, Timeout at the solve's deadline included, is raised here.
+        """
+        while len(running) < width:
+            step = ladder.next_step(list(running.values()))
+            if step is None:
+                break
+            key = max(running, default=-1) + 1
+            running[key] = step
+            workers.start(key, lambda step=step: self._counted_step(
+                objective, top_level, budget, rate, pool, step))
+        done = workers.wait(objective.deadline)
+        if not done:
+            raise Timeout
+        finished = []
+        for key, result, seconds in done:
+            step = running.pop(key)
+            if isinstance(result, BaseException):
+                raise result
+            solution, dp_runs = result
+            self.stats['dp_runs'] += dp_runs
+            finished.append((step, solution, seconds))
+        return finished
+
+    def _counted_step(self, objective: Objective, top_level: int, budget: float, rate: bool,
+                      pool: list[RankedTop] | None,
+                      step: Step) -> tuple[Solution | None | bool, int]:
+        """Return the result of a step, as a worker runs it, and the DPs it ran."""
+        before = self.stats['dp_runs']
+        solution = self._step(objective, top_level, budget, rate, pool, step)
+        return solution, self.stats['dp_runs'] - before
+
+    def _step(self, objective: Objective, top_level: int, budget: float, rate: bool,
+              pool: list[RankedTop] | None, step: Step) -> Solution | None | bool:
+        """Return the result of a step of the ladder: False if a try ran out of its time."""
+        if step.at_incumbent:
+            return self._attempt(objective, step.seconds, top_level, step.threshold, budget,
+                                 rate, pool)
+        return self._run(objective, top_level, step.threshold, budget, rate, pool=pool)
 
     def _attempt(self, objective: Objective, time_budget: float, top_level: int,
                  threshold: float, budget: float, rate: bool,

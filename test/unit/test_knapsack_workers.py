@@ -1,0 +1,184 @@
+# Copyright 2026 The ib_abstraction_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The tree knapsack's worker processes: their tasks, their ends, and solves that use them."""
+
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from ib_abstraction_ros.errors import InputError
+from ib_abstraction_ros.quadtree import QuadTree
+from ib_abstraction_ros.solvers import informative_core, solve
+from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith('linux'),
+                                reason='workers are forked on Linux only')
+
+
+def children(pid='self'):
+    """Return the process ids of the children of a process, by /proc."""
+    found = set()
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        found.update(int(child) for child in (task / 'children').read_text().split())
+    return found
+
+
+def alive(pid):
+    """Whether a process exists and is not a zombie."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except FileNotFoundError:
+        return False
+    return '\nState:\tZ' not in status
+
+
+def results_of(workers, seconds=30.0):
+    """Wait for every task of workers; return their results by key."""
+    results = {}
+    deadline = time.monotonic() + seconds
+    while len(workers):
+        finished = workers.wait(deadline)
+        assert finished, 'a task did not finish in time'
+        results.update((done.key, done.result) for done in finished)
+    return results
+
+
+def test_a_task_sends_back_what_it_returns_or_raises():
+    with Workers() as workers:
+        workers.start('sum', lambda: sum(range(10)))
+        workers.start('array', lambda: np.arange(5) ** 2)
+        workers.start('error', lambda: 1 / 0)
+        results = results_of(workers)
+    assert results['sum'] == 45
+    assert results['array'].tolist() == [0, 1, 4, 9, 16]
+    assert isinstance(results['error'], ZeroDivisionError)
+
+
+def test_a_worker_that_dies_without_a_result_is_reported():
+    with Workers() as workers:
+        workers.start('dies', lambda: os._exit(3))
+        results = results_of(workers)
+    assert isinstance(results['dies'], ChildProcessError)
+
+
+def test_waiting_ends_at_the_deadline_and_leaving_kills_every_worker():
+    before = children()
+    with Workers() as workers:
+        workers.start('one', lambda: time.sleep(60))
+        workers.start('two', lambda: time.sleep(60))
+        started = children() - before
+        assert len(started) == 2 and len(workers) == 2
+        assert workers.wait(time.monotonic() + 0.05) == []
+        workers.stop('one')
+        assert workers.keys() == ['two']
+    assert not any(alive(pid) for pid in started)
+    assert children() == before
+
+
+def test_workers_die_with_the_process_that_forked_them():
+    script = ('import time\n'
+              'from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers\n'
+              'workers = Workers()\n'
+              'workers.start(1, lambda: time.sleep(60))\n'
+              'workers.start(2, lambda: time.sleep(60))\n'
+              "print('started', flush=True)\n"
+              'time.sleep(60)\n')
+    process = subprocess.Popen([sys.executable, '-c', script], stdout=subprocess.PIPE,
+                               text=True)
+    try:
+        assert process.stdout.readline().strip() == 'started'
+        started = children(process.pid)
+        assert len(started) == 2
+        process.send_signal(signal.SIGKILL)
+        process.wait(10)
+        deadline = time.monotonic() + 10
+        while any(alive(pid) for pid in started) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not any(alive(pid) for pid in started)
+    finally:
+        process.kill()
+        process.wait(10)
+        process.stdout.close()
+
+
+def noise_core(seed, size):
+    """Return the informative core of a quantised-noise map: slow proofs at its budgets."""
+    levels = np.random.default_rng(seed).choice([0.05, 0.5, 0.95], size=(size, size))
+    return informative_core(QuadTree.from_grid(levels))
+
+
+@pytest.mark.parametrize('seed', range(2))
+def test_solves_in_workers_find_the_optimum_of_one_process(monkeypatch, seed):
+    # Every step of the ladder in two workers, whatever the cores and however fast the rungs.
+    monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
+    monkeypatch.setattr(search, 'available_cores', lambda: 2)
+    steps = []
+    start = Workers.start
+    monkeypatch.setattr(Workers, 'start',
+                        lambda self, key, task: steps.append(key) or start(self, key, task))
+    core = noise_core(seed, 32)
+    before = children()
+    for form in ('rate', 'relevance'):
+        total = core.cost.sum() if form == 'rate' else math.fsum(core.gain)
+        for share in (0.2, 0.45, 0.75, 0.9):
+            alone = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, share * total)
+            solver = TreeKnapsack(core.cost, core.gain, core.parent)
+            paired = solver.solve(form, share * total, workers=2)
+            assert alone.optimal and paired.optimal
+            assert paired.value == alone.value == paired.bound
+    assert len(steps) >= 8
+    assert children() == before
+
+
+def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(monkeypatch):
+    monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
+    monkeypatch.setattr(search, 'available_cores', lambda: 2)
+    core = noise_core(3, 256)
+    bound = 0.45 * core.cost.sum()
+    before = children()
+    solver = TreeKnapsack(core.cost, core.gain, core.parent)
+    started = time.monotonic()
+    result = solver.solve('rate', bound, deadline=started + 0.5, workers=2)
+    assert children() == before
+    assert not result.optimal
+    chosen = result.chosen
+    assert all(not chosen[i] or chosen[core.parent[i]] for i in range(1, chosen.size))
+    assert math.fsum(core.cost[chosen]) <= bound
+    assert result.value == math.fsum(core.gain[chosen]) <= result.bound
+
+
+@pytest.mark.parametrize('workers', [0, -1, 1.0, True, '2', None])
+def test_bad_worker_counts_are_named(workers):
+    core = noise_core(0, 8)
+    with pytest.raises(InputError, match='workers must be an integer >= 1'):
+        TreeKnapsack(core.cost, core.gain, core.parent).solve('rate', 0.1, workers=workers)
+    tree = QuadTree.from_grid(np.full((8, 8), 0.3))
+    with pytest.raises(InputError, match='workers must be an integer >= 1'):
+        solve(tree, D=0.1, workers=workers)
+
+
+def test_more_workers_than_cores_run_on_the_cores_there_are():
+    core = noise_core(1, 32)
+    bound = 0.45 * core.cost.sum()
+    alone = TreeKnapsack(core.cost, core.gain, core.parent).solve('rate', bound)
+    many = TreeKnapsack(core.cost, core.gain, core.parent).solve('rate', bound, workers=64)
+    assert many.optimal and many.value == alone.value
