@@ -23,6 +23,7 @@ import sys
 import time
 
 from ib_abstraction_ros.errors import InputError
+from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core, solve
 from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack
@@ -62,31 +63,51 @@ def results_of(workers, seconds=30.0):
     return results
 
 
+def call(function_and_argument):
+    """Run a task of the tests' workers: a function of the module and its argument."""
+    function, argument = function_and_argument
+    return function(argument)
+
+
+def worker_pid(_):
+    """Return the process id of the worker that runs it."""
+    return os.getpid()
+
+
 def test_a_task_sends_back_what_it_returns_or_raises():
-    with Workers() as workers:
-        workers.start('sum', lambda: sum(range(10)))
-        workers.start('array', lambda: np.arange(5) ** 2)
-        workers.start('error', lambda: 1 / 0)
+    with Workers(call) as workers:
+        workers.start('sum', (sum, range(10)))
+        workers.start('array', (np.square, np.arange(5)))
+        workers.start('error', (math.sqrt, -1.0))
         results = results_of(workers)
     assert results['sum'] == 45
     assert results['array'].tolist() == [0, 1, 4, 9, 16]
-    assert isinstance(results['error'], ZeroDivisionError)
+    assert isinstance(results['error'], ValueError)
 
 
-def test_a_worker_that_dies_without_a_result_is_reported():
-    with Workers() as workers:
-        workers.start('dies', lambda: os._exit(3))
-        results = results_of(workers)
-    assert isinstance(results['dies'], ChildProcessError)
+def test_a_worker_is_kept_for_the_next_task_and_one_that_dies_is_reported():
+    with Workers(call) as workers:
+        workers.start('first', (worker_pid, None))
+        first = results_of(workers)['first']
+        workers.start('second', (worker_pid, None))
+        assert results_of(workers)['second'] == first != os.getpid()
+        workers.start('dies', (os._exit, 3))
+        assert isinstance(results_of(workers)['dies'], ChildProcessError)
+        workers.start('after', (worker_pid, None))
+        assert results_of(workers)['after'] not in (first, os.getpid())
 
 
 def test_waiting_ends_at_the_deadline_and_leaving_kills_every_worker():
     before = children()
-    with Workers() as workers:
-        workers.start('one', lambda: time.sleep(60))
-        workers.start('two', lambda: time.sleep(60))
+    with Workers(call) as workers:
+        workers.start('one', (time.sleep, 60))
+        workers.start('two', (time.sleep, 60))
+        workers.start('idle', (abs, -1))
         started = children() - before
-        assert len(started) == 2 and len(workers) == 2
+        assert len(started) == 3 and len(workers) == 3
+        deadline = time.monotonic() + 30
+        while 'idle' in workers.keys():
+            workers.wait(deadline)
         assert workers.wait(time.monotonic() + 0.05) == []
         workers.stop('one')
         assert workers.keys() == ['two']
@@ -97,9 +118,9 @@ def test_waiting_ends_at_the_deadline_and_leaving_kills_every_worker():
 def test_workers_die_with_the_process_that_forked_them():
     script = ('import time\n'
               'from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers\n'
-              'workers = Workers()\n'
-              'workers.start(1, lambda: time.sleep(60))\n'
-              'workers.start(2, lambda: time.sleep(60))\n'
+              'workers = Workers(time.sleep)\n'
+              'workers.start(1, 60)\n'
+              'workers.start(2, 60)\n'
               "print('started', flush=True)\n"
               'time.sleep(60)\n')
     process = subprocess.Popen([sys.executable, '-c', script], stdout=subprocess.PIPE,
@@ -122,8 +143,9 @@ def test_workers_die_with_the_process_that_forked_them():
 
 def noise_core(seed, size):
     """Return the informative core of a quantised-noise map: slow proofs at its budgets."""
-    levels = np.random.default_rng(seed).choice([0.05, 0.5, 0.95], size=(size, size))
-    return informative_core(QuadTree.from_grid(levels))
+    occupancy = np.random.default_rng(seed).choice(np.array([0, 50, 100], np.int8),
+                                                   size=(size, size))
+    return informative_core(QuadTree.from_grid(*occupancy_to_probability(occupancy)))
 
 
 @pytest.mark.parametrize('seed', range(2))
@@ -134,7 +156,7 @@ def test_solves_in_workers_find_the_optimum_of_one_process(monkeypatch, seed):
     steps = []
     start = Workers.start
     monkeypatch.setattr(Workers, 'start',
-                        lambda self, key, task: steps.append(key) or start(self, key, task))
+                        lambda self, key, step: steps.append(step) or start(self, key, step))
     core = noise_core(seed, 32)
     before = children()
     for form in ('rate', 'relevance'):
@@ -152,13 +174,17 @@ def test_solves_in_workers_find_the_optimum_of_one_process(monkeypatch, seed):
 def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(monkeypatch):
     monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
-    core = noise_core(3, 256)
+    steps = []
+    start = Workers.start
+    monkeypatch.setattr(Workers, 'start',
+                        lambda self, key, step: steps.append(step) or start(self, key, step))
+    core = noise_core(0, 256)        # the sweep's noise-256: unproven at 1 s
     bound = 0.45 * core.cost.sum()
     before = children()
     solver = TreeKnapsack(core.cost, core.gain, core.parent)
     started = time.monotonic()
     result = solver.solve('rate', bound, deadline=started + 0.5, workers=2)
-    assert children() == before
+    assert steps and children() == before
     assert not result.optimal
     chosen = result.chosen
     assert all(not chosen[i] or chosen[core.parent[i]] for i in range(1, chosen.size))

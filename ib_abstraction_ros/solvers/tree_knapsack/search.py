@@ -547,11 +547,11 @@ class TreeKnapsack:
         ladder = Ladder(best_bound, value, rate, rel_gap, first_try)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
         running: dict[int, Step] = {}
-        with Workers() as workers:
+        with Workers(lambda step: self._counted_step(objective, top_level, budget, rate, pool,
+                                                     step)) as workers:
             while True:
                 if running or (width > 1 and ladder.slowest_rung >= _FORK_SECONDS):
-                    finished = self._in_workers(objective, top_level, budget, rate, pool,
-                                                ladder, workers, running, width)
+                    finished = self._in_workers(objective, ladder, workers, running, width)
                 else:
                     step, started = ladder.next_step(), time.monotonic()
                     solution = self._step(objective, top_level, budget, rate, pool, step)
@@ -578,10 +578,9 @@ class TreeKnapsack:
                             workers.stop(key)
                             del running[key]
 
-    def _in_workers(self, objective: Objective, top_level: int, budget: float, rate: bool,
-                    pool: list[RankedTop] | None, ladder: Ladder, workers: Workers,
-                    running: dict[int, Step], width: int
-                    ) -> list[tuple[Step, Solution | None | bool, float]]:
+    def _in_workers(self, objective: Objective, ladder: Ladder, workers: Workers,
+                    running: dict[int, Step],
+                    width: int) -> list[tuple[Step, Solution | None | bool, float]]:
         """
         Start the ladder's next steps in workers, up to width, and return those that finish.
 
@@ -594,8 +593,7 @@ class TreeKnapsack:
                 break
             key = max(running, default=-1) + 1
             running[key] = step
-            workers.start(key, lambda step=step: self._counted_step(
-                objective, top_level, budget, rate, pool, step))
+            workers.start(key, step)
         done = workers.wait(objective.deadline)
         if not done:
             raise Timeout

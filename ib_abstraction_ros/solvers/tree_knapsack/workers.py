@@ -14,11 +14,13 @@
 
 
 """
-Tasks in forked worker processes: the threshold runs of the ladder, on more than one core.
+Forked worker processes: the threshold runs of the ladder, on more than one core.
 
-A worker is forked with the solver's state as it is, runs one task and sends back its result
-on a pipe. It dies with the process that forked it (Linux's parent-death signal), so a solve
-that is killed, as the node kills a solve past its time limit, leaves no worker behind.
+A worker is forked with the solver's state as it is, and runs the tasks it is sent, one at a
+time, sending back each result on its pipe; it is kept for the next task, as its first pages
+written cost it a copy each. It dies with the process that forked it (Linux's parent-death
+signal), so a solve that is killed, as the node kills a solve past its time limit, leaves no
+worker behind.
 """
 
 import ctypes
@@ -32,17 +34,18 @@ import warnings
 
 # prctl's option that signals a process when the thread that forked it ends.
 _PR_SET_PDEATHSIG = 1
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
 
 
 def available_cores() -> int:
     """Return the cores this process may run on: 1 where workers cannot be forked."""
-    if not (sys.platform.startswith('linux') and hasattr(os, 'fork')):
+    if _LIBC is None or not hasattr(os, 'fork'):
         return 1
     return len(os.sched_getaffinity(0))
 
 
 class Finished(NamedTuple):
-    """The end of a task: its key, its result and the seconds it ran (from its fork)."""
+    """The end of a task: its key, its result and the seconds from its start."""
 
     key: Hashable
     result: object
@@ -51,18 +54,28 @@ class Finished(NamedTuple):
 
 class _Worker(NamedTuple):
     pid: int
-    reader: Connection
+    connection: Connection
     started: float
 
 
 class Workers:
     """
-    Worker processes, one task each, forked as they are started.
+    Worker processes that run ``run(argument)`` for the tasks they are started on.
 
-    Use as a context manager: on leaving it every worker still running is killed and reaped.
+    A task goes to an idle worker, or to one forked for it; a worker is killed when its task
+    is stopped. Use as a context manager: on leaving it every worker is killed and reaped.
+
+    Parameters
+    ----------
+    run : callable
+        Called in a worker with each task's argument; its return value, or the exception it
+        raises, is the task's result. Both, and the argument, must pickle.
+
     """
 
-    def __init__(self) -> None:
+    def __init__(self, run: Callable[[object], object]) -> None:
+        self._run = run
+        self._idle: list[_Worker] = []
         self._running: dict[Hashable, _Worker] = {}
 
     def __enter__(self) -> 'Workers':
@@ -71,30 +84,26 @@ class Workers:
     def __exit__(self, *_) -> None:
         for key in list(self._running):
             self.stop(key)
+        while self._idle:
+            _end(self._idle.pop())
 
     def __len__(self) -> int:
         return len(self._running)
-
-    def __contains__(self, key: Hashable) -> bool:
-        return key in self._running
 
     def keys(self) -> list[Hashable]:
         """Return the keys of the tasks still running."""
         return list(self._running)
 
-    def start(self, key: Hashable, task: Callable[[], object]) -> None:
-        """Fork a worker that runs task() and sends back what it returns or raises."""
-        reader, writer = Pipe(duplex=False)
-        parent = os.getpid()
-        with warnings.catch_warnings():
-            # Python 3.12 warns of forking a process with threads. The worker only computes on
-            # its own copy of the arrays and leaves with os._exit, taking no lock of theirs.
-            warnings.simplefilter('ignore', DeprecationWarning)
-            pid = os.fork()
-        if pid == 0:
-            _serve(reader, writer, parent, task)
-        writer.close()
-        self._running[key] = _Worker(pid, reader, time.monotonic())
+    def start(self, key: Hashable, argument: object) -> None:
+        """Start a task: run(argument) in an idle worker, or in one forked now."""
+        worker = self._idle.pop() if self._idle else self._fork()
+        try:
+            worker.connection.send(argument)
+        except OSError:             # the idle worker has gone: fork another
+            _end(worker)
+            worker = self._fork()
+            worker.connection.send(argument)
+        self._running[key] = worker._replace(started=time.monotonic())
 
     def wait(self, deadline: float | None) -> list[Finished]:
         """
@@ -104,52 +113,73 @@ class Workers:
         result has a ChildProcessError. Returns an empty list at the deadline.
         """
         timeout = None if deadline is None else max(deadline - time.monotonic(), 0.0)
-        by_reader = {worker.reader: key for key, worker in self._running.items()}
+        by_connection = {worker.connection: key for key, worker in self._running.items()}
         finished = []
-        for reader in wait(list(by_reader), timeout):
-            key = by_reader[reader]
+        for connection in wait(list(by_connection), timeout):
+            key = by_connection[connection]
             worker = self._running.pop(key)
             try:
-                result = reader.recv()
+                result = connection.recv()
+                self._idle.append(worker)
             except (EOFError, OSError):
                 result = ChildProcessError('a worker of the tree knapsack ended without a '
                                            'result')
-            seconds = time.monotonic() - worker.started
-            reader.close()
-            os.waitpid(worker.pid, 0)
-            finished.append(Finished(key, result, seconds))
+                _end(worker)
+            finished.append(Finished(key, result, time.monotonic() - worker.started))
         return finished
 
     def stop(self, key: Hashable) -> None:
-        """Kill the worker of a task and reap it."""
-        worker = self._running.pop(key)
-        try:
-            os.kill(worker.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        os.waitpid(worker.pid, 0)
-        worker.reader.close()
+        """Stop a task: kill its worker and reap it."""
+        _end(self._running.pop(key))
+
+    def _fork(self) -> _Worker:
+        """Fork a worker from this process as it is now."""
+        parent_end, worker_end = Pipe(duplex=True)
+        parent = os.getpid()
+        # The heap's free pages go back to the system first: a worker reusing them would copy
+        # each one on its first write (a worker's first run took 2x as long, 1.35x after it).
+        if hasattr(_LIBC, 'malloc_trim'):
+            _LIBC.malloc_trim(0)
+        with warnings.catch_warnings():
+            # Python 3.12 warns of forking a process with threads. The worker only computes on
+            # its own copy of the arrays and leaves with os._exit, taking no lock of theirs.
+            warnings.simplefilter('ignore', DeprecationWarning)
+            pid = os.fork()
+        if pid == 0:
+            parent_end.close()
+            _serve(worker_end, parent, self._run)
+        worker_end.close()
+        return _Worker(pid, parent_end, time.monotonic())
 
 
-def _serve(reader: Connection, writer: Connection, parent: int,
-           task: Callable[[], object]) -> None:
-    """Run task in the forked worker, send its result and leave, whatever happens."""
+def _end(worker: _Worker) -> None:
+    """Kill a worker, reap it and close its pipe."""
+    try:
+        os.kill(worker.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    os.waitpid(worker.pid, 0)
+    worker.connection.close()
+
+
+def _serve(connection: Connection, parent: int, run: Callable[[object], object]) -> None:
+    """Run the tasks sent to this worker until its pipe closes, then leave, whatever happens."""
     code = 0
     try:
-        reader.close()
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
         if os.getppid() != parent:       # the parent ended before the signal was set
             os._exit(0)
-        try:
-            result = task()
-        except BaseException as error:   # the parent raises it
-            result = error
-        writer.send(result)
+        while True:
+            try:
+                argument = connection.recv()
+            except EOFError:
+                break
+            try:
+                result = run(argument)
+            except BaseException as error:   # the parent raises it
+                result = error
+            connection.send(result)
     except BaseException:
         code = 1
     finally:
         os._exit(code)
-
-
-__all__ = ['available_cores', 'Finished', 'Workers']
