@@ -28,8 +28,8 @@ time of the rungs in all; once such a try runs out of its time, the next is the 
 A first try, with the time it is given, may come before every rung.
 
 The ladder hands out its steps one at a time, and also while others are still running (in
-worker processes): a rung then goes beyond the widest one running, and a try is not made while
-another runs.
+worker processes): a rung then goes a step beyond the widest that failed, or beyond the widest
+running if one runs there already, and a try is not made while another runs.
 """
 
 import math
