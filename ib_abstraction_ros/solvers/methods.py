@@ -20,6 +20,7 @@ from .abstraction import Abstraction
 from .baselines import convex_relaxation, qtree_search
 from .greedy import greedy_tree
 from .milp import solve_milp
+from .tree_knapsack.inputs import checked_workers
 from ..errors import InputError
 from ..quadtree import QuadTree
 
@@ -56,7 +57,7 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
         For ``milp``: the expanded mask of a tree to start from, as in :func:`solve_milp`.
     workers : int
         For ``milp``: the most processes its exact solver may use at once, as in
-        :func:`solve_milp`.
+        :func:`solve_milp`; an integer >= 1 whatever the method.
 
     Returns
     -------
@@ -71,6 +72,7 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
     """
     if method not in METHODS:
         raise InputError(f'unknown method {method!r}; choose one of {", ".join(METHODS)}')
+    workers = checked_workers(workers)
     if max_leaves is not None and method not in ('milp', 'milp-full', 'greedy'):
         raise InputError(f'max_leaves is solved by milp, milp-full and greedy, not {method!r}')
     if method == 'qtree':

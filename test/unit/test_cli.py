@@ -59,6 +59,8 @@ def test_relevance_form_and_other_methods(capsys):
         assert other['I_Y'] >= 0.05 - 1e-9 or method == 'relaxation'
     qtree = run_json(capsys, 'scenario:floorplan:40:2', '--method', 'qtree', '--beta', '20')
     assert qtree['mip_gap'] is None
+    alone = run_json(capsys, 'scenario:floorplan:40:2', '--D-hat', '0.05', '--workers', '1')
+    assert alone['I_X'] == report['I_X'] and alone['I_Y'] == report['I_Y']
 
 
 def test_leaf_form(capsys):
@@ -104,6 +106,7 @@ def test_human_summary(capsys):
     (['scenario:terrain:16', '--D-hat', '50'], 'exceeds'),
     (['scenario:terrain:16', '--D', '1', '--unknown-probability', '1.5'], 'unknown'),
     (['scenario:terrain:16', '--max-leaves', '0'], 'max_leaves'),
+    (['scenario:terrain:16', '--D', '1', '--workers', '0'], 'workers must be an integer >= 1'),
 ])
 def test_bad_input_is_one_line_and_exit_1(argv, message, capsys):
     assert cli.main(['solve', *argv]) == 1

@@ -105,12 +105,11 @@ def test_waiting_ends_at_the_deadline_and_leaving_kills_every_worker():
         workers.start('idle', (abs, -1))
         started = children() - before
         assert len(started) == 3 and len(workers) == 3
-        deadline = time.monotonic() + 30
-        while 'idle' in workers.keys():
-            workers.wait(deadline)
+        [idle] = workers.wait(time.monotonic() + 30)
+        assert idle.key == 'idle' and idle.result == 1 and len(workers) == 2
         assert workers.wait(time.monotonic() + 0.05) == []
         workers.stop('one')
-        assert workers.keys() == ['two']
+        assert len(workers) == 1
     assert not any(alive(pid) for pid in started)
     assert children() == before
 
@@ -148,15 +147,20 @@ def noise_core(seed, size):
     return informative_core(QuadTree.from_grid(*occupancy_to_probability(occupancy)))
 
 
-@pytest.mark.parametrize('seed', range(2))
-def test_solves_in_workers_find_the_optimum_of_one_process(monkeypatch, seed):
-    # Every step of the ladder in two workers, whatever the cores and however fast the rungs.
+@pytest.fixture
+def forked_steps(monkeypatch):
+    """Put every step of the ladder in two workers, whatever the cores; list the steps."""
     monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
     steps = []
     start = Workers.start
     monkeypatch.setattr(Workers, 'start',
                         lambda self, key, step: steps.append(step) or start(self, key, step))
+    return steps
+
+
+@pytest.mark.parametrize('seed', range(2))
+def test_solves_in_workers_find_the_optimum_of_one_process(forked_steps, seed):
     core = noise_core(seed, 32)
     before = children()
     for form in ('rate', 'relevance'):
@@ -167,24 +171,18 @@ def test_solves_in_workers_find_the_optimum_of_one_process(monkeypatch, seed):
             paired = solver.solve(form, share * total, workers=2)
             assert alone.optimal and paired.optimal
             assert paired.value == alone.value == paired.bound
-    assert len(steps) >= 8
+    assert len(forked_steps) >= 8
     assert children() == before
 
 
-def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(monkeypatch):
-    monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
-    monkeypatch.setattr(search, 'available_cores', lambda: 2)
-    steps = []
-    start = Workers.start
-    monkeypatch.setattr(Workers, 'start',
-                        lambda self, key, step: steps.append(step) or start(self, key, step))
+def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(forked_steps):
     core = noise_core(0, 256)        # the sweep's noise-256: unproven at 1 s
     bound = 0.45 * core.cost.sum()
     before = children()
     solver = TreeKnapsack(core.cost, core.gain, core.parent)
     started = time.monotonic()
     result = solver.solve('rate', bound, deadline=started + 0.5, workers=2)
-    assert steps and children() == before
+    assert forked_steps and children() == before
     assert not result.optimal
     chosen = result.chosen
     assert all(not chosen[i] or chosen[core.parent[i]] for i in range(1, chosen.size))
@@ -198,8 +196,9 @@ def test_bad_worker_counts_are_named(workers):
     with pytest.raises(InputError, match='workers must be an integer >= 1'):
         TreeKnapsack(core.cost, core.gain, core.parent).solve('rate', 0.1, workers=workers)
     tree = QuadTree.from_grid(np.full((8, 8), 0.3))
-    with pytest.raises(InputError, match='workers must be an integer >= 1'):
-        solve(tree, D=0.1, workers=workers)
+    for method in ('milp', 'greedy', 'qtree'):
+        with pytest.raises(InputError, match='workers must be an integer >= 1'):
+            solve(tree, D=0.1, method=method, workers=workers)
 
 
 def test_more_workers_than_cores_run_on_the_cores_there_are():

@@ -90,10 +90,6 @@ class Workers:
     def __len__(self) -> int:
         return len(self._running)
 
-    def keys(self) -> list[Hashable]:
-        """Return the keys of the tasks still running."""
-        return list(self._running)
-
     def start(self, key: Hashable, argument: object) -> None:
         """Start a task: run(argument) in an idle worker, or in one forked now."""
         worker = self._idle.pop() if self._idle else self._fork()
