@@ -56,10 +56,10 @@ def results_of(workers, seconds=30.0):
     """Wait for every task of workers; return their results by key."""
     results = {}
     deadline = time.monotonic() + seconds
-    while len(workers):
+    while workers.running:
         finished = workers.wait(deadline)
         assert finished, 'a task did not finish in time'
-        results.update((done.key, done.result) for done in finished)
+        results.update((done.argument, done.result) for done in finished)
     return results
 
 
@@ -76,40 +76,41 @@ def worker_pid(_):
 
 def test_a_task_sends_back_what_it_returns_or_raises():
     with Workers(call) as workers:
-        workers.start('sum', (sum, range(10)))
-        workers.start('array', (np.square, np.arange(5)))
-        workers.start('error', (math.sqrt, -1.0))
+        workers.start((sum, range(10)))
+        workers.start((np.arange, 5))
+        workers.start((math.sqrt, -1.0))
         results = results_of(workers)
-    assert results['sum'] == 45
-    assert results['array'].tolist() == [0, 1, 4, 9, 16]
-    assert isinstance(results['error'], ValueError)
+    assert results[sum, range(10)] == 45
+    assert results[np.arange, 5].tolist() == [0, 1, 2, 3, 4]
+    assert isinstance(results[math.sqrt, -1.0], ValueError)
 
 
 def test_a_worker_is_kept_for_the_next_task_and_one_that_dies_is_reported():
     with Workers(call) as workers:
-        workers.start('first', (worker_pid, None))
-        first = results_of(workers)['first']
-        workers.start('second', (worker_pid, None))
-        assert results_of(workers)['second'] == first != os.getpid()
-        workers.start('dies', (os._exit, 3))
-        assert isinstance(results_of(workers)['dies'], ChildProcessError)
-        workers.start('after', (worker_pid, None))
-        assert results_of(workers)['after'] not in (first, os.getpid())
+        workers.start((worker_pid, 'first'))
+        first = results_of(workers)[worker_pid, 'first']
+        workers.start((worker_pid, 'second'))
+        assert results_of(workers)[worker_pid, 'second'] == first != os.getpid()
+        workers.start((os._exit, 3))
+        assert isinstance(results_of(workers)[os._exit, 3], ChildProcessError)
+        workers.start((worker_pid, 'after'))
+        assert results_of(workers)[worker_pid, 'after'] not in (first, os.getpid())
 
 
 def test_waiting_ends_at_the_deadline_and_leaving_kills_every_worker():
     before = children()
     with Workers(call) as workers:
-        workers.start('one', (time.sleep, 60))
-        workers.start('two', (time.sleep, 60))
-        workers.start('idle', (abs, -1))
+        workers.start((time.sleep, 60))
+        workers.start((time.sleep, 61))
+        workers.start((abs, -1))
         started = children() - before
-        assert len(started) == 3 and len(workers) == 3
+        assert len(started) == 3 and len(workers.running) == 3
         [idle] = workers.wait(time.monotonic() + 30)
-        assert idle.key == 'idle' and idle.result == 1 and len(workers) == 2
+        assert idle.argument == (abs, -1) and idle.result == 1
+        assert workers.running == [(time.sleep, 60), (time.sleep, 61)]
         assert workers.wait(time.monotonic() + 0.05) == []
-        workers.stop('one')
-        assert len(workers) == 1
+        workers.stop((time.sleep, 60))
+        assert workers.running == [(time.sleep, 61)]
     assert not any(alive(pid) for pid in started)
     assert children() == before
 
@@ -118,8 +119,8 @@ def test_workers_die_with_the_process_that_forked_them():
     script = ('import time\n'
               'from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers\n'
               'workers = Workers(time.sleep)\n'
-              'workers.start(1, 60)\n'
-              'workers.start(2, 60)\n'
+              'workers.start(60)\n'
+              'workers.start(61)\n'
               "print('started', flush=True)\n"
               'time.sleep(60)\n')
     process = subprocess.Popen([sys.executable, '-c', script], stdout=subprocess.PIPE,
@@ -155,7 +156,7 @@ def forked_steps(monkeypatch):
     steps = []
     start = Workers.start
     monkeypatch.setattr(Workers, 'start',
-                        lambda self, key, step: steps.append(step) or start(self, key, step))
+                        lambda self, step: steps.append(step) or start(self, step))
     return steps
 
 

@@ -98,8 +98,8 @@ class Ladder:
                  first_try: float | None) -> None:
         self._bound, self._value, self._rate, self._rel_gap = bound, value, rate, rel_gap
         gap = bound - value if rate else value - bound
-        self.at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
-        self._incumbent_window = abs(self.at_incumbent - bound)
+        self._at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
+        self._incumbent_window = abs(self._at_incumbent - bound)
         self._first_window = _FIRST_SHARE * gap
         self._first_try = first_try
         # The rungs that found nothing: (window, seconds), by window.
@@ -175,7 +175,7 @@ class Ladder:
         return max(running) * growth
 
     def _try(self, seconds: float, first: bool) -> Step:
-        return Step(self.at_incumbent, self._incumbent_window, True, seconds, first)
+        return Step(self._at_incumbent, self._incumbent_window, True, seconds, first)
 
     def _prediction(self) -> tuple[float, float]:
         """Return the power of the window in the last two rungs' times, and the try's time."""

@@ -546,12 +546,11 @@ class TreeKnapsack:
                 first_try = self._beam_run_seconds * _NEAR_TRY
         ladder = Ladder(best_bound, value, rate, rel_gap, first_try)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
-        running: dict[int, Step] = {}
         with Workers(lambda step: self._counted_step(objective, top_level, budget, rate, pool,
                                                      step)) as workers:
             while True:
-                if running or (width > 1 and ladder.slowest_rung >= _FORK_SECONDS):
-                    finished = self._in_workers(objective, ladder, workers, running, width)
+                if workers.running or (width > 1 and ladder.slowest_rung >= _FORK_SECONDS):
+                    finished = self._in_workers(objective, ladder, workers, width)
                 else:
                     step, started = ladder.next_step(), time.monotonic()
                     solution = self._step(objective, top_level, budget, rate, pool, step)
@@ -571,35 +570,29 @@ class TreeKnapsack:
                     if ladder.ends(step):
                         return best.chosen, value, step.threshold
                     ladder.failed(step, seconds)
-                    for key, other in list(running.items()):
+                    for other in workers.running:
                         # A rung inside would find nothing either; one far out is too slow.
                         if ((not other.at_incumbent and other.window < step.window)
                                 or ladder.beyond_reach(other)):
-                            workers.stop(key)
-                            del running[key]
+                            workers.stop(other)
 
     def _in_workers(self, objective: Objective, ladder: Ladder, workers: Workers,
-                    running: dict[int, Step],
                     width: int) -> list[tuple[Step, Solution | None | bool, float]]:
         """
         Start the ladder's next steps in workers, up to width, and return those that finish.
 
-        running maps the workers' keys to their steps; a finished step leaves it. A worker's
-        error, Timeout at the solve's deadline included, is raised here.
+        A worker's error, Timeout at the solve's deadline included, is raised here.
         """
-        while len(running) < width:
-            step = ladder.next_step(list(running.values()))
+        while len(workers.running) < width:
+            step = ladder.next_step(workers.running)
             if step is None:
                 break
-            key = max(running, default=-1) + 1
-            running[key] = step
-            workers.start(key, step)
+            workers.start(step)
         done = workers.wait(objective.deadline)
         if not done:
             raise Timeout
         finished = []
-        for key, result, seconds in done:
-            step = running.pop(key)
+        for step, result, seconds in done:
             if isinstance(result, BaseException):
                 raise result
             solution, dp_runs = result

@@ -45,9 +45,9 @@ def available_cores() -> int:
 
 
 class Finished(NamedTuple):
-    """The end of a task: its key, its result and the seconds from its start."""
+    """The end of a task: its argument, its result and the seconds from its start."""
 
-    key: Hashable
+    argument: Hashable
     result: object
     seconds: float
 
@@ -62,14 +62,16 @@ class Workers:
     """
     Worker processes that run ``run(argument)`` for the tasks they are started on.
 
-    A task goes to an idle worker, or to one forked for it; a worker is killed when its task
-    is stopped. Use as a context manager: on leaving it every worker is killed and reaped.
+    A task, named by its argument, goes to an idle worker, or to one forked for it; a worker
+    is killed when its task is stopped. Use as a context manager: on leaving it every worker is
+    killed and reaped.
 
     Parameters
     ----------
     run : callable
         Called in a worker with each task's argument; its return value, or the exception it
-        raises, is the task's result. Both, and the argument, must pickle.
+        raises, is the task's result. Both, and the argument, must pickle; the arguments of
+        the tasks running at once must be distinct and hashable.
 
     """
 
@@ -82,15 +84,17 @@ class Workers:
         return self
 
     def __exit__(self, *_) -> None:
-        for key in list(self._running):
-            self.stop(key)
+        for argument in self.running:
+            self.stop(argument)
         while self._idle:
             _end(self._idle.pop())
 
-    def __len__(self) -> int:
-        return len(self._running)
+    @property
+    def running(self) -> list[Hashable]:
+        """Return the arguments of the tasks still running, in the order they started."""
+        return list(self._running)
 
-    def start(self, key: Hashable, argument: object) -> None:
+    def start(self, argument: Hashable) -> None:
         """Start a task: run(argument) in an idle worker, or in one forked now."""
         worker = self._idle.pop() if self._idle else self._fork()
         try:
@@ -99,7 +103,7 @@ class Workers:
             _end(worker)
             worker = self._fork()
             worker.connection.send(argument)
-        self._running[key] = worker._replace(started=time.monotonic())
+        self._running[argument] = worker._replace(started=time.monotonic())
 
     def wait(self, deadline: float | None) -> list[Finished]:
         """
@@ -109,11 +113,12 @@ class Workers:
         result has a ChildProcessError. Returns an empty list at the deadline.
         """
         timeout = None if deadline is None else max(deadline - time.monotonic(), 0.0)
-        by_connection = {worker.connection: key for key, worker in self._running.items()}
+        by_connection = {worker.connection: argument
+                         for argument, worker in self._running.items()}
         finished = []
         for connection in wait(list(by_connection), timeout):
-            key = by_connection[connection]
-            worker = self._running.pop(key)
+            argument = by_connection[connection]
+            worker = self._running.pop(argument)
             try:
                 result = connection.recv()
                 self._idle.append(worker)
@@ -121,12 +126,12 @@ class Workers:
                 result = ChildProcessError('a worker of the tree knapsack ended without a '
                                            'result')
                 _end(worker)
-            finished.append(Finished(key, result, time.monotonic() - worker.started))
+            finished.append(Finished(argument, result, time.monotonic() - worker.started))
         return finished
 
-    def stop(self, key: Hashable) -> None:
+    def stop(self, argument: Hashable) -> None:
         """Stop a task: kill its worker and reap it."""
-        _end(self._running.pop(key))
+        _end(self._running.pop(argument))
 
     def _fork(self) -> _Worker:
         """Fork a worker from this process as it is now."""
