@@ -150,7 +150,9 @@ def noise_core(seed, size):
 
 @pytest.fixture
 def forked_steps(monkeypatch):
-    """Put every step of the ladder in two workers, whatever the cores; list the steps."""
+    """Climb the ladder with every step in two workers, whatever the tree and the cores."""
+    monkeypatch.setattr(search, '_SMALL_TREE', 0)
+    monkeypatch.setattr(search, '_NEAR_GAP', 0.0)
     monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
     steps = []

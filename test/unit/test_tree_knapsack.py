@@ -459,8 +459,11 @@ def test_any_start_leaves_the_optimum():
 
 
 def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
-    # Every verification tries the incumbent early (its run predicted to take as long as the
-    # last one inside, with no cap on the share); the first try runs out of its budget.
+    # Every verification climbs the ladder and tries the incumbent early (its run predicted to
+    # take as long as the last one inside, with no cap on the share); the first try runs out
+    # of its budget.
+    monkeypatch.setattr(search, '_SMALL_TREE', 0)
+    monkeypatch.setattr(search, '_NEAR_GAP', 0.0)
     monkeypatch.setattr(ladder, '_WINDOW_POWER', (0.0, 0.0))
     monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', math.inf)
     attempt = TreeKnapsack._attempt

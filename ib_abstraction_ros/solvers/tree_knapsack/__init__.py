@@ -47,19 +47,20 @@ The algorithm:
    value V <= Q+; Q and Out, recomputed above the level with V, prune the level again and the
    next one. The root's last merge makes only the best pairs of each accumulated point.
 4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
-   trimmed (relevance), a given start, and a beam run on the best top assignments give a
-   feasible incumbent. An exact run at a threshold t prunes every point whose bound misses t,
-   so it finds the optimum if the optimum reaches t and proves that it does not otherwise.
-   Runs at thresholds from just inside the bound out towards the incumbent (a threshold near
-   the bound prunes far more), each window about doubling the run's time and at most
-   doubling itself (a run that finds nothing stops early, so its time understates the last
-   run's), end with the first that finds a set; a run at the incumbent itself, less the
-   relative gap allowed, is tried between them once its time, predicted from theirs, is no
-   more than they took. On a small tree, whose runs cost about their fixed work per level,
-   that try comes first, and on a large one when the incumbent is within 3e-4 of the bound.
-   With workers, once a rung takes 50 ms the rungs run in forked worker processes, as many
-   at once: each next one a step beyond the widest running, the first to find a set ends the
-   solve (it has found the optimum), and one that finds nothing stops those inside it.
+   trimmed (relevance), a given start, and greedy walks from the Lagrangian sets of the best
+   top assignments give a feasible incumbent. An exact run at a threshold t prunes every
+   point whose bound misses t, so it finds the optimum if the optimum reaches t and proves
+   that it does not otherwise. Runs at thresholds from just inside the bound out towards the
+   incumbent (a threshold near the bound prunes far more), each window about doubling the
+   run's time and at most doubling itself (a run that finds nothing stops early, so its time
+   understates the last run's), end with the first that finds a set; a run at the incumbent
+   itself, less the relative gap allowed, is tried between them once its time, predicted
+   from theirs, is no more than they took. On a small tree, whose runs cost about their fixed
+   work per level, that try is the only run, and on a large one when the incumbent is within
+   3e-4 of the bound. With workers, once a rung takes 50 ms the rungs run in forked worker
+   processes, as many at once: each next one a step beyond the widest running, the first to
+   find a set ends the solve (it has found the optimum), and one that finds nothing stops
+   those inside it.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 
@@ -107,8 +108,6 @@ rung, try, ladder
     less the gap allowed, which ends the solve either way; the ladder is their sequence.
 worker
     A forked process that runs one step of the ladder and sends back its result.
-beam
-    The heuristic mode of a run: each node also keeps its best few points past the bound.
 
 Modules: :mod:`.levels` (the level structure and the tables Q+, Out), :mod:`.bounds` (the
 objective, its bounds, the multiplier grids), :mod:`.pareto` (staircases and the merge),

@@ -25,7 +25,7 @@ solve whichever way it goes, as it finds the optimum if the incumbent is not: it
 predicted the same way, and it is tried between the rungs once that is no more than the time
 they took, given _PREDICTION_SLACK times the prediction and at most _INCUMBENT_SHARE of the
 time of the rungs in all; once such a try runs out of its time, the next is the ladder's last.
-A first try, with the time it is given, may come before every rung.
+The ladder may also be a try alone, with all the time there is.
 
 The ladder hands out its steps one at a time, and also while others are still running (in
 worker processes): a rung then goes a step beyond the widest that failed, or beyond the widest
@@ -63,8 +63,6 @@ class Step(NamedTuple):
         Whether it is a try at the incumbent, less the gap allowed.
     seconds : float
         The time the run is given: inf for a rung and for the ladder's last try.
-    first : bool
-        Whether it is the first try, made before any rung.
 
     """
 
@@ -72,7 +70,6 @@ class Step(NamedTuple):
     window: float
     at_incumbent: bool
     seconds: float
-    first: bool
 
 
 class Ladder:
@@ -89,24 +86,24 @@ class Ladder:
         The form: True for the rate form (bounds above), False for the relevance form.
     rel_gap : float
         The relative gap allowed.
-    first_try : float or None
-        The time given to a try at the incumbent before any rung, or None for no such try.
+    try_only : bool
+        Whether the ladder is a try at the incumbent alone, with no rung before it.
 
     """
 
     def __init__(self, bound: float, value: float, rate: bool, rel_gap: float,
-                 first_try: float | None) -> None:
+                 try_only: bool) -> None:
         self._bound, self._value, self._rate, self._rel_gap = bound, value, rate, rel_gap
         gap = bound - value if rate else value - bound
         self._at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
         self._incumbent_window = abs(self._at_incumbent - bound)
         self._first_window = _FIRST_SHARE * gap
-        self._first_try = first_try
         # The rungs that found nothing: (window, seconds), by window.
         self._rungs: list[tuple[float, float]] = []
         self._spent = 0.0
         self._mispredicted = False
         self._last_given = False
+        self._try_only = try_only
 
     @property
     def slowest_rung(self) -> float:
@@ -120,20 +117,17 @@ class Ladder:
         power, predicted = self._prediction()
         window = self._window(_growth(power),
                               [step.window for step in running if not step.at_incumbent])
-        if window >= self._incumbent_window:
+        if self._try_only or window >= self._incumbent_window:
             self._last_given = True
-            return self._try(math.inf, first=False)
+            return self._try(math.inf)
         if not any(step.at_incumbent for step in running):
-            if self._first_try is not None:
-                seconds, self._first_try = self._first_try, None
-                return self._try(seconds, first=True)
             seconds = _PREDICTION_SLACK * predicted
             total = sum(seconds for _, seconds in self._rungs)
             if (not self._mispredicted and predicted <= total
                     and self._spent + seconds <= _INCUMBENT_SHARE * total):
-                return self._try(seconds, first=False)
+                return self._try(seconds)
         threshold = self._bound - window if self._rate else self._bound + window
-        return Step(threshold, window, False, math.inf, False)
+        return Step(threshold, window, False, math.inf)
 
     def beyond_reach(self, step: Step) -> bool:
         """Whether a running rung is more than two steps out from the widest that failed."""
@@ -142,10 +136,10 @@ class Ladder:
         power, _ = self._prediction()
         return step.window > self._rungs[-1][0] * _growth(power) ** 2
 
-    def tried(self, step: Step, seconds: float, ran_out: bool) -> None:
+    def tried(self, seconds: float, ran_out: bool) -> None:
         """Count a try's time; after a try that ran out of it, only the last is made."""
         self._spent += seconds
-        if ran_out and not step.first:
+        if ran_out:
             self._mispredicted = True
 
     def failed(self, step: Step, seconds: float) -> None:
@@ -174,8 +168,8 @@ class Ladder:
             return self._first_window
         return max(running) * growth
 
-    def _try(self, seconds: float, first: bool) -> Step:
-        return Step(self._at_incumbent, self._incumbent_window, True, seconds, first)
+    def _try(self, seconds: float) -> Step:
+        return Step(self._at_incumbent, self._incumbent_window, True, seconds)
 
     def _prediction(self) -> tuple[float, float]:
         """Return the power of the window in the last two rungs' times, and the try's time."""

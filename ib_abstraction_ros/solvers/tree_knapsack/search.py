@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""The solve schedule of TreeKnapsack: incumbents, the beam, deeper top trees, verification."""
+"""The solve schedule of TreeKnapsack: incumbents, deeper top trees, verification."""
 
 from dataclasses import dataclass
 import math
@@ -49,27 +49,17 @@ _NODES_PER_ASSIGNMENT = 8
 _DEEPEN_LEAST = 500
 _TOP_NODES_DEEPEST = 400
 _CORE_PER_DEEP_TOP = 50
-# The points the beam keeps per node beyond the bound, by each of its two rankings, and the
-# top assignments it runs on.
-_BEAM = 2
-_BEAM_ASSIGNMENTS = 2
 # The best top assignments whose Lagrangian sets are walked on greedily, the most the
 # enumeration lists for them, and the sets walked on per assignment and side of the budget.
 _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
-# The first run is a try at the incumbent on a tree of at most _SMALL_TREE nodes, given
-# _FIRST_TRY times the beam's time per DP for each top assignment it runs, of at most
-# _FIRST_TRY_RUNS (a poor incumbent is reached by many, and its window makes each run far
-# slower than the beam's); on a larger tree, when the incumbent is within _NEAR_GAP of the
-# bound (relative), given _NEAR_TRY times the beam's time per DP: a try that proves an
-# optimal incumbent takes 0.25-0.65 of it, one that finds a better set 0.5-25 times, and
-# most incumbents within 3e-4 of the bound were optimal, most from there to 1e-3 not.
+# The verification is a try at the incumbent alone, with no rung, on a tree of at most
+# _SMALL_TREE nodes (the rungs' fixed work per level would cost more than they save), and on
+# a larger tree when the incumbent is within _NEAR_GAP of the bound (relative): most
+# incumbents within 3e-4 of the bound were optimal, most from there to 1e-3 not.
 _SMALL_TREE = 5000
-_FIRST_TRY = 1.5
-_FIRST_TRY_RUNS = 4
 _NEAR_GAP = 3e-4
-_NEAR_TRY = 0.75
 # With more than one worker, the ladder's steps run in worker processes, as many at once,
 # once a rung has taken _FORK_SECONDS (forking and reaping one takes about 5 ms, and two runs
 # at once each run about 20% slower), on trees of at most _FORK_NODES nodes (each worker's
@@ -148,7 +138,6 @@ class TreeKnapsack:
         self.stats = {}
         self._best = None
         self._proven = None
-        self._beam_run_seconds = None
         self._workers = 1
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
@@ -216,7 +205,6 @@ class TreeKnapsack:
             return ends
         self._best = None
         self._proven = None
-        self._beam_run_seconds = None
         self._workers = min(workers, available_cores())
         top_level = self._choose_top_level()
         try:
@@ -345,11 +333,10 @@ class TreeKnapsack:
         ratio_tree = finished(tree, ratio_greedy(tree, 'rate' if rate else 'relevance', budget))
         if ratio_tree.meets(budget, rate) and ratio_tree.beats(incumbent, rate):
             incumbent = ratio_tree
-        started = False
         for chosen in (incumbent.chosen,) if start is None else (incumbent.chosen, start):
             filled = finished(tree, improve_greedily(tree, chosen, budget, rate))
             if filled.meets(budget, rate) and filled.beats(incumbent, rate):
-                incumbent, started = filled, chosen is start
+                incumbent = filled
         self._note(incumbent, rate)
         self._note_bound(top_bound(objective, 0.0, 0.0, objective.q_plus[0])
                          - objective.rounding, rate)
@@ -403,13 +390,12 @@ class TreeKnapsack:
         self._note_bound(best_bound, rate)
         if settled(best_bound, incumbent_value):
             return certified(incumbent.chosen, incumbent_value, best_bound)
-        # 1) Beam heuristic on the best top assignments: a feasible incumbent, often the
-        # optimum. A start that beats the Lagrangian incumbent is taken as the beam's would be.
-        best = incumbent if started else self._beam(
-            objective, top_level, RankedTop(best_bound, best_mask), budget, rate, incumbent)
+        # 1) Greedy walks on the Lagrangian sets of the best top assignments.
+        best = self._top_lagrangian(objective, top_level, RankedTop(best_bound, best_mask),
+                                    budget, rate, incumbent)
         # 2) Deeper top trees, their assignments enumerated against that incumbent (which
-        # prunes them hard), as long as they tighten the bound; the beam runs again where the
-        # best top assignment disagrees with the incumbent.
+        # prunes them hard), as long as they tighten the bound; the walks are made again where
+        # the best top assignment disagrees with the incumbent.
         tops = [(top_level, best_bound)]
         deepen_limit = min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT, _DEEPEN_LEAST))
         deepest = min(_TOP_NODES_DEEPEST, tree.n // _CORE_PER_DEEP_TOP)
@@ -431,8 +417,8 @@ class TreeKnapsack:
             tops.append((top_level, best_bound))
             self._note_bound(best_bound, rate)
             if not np.array_equal(best.chosen[tree.level <= top_level], mask):
-                best = self._beam(objective, top_level, RankedTop(best_bound, mask), budget,
-                                  rate, best)
+                best = self._top_lagrangian(objective, top_level, RankedTop(best_bound, mask),
+                                            budget, rate, best)
         value = best.value(rate)
         if settled(best_bound, value):
             return certified(best.chosen, value, best_bound)
@@ -451,9 +437,9 @@ class TreeKnapsack:
 
     def _top_lagrangian(self, objective: Objective, top_level: int, best_top: RankedTop,
                         budget: float, rate: bool,
-                        best: Solution) -> tuple[Solution, list[RankedTop]]:
+                        best: Solution) -> Solution:
         """
-        Return the better of best and the greedy walks on, and the best top assignments.
+        Return the best of best and the greedy walks on the best top assignments' sets.
 
         A top assignment fixes the top tree; below it, each multiplier's Lagrangian set is the
         closure of Q > 0 under the chosen top nodes. Those sets lie far closer to the budget
@@ -469,10 +455,10 @@ class TreeKnapsack:
         try:
             tops = enumerate_top_assignments(objective, top_level, value,
                                              limit=_LAGRANGIAN_LIMIT)
-            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _BEAM_ASSIGNMENTS)] or [best_top]
+            tops = tops[:_LAGRANGIAN_ASSIGNMENTS] or [best_top]
         except OverflowError:
             tops = [best_top]
-        masks = [ranked.mask for ranked in tops[:_LAGRANGIAN_ASSIGNMENTS]]
+        masks = [ranked.mask for ranked in tops]
         top = np.flatnonzero(tree.level <= top_level)
         below = (objective.q_plus > 0) & (tree.level > top_level)[:, None]
         form_name = 'rate' if rate else 'relevance'
@@ -498,26 +484,7 @@ class TreeKnapsack:
                 if solution.meets(budget, rate) and solution.beats(best, rate):
                     best = solution
         self._note(best, rate)
-        return best, tops
-
-    def _beam(self, objective: Objective, top_level: int, best_top: RankedTop, budget: float,
-              rate: bool, best: Solution) -> Solution:
-        """
-        Return the best of best, the top assignments' greedy walks and the beam's set.
-
-        best_top is the best top assignment; the beam runs at its bound.
-        """
-        best, tops = self._top_lagrangian(objective, top_level, best_top, budget, rate, best)
-        objective.beam = _BEAM
-        began, runs = time.monotonic(), self.stats['dp_runs']
-        try:
-            solution = self._run(objective, top_level, best_top.bound, budget, rate,
-                                 most_assignments=_BEAM_ASSIGNMENTS, pool=tops)
-        finally:
-            objective.beam = 0
-        self._beam_run_seconds = ((time.monotonic() - began)
-                                  / max(self.stats['dp_runs'] - runs, 1))
-        return solution if solution is not None and solution.beats(best, rate) else best
+        return best
 
     def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
                 best: Solution, best_bound: float, rel_gap: float,
@@ -526,25 +493,18 @@ class TreeKnapsack:
         Prove the incumbent optimal within rel_gap, or find the optimum, up the ladder.
 
         On a tree of at most _SMALL_TREE nodes, whose runs cost about their fixed work per
-        level whatever the window, the ladder's first step is a try at the incumbent, given
-        _FIRST_TRY times the beam's time per DP for each assignment of the pool, of at most
-        _FIRST_TRY_RUNS; on a larger tree too when the incumbent is within _NEAR_GAP of the
-        bound, given _NEAR_TRY times the beam's time per DP. With workers, the steps run in
-        as many worker processes at once once a rung is slow (_FORK_SECONDS): the first to
-        find a set has found the optimum, and a rung that finds nothing stops those inside it.
-        pool lists the top assignments that reach the incumbent, or is None if there are too
+        level whatever the window, the ladder is a try at the incumbent alone, and on a larger
+        tree too when the incumbent is within _NEAR_GAP of the bound. With workers, the steps
+        run in as many worker processes at once once a rung is slow (_FORK_SECONDS): the first
+        to find a set has found the optimum, and a rung that finds nothing stops those inside
+        it. pool lists the top assignments that reach the incumbent, or is None if there are too
         many: each run then lists its own.
         """
         value = best.value(rate)
         gap = best_bound - value if rate else value - best_bound
-        first_try = None
-        if self._beam_run_seconds is not None and pool is not None:
-            if self._tree.n <= _SMALL_TREE:
-                first_try = (self._beam_run_seconds * _FIRST_TRY
-                             * min(len(pool), _FIRST_TRY_RUNS))
-            elif gap <= _NEAR_GAP * abs(value):
-                first_try = self._beam_run_seconds * _NEAR_TRY
-        ladder = Ladder(best_bound, value, rate, rel_gap, first_try)
+        try_only = pool is not None and (self._tree.n <= _SMALL_TREE
+                                         or gap <= _NEAR_GAP * abs(value))
+        ladder = Ladder(best_bound, value, rate, rel_gap, try_only)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
         with Workers(lambda step: self._counted_step(objective, top_level, budget, rate, pool,
                                                      step)) as workers:
@@ -557,7 +517,7 @@ class TreeKnapsack:
                     finished = [(step, solution, time.monotonic() - started)]
                 for step, solution, seconds in finished:
                     if step.at_incumbent:
-                        ladder.tried(step, seconds, ran_out=solution is False)
+                        ladder.tried(seconds, ran_out=solution is False)
                     if solution is False:
                         continue
                     if solution is not None:
@@ -633,8 +593,7 @@ class TreeKnapsack:
             objective.deadline = deadline
 
     def _run(self, objective: Objective, top_level: int, threshold: float, budget: float,
-             rate: bool, most_assignments: int | None = None,
-             pool: list[RankedTop] | None = None) -> Solution | None:
+             rate: bool, pool: list[RankedTop] | None = None) -> Solution | None:
         """
         Run the level DP of each top assignment whose bound reaches threshold; return the best.
 
@@ -645,7 +604,7 @@ class TreeKnapsack:
         ranked = (enumerate_top_assignments(objective, top_level, threshold) if pool is None
                   else pool)
         found = None
-        for top_bound_value, mask in ranked[:most_assignments]:
+        for top_bound_value, mask in ranked:
             check_deadline(objective.deadline)
             if ((rate and top_bound_value < threshold - tolerance)
                     or (not rate and top_bound_value > threshold + tolerance)):
@@ -675,6 +634,5 @@ class TreeKnapsack:
                 found = solution
             self._note(found, rate)
             value = found.value(rate)
-            if not objective.beam:
-                threshold = max(threshold, value) if rate else min(threshold, value)
+            threshold = max(threshold, value) if rate else min(threshold, value)
         return found
