@@ -186,7 +186,7 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
                                            _PAIR_CHUNK), side='right')
     parts = []
-    for low, high in zip(np.r_[0, cuts], np.r_[cuts, acc_segment.size]):
+    for low, high in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [acc_segment.size]))):
         check_deadline(objective.deadline)
         if high <= low:
             continue
@@ -210,11 +210,11 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
             acc_last = acc_offset[segment] + row_hi - 1
             child_first = child_offset[segment] + col_lo
             child_last = child_offset[segment] + col_hi - 1
-            made.add(np.r_[segment, segment],
-                     np.r_[acc_cost[acc_first] + child_cost[child_last],
-                           acc_cost[acc_last] + child_cost[child_first]],
-                     np.r_[acc_gain[acc_first] + child_gain[child_last],
-                           acc_gain[acc_last] + child_gain[child_first]])
+            made.add(np.concatenate((segment, segment)),
+                     np.concatenate((acc_cost[acc_first] + child_cost[child_last],
+                                     acc_cost[acc_last] + child_cost[child_first])),
+                     np.concatenate((acc_gain[acc_first] + child_gain[child_last],
+                                     acc_gain[acc_last] + child_gain[child_first])))
             alive = passes(segment, acc_cost[acc_first] + child_cost[child_first],
                            acc_gain[acc_last] + child_gain[child_last])
             blocks = tuple(column[alive] for column in blocks)
@@ -312,6 +312,6 @@ def segment_sums(values: np.ndarray, segment: np.ndarray, count: int) -> np.ndar
     """Return the sums of the rows of values per sorted segment id, shape (count, ...)."""
     sums = np.zeros((count,) + values.shape[1:])
     if segment.size:
-        starts = np.flatnonzero(np.r_[True, segment[1:] != segment[:-1]])
+        starts = np.flatnonzero(np.concatenate(([True], segment[1:] != segment[:-1])))
         sums[segment[starts]] = np.add.reduceat(values, starts, axis=0)
     return sums

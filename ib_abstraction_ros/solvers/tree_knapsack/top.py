@@ -184,10 +184,12 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         if rows.size == 0:
             continue
         left_value = roots_value[rows] - q_plus[node]
-        taken_value = left_value + children[index]
-        take = reaching(top_bound(objective, cost[rows] + tree.cost[node],
-                                  gain[rows] + tree.gain[node], taken_value), threshold)
-        leave = reaching(top_bound(objective, cost[rows], gain[rows], left_value), threshold)
+        # The taken branches and the left ones, bounded in one call.
+        reach = reaching(top_bound(
+            objective, np.concatenate((cost[rows] + tree.cost[node], cost[rows])),
+            np.concatenate((gain[rows] + tree.gain[node], gain[rows])),
+            np.concatenate((left_value + children[index], left_value))), threshold)
+        take, leave = reach[:rows.size], reach[rows.size:]
         branches += int(take.sum() + leave.sum())
         if branches > 2 * limit:
             raise OverflowError
@@ -212,11 +214,16 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         pending[branched] -= q_plus[node]
         pending[taken] += top_children[index]
         if best_only and cost.size:
-            complete = top_bound(objective, cost, gain, roots_value - pending)
+            # Each partial assignment's bound, completed with its open top nodes left, and
+            # as it is.
+            bounds = top_bound(objective, np.concatenate((cost, cost)),
+                               np.concatenate((gain, gain)),
+                               np.concatenate((roots_value - pending, roots_value)))
+            complete = bounds[:cost.size]
             best = float(complete.max() if rate else complete.min())
             if threshold is None or (best > threshold if rate else best < threshold):
                 threshold = best
-            alive = reaching(top_bound(objective, cost, gain, roots_value), threshold)
+            alive = reaching(bounds[cost.size:], threshold)
             chosen, cost, gain = chosen[alive], cost[alive], gain[alive]
             roots_value, pending = roots_value[alive], pending[alive]
     if cost.size > limit:
