@@ -144,9 +144,13 @@ def random_instance(rng, trial):
 @pytest.mark.parametrize('chunk', range(6))
 def test_random_trees_match_brute_force(monkeypatch, chunk):
     # Every other chunk with every level tightened by its frontiers, however few their points;
-    # the first three with the top tree as deep as it goes (a tiny tree's is the root alone).
+    # the first three with the top tree as deep as it goes (a tiny tree's is the root alone);
+    # two with the beam and the ladder of a large tree.
     if chunk % 2:
         monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
+    if chunk % 3 == 1:
+        monkeypatch.setattr(search, '_SMALL_TREE', 0)
+        monkeypatch.setattr(search, '_BEAM_GAP', 0.0)
     if chunk < 3:
         monkeypatch.setattr(search, '_TINY_PER_TOP', 1)
     rng = np.random.default_rng(1000 + chunk)
@@ -166,8 +170,10 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
 def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap, workers):
     # Each start of the verification: the ladder from the bound, a try at the incumbent as a
     # large tree makes it when the gap is small, and a small tree's try; in-process, and with
-    # every step of the ladder in two workers (whatever the cores).
+    # every step of the ladder in two workers (whatever the cores). A large tree runs the beam
+    # first, whatever its gap.
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
+    monkeypatch.setattr(search, '_BEAM_GAP', 0.0)
     monkeypatch.setattr(search, '_NEAR_GAP', near_gap)
     monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)

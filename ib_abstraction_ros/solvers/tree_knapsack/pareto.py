@@ -165,7 +165,7 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     pairs, so memory stays bounded and the deadline is checked between them.
     """
     made = Staircase()
-    screen = objective.threshold is not None
+    screen = objective.threshold is not None and not objective.beam
     if screen:
         screen_index = objective.screen
         lam = objective.lams[screen_index]

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""The solve schedule of TreeKnapsack: incumbents, deeper top trees, verification."""
+"""The solve schedule of TreeKnapsack: incumbents, the beam, deeper top trees, verification."""
 
 from dataclasses import dataclass
 import math
@@ -54,6 +54,14 @@ _CORE_PER_DEEP_TOP = 50
 _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
+# On a tree of more than _SMALL_TREE nodes whose incumbent is more than _BEAM_GAP from the
+# bound (relative; the gap the anytime tree should be within), the beam runs on the best
+# _BEAM_ASSIGNMENTS top assignments, each node keeping _BEAM points beyond the bound by each
+# of its two rankings: on quantised noise it halved such gaps (2.1% to 1.0%), and it costs
+# about a DP run, which is most of a solve that ends soon.
+_BEAM_GAP = 1e-2
+_BEAM_ASSIGNMENTS = 2
+_BEAM = 2
 # The verification is a try at the incumbent alone, with no rung, on a tree of at most
 # _SMALL_TREE nodes (the rungs' fixed work per level would cost more than they save), and on
 # a larger tree when the incumbent is within _NEAR_GAP of the bound (relative): most
@@ -390,9 +398,15 @@ class TreeKnapsack:
         self._note_bound(best_bound, rate)
         if settled(best_bound, incumbent_value):
             return certified(incumbent.chosen, incumbent_value, best_bound)
-        # 1) Greedy walks on the Lagrangian sets of the best top assignments.
-        best = self._top_lagrangian(objective, top_level, RankedTop(best_bound, best_mask),
-                                    budget, rate, incumbent)
+        # 1) Greedy walks on the Lagrangian sets of the best top assignments, and the beam on
+        # them if the incumbent is still far from the bound.
+        best, best_tops = self._top_lagrangian(objective, top_level,
+                                               RankedTop(best_bound, best_mask), budget, rate,
+                                               incumbent)
+        value = best.value(rate)
+        if (tree.n > _SMALL_TREE and (best_bound - value if rate else value - best_bound)
+                > _BEAM_GAP * abs(value)):
+            best = self._beam(objective, top_level, best_bound, budget, rate, best, best_tops)
         # 2) Deeper top trees, their assignments enumerated against that incumbent (which
         # prunes them hard), as long as they tighten the bound; the walks are made again where
         # the best top assignment disagrees with the incumbent.
@@ -417,8 +431,8 @@ class TreeKnapsack:
             tops.append((top_level, best_bound))
             self._note_bound(best_bound, rate)
             if not np.array_equal(best.chosen[tree.level <= top_level], mask):
-                best = self._top_lagrangian(objective, top_level, RankedTop(best_bound, mask),
-                                            budget, rate, best)
+                best, _ = self._top_lagrangian(objective, top_level,
+                                               RankedTop(best_bound, mask), budget, rate, best)
         value = best.value(rate)
         if settled(best_bound, value):
             return certified(best.chosen, value, best_bound)
@@ -437,9 +451,9 @@ class TreeKnapsack:
 
     def _top_lagrangian(self, objective: Objective, top_level: int, best_top: RankedTop,
                         budget: float, rate: bool,
-                        best: Solution) -> Solution:
+                        best: Solution) -> tuple[Solution, list[RankedTop]]:
         """
-        Return the best of best and the greedy walks on the best top assignments' sets.
+        Return the best of best and the greedy walks, and the best top assignments.
 
         A top assignment fixes the top tree; below it, each multiplier's Lagrangian set is the
         closure of Q > 0 under the chosen top nodes. Those sets lie far closer to the budget
@@ -455,10 +469,10 @@ class TreeKnapsack:
         try:
             tops = enumerate_top_assignments(objective, top_level, value,
                                              limit=_LAGRANGIAN_LIMIT)
-            tops = tops[:_LAGRANGIAN_ASSIGNMENTS] or [best_top]
+            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _BEAM_ASSIGNMENTS)] or [best_top]
         except OverflowError:
             tops = [best_top]
-        masks = [ranked.mask for ranked in tops]
+        masks = [ranked.mask for ranked in tops[:_LAGRANGIAN_ASSIGNMENTS]]
         top = np.flatnonzero(tree.level <= top_level)
         below = (objective.q_plus > 0) & (tree.level > top_level)[:, None]
         form_name = 'rate' if rate else 'relevance'
@@ -484,7 +498,18 @@ class TreeKnapsack:
                 if solution.meets(budget, rate) and solution.beats(best, rate):
                     best = solution
         self._note(best, rate)
-        return best
+        return best, tops
+
+    def _beam(self, objective: Objective, top_level: int, bound: float, budget: float,
+              rate: bool, best: Solution, tops: list[RankedTop]) -> Solution:
+        """Return the better of best and the set of the beam at the bound, on tops."""
+        objective.beam = _BEAM
+        try:
+            solution = self._run(objective, top_level, bound, budget, rate,
+                                 pool=tops[:_BEAM_ASSIGNMENTS])
+        finally:
+            objective.beam = 0
+        return solution if solution is not None and solution.beats(best, rate) else best
 
     def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
                 best: Solution, best_bound: float, rel_gap: float,
@@ -634,5 +659,6 @@ class TreeKnapsack:
                 found = solution
             self._note(found, rate)
             value = found.value(rate)
-            threshold = max(threshold, value) if rate else min(threshold, value)
+            if not objective.beam:
+                threshold = max(threshold, value) if rate else min(threshold, value)
         return found
