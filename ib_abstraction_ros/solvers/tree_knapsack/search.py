@@ -57,8 +57,8 @@ _LAGRANGIAN_STARTS = 1
 # On a tree of more than _SMALL_TREE nodes whose incumbent is more than _BEAM_GAP from the
 # bound (relative; the gap the anytime tree should be within), the beam runs on the best
 # _BEAM_ASSIGNMENTS top assignments, each node keeping _BEAM points beyond the bound by each
-# of its two rankings: on quantised noise it halved such gaps (2.1% to 1.0%), and it costs
-# about a DP run, which is most of a solve that ends soon.
+# of its two rankings: on quantised noise it halved such a gap at 1 s (2.0% to 1.02%), and
+# it costs about a DP run, which is most of a solve that ends soon.
 _BEAM_GAP = 1e-2
 _BEAM_ASSIGNMENTS = 2
 _BEAM = 2
