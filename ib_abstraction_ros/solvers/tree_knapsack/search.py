@@ -112,6 +112,11 @@ def _inside(rel_gap: float) -> float:
     return float(rel_gap) * (1.0 - 1e-9)
 
 
+def _gap(bound: float, value: float, rate: bool) -> float:
+    """Return how far the bound lies beyond the value: above it (rate), below it (relevance)."""
+    return bound - value if rate else value - bound
+
+
 class TreeKnapsack:
     """
     The exact tree-knapsack solver of one tree.
@@ -353,8 +358,7 @@ class TreeKnapsack:
 
         def settled(bound: float, value: float) -> bool:
             """Whether the gap from the proven bound to the value is within tolerance."""
-            return ((bound - value if rate else value - bound)
-                    <= max(rel_gap * abs(value), value_tolerance))
+            return _gap(bound, value, rate) <= max(rel_gap * abs(value), value_tolerance)
 
         def certified(chosen: np.ndarray, value: float,
                       bound: float) -> tuple[np.ndarray, float, float]:
@@ -404,8 +408,7 @@ class TreeKnapsack:
                                                RankedTop(best_bound, best_mask), budget, rate,
                                                incumbent)
         value = best.value(rate)
-        if (tree.n > _SMALL_TREE and (best_bound - value if rate else value - best_bound)
-                > _BEAM_GAP * abs(value)):
+        if tree.n > _SMALL_TREE and _gap(best_bound, value, rate) > _BEAM_GAP * abs(value):
             best = self._beam(objective, top_level, best_bound, budget, rate, best, best_tops)
         # 2) Deeper top trees, their assignments enumerated against that incumbent (which
         # prunes them hard), as long as they tighten the bound; the walks are made again where
@@ -526,9 +529,8 @@ class TreeKnapsack:
         many: each run then lists its own.
         """
         value = best.value(rate)
-        gap = best_bound - value if rate else value - best_bound
-        try_only = pool is not None and (self._tree.n <= _SMALL_TREE
-                                         or gap <= _NEAR_GAP * abs(value))
+        near = _gap(best_bound, value, rate) <= _NEAR_GAP * abs(value)
+        try_only = pool is not None and (self._tree.n <= _SMALL_TREE or near)
         ladder = Ladder(best_bound, value, rate, rel_gap, try_only)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
         with Workers(lambda step: self._counted_step(objective, top_level, budget, rate, pool,
