@@ -21,8 +21,10 @@ package and imported next to the working tree's, and both solve the same informa
 times each with a ``--limit`` seconds deadline and ``rel_gap`` 1e-6, so that the machine's
 load falls on both alike. Per budget it prints the median seconds, the median proven gap and
 whether every run proved the optimum, for the revision and for the working tree, and the
-ratio of the medians. The revision's solver runs in one process; ``--workers N`` gives the
-working tree's N (``HEAD --workers 2`` compares one process with two, same code).
+ratio of the medians. The revision's solver runs in one process and the working tree's too,
+unless ``--revision-workers N`` and ``--workers N`` give them N (``HEAD --workers 2``
+compares one process with two, same code). A generated instance may name its seed:
+``noise-256@2``.
 """
 
 import argparse
@@ -91,13 +93,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--workers', type=int, default=1,
                         help="processes of the working tree's solver")
+    parser.add_argument('--revision-workers', type=int, default=1,
+                        help="processes of the revision's solver")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as folder:
         before = import_revision(args.revision, Path(folder))
         now = 'now' if args.workers == 1 else f'now, {args.workers} workers,'
-        print(f'| budget | {args.revision} s | {args.revision} gap | {now} s | {now} gap | '
+        revision = (args.revision if args.revision_workers == 1
+                    else f'{args.revision}, {args.revision_workers} workers,')
+        print(f'| budget | {revision} s | {revision} gap | {now} s | {now} gap | '
               f'ratio | same optimum |')
         print('| --- | --- | --- | --- | --- | --- | --- |')
+        # Revisions from before the workers take no such option.
+        revision_options = ({'workers': args.revision_workers} if args.revision_workers > 1
+                            else {})
         cores = {}
         for budget_name in args.budgets:
             name, form_name, share = budget_name.split(':')
@@ -108,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
             budget = float(share) * (core[3] if form == 'rate' else core[4])
             runs = {before: [], TreeKnapsack: []}
             for _ in range(args.repeats):
-                runs[before].append(run(before, core, form, budget, args.limit))
+                runs[before].append(run(before, core, form, budget, args.limit,
+                                        **revision_options))
                 runs[TreeKnapsack].append(run(TreeKnapsack, core, form, budget, args.limit,
                                               workers=args.workers))
             cells = []

@@ -71,14 +71,19 @@ class BudgetRow:
 
 
 def occupancy_of(name: str) -> np.ndarray:
-    """Return the int8 occupancy of an instance: a nav2 map, a scenario or quantised noise."""
+    """
+    Return the int8 occupancy of an instance: a nav2 map, a scenario or quantised noise.
+
+    A generated instance is KIND-SIZE, of seed 0, or KIND-SIZE@SEED (e.g. ``noise-256@2``).
+    """
     if not name[-1].isdigit():
         return load_map(MAPS / f'{name}.yaml').occupancy
+    name, _, seed = name.partition('@')
     kind, size = name.rsplit('-', 1)
     if kind == 'noise':
         levels = np.array([0, 50, 100], dtype=np.int8)
-        return np.random.default_rng(0).choice(levels, size=(int(size), int(size)))
-    return scenarios.make_scenario(kind, int(size), seed=0)
+        return np.random.default_rng(int(seed or 0)).choice(levels, size=(int(size), int(size)))
+    return scenarios.make_scenario(kind, int(size), seed=int(seed or 0))
 
 
 def solve_budget(tree: QuadTree, form: str, share: float, limit: float) -> BudgetRow:

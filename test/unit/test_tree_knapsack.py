@@ -145,12 +145,13 @@ def random_instance(rng, trial):
 def test_random_trees_match_brute_force(monkeypatch, chunk):
     # Every other chunk with every level tightened by its frontiers, however few their points;
     # the first three with the top tree as deep as it goes (a tiny tree's is the root alone);
-    # two with the beam and the ladder of a large tree.
+    # two with the coarse run (in bins that drop points) and the ladder of a large tree.
     if chunk % 2:
         monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
     if chunk % 3 == 1:
         monkeypatch.setattr(search, '_SMALL_TREE', 0)
-        monkeypatch.setattr(search, '_BEAM_GAP', 0.0)
+        monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
+        monkeypatch.setattr(search, '_COST_BIN', 0.05)
     if chunk < 3:
         monkeypatch.setattr(search, '_TINY_PER_TOP', 1)
     rng = np.random.default_rng(1000 + chunk)
@@ -170,10 +171,11 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
 def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap, workers):
     # Each start of the verification: the ladder from the bound, a try at the incumbent as a
     # large tree makes it when the gap is small, and a small tree's try; in-process, and with
-    # every step of the ladder in two workers (whatever the cores). A large tree runs the beam
-    # first, whatever its gap.
+    # every step of the ladder in two workers (whatever the cores). A large tree makes a coarse
+    # run first, whatever its gap, in bins that drop points on odd seeds.
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
-    monkeypatch.setattr(search, '_BEAM_GAP', 0.0)
+    monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
+    monkeypatch.setattr(search, '_COST_BIN', 0.05 if seed % 2 else 1e-4)
     monkeypatch.setattr(search, '_NEAR_GAP', near_gap)
     monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
@@ -262,11 +264,19 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
         fc = np.zeros(nseg)
         scores = ctx.score(c + tree.cost[seg], g + tree.gain[seg], outside, fc, seg)
         finite = scores[np.isfinite(scores)]
-        for thr in [None] + [float(np.quantile(finite, q)) for q in (0.2, 0.6, 0.95)]:
-            ctx.threshold = thr
+        thresholds = [None] + [float(np.quantile(finite, q)) for q in (0.2, 0.6, 0.95)]
+        for thr, cost_bin in zip(thresholds * 2, [0.0] * 4 + [0.03 * c.max()] * 4):
+            ctx.threshold, ctx.cost_bin = thr, cost_bin
             sel = pareto.segment_pareto(seg, c, g)
             sel = sel[ctx.keep(c[sel] + tree.cost[seg[sel]], g[sel] + tree.gain[seg[sel]],
                                outside, fc, seg[sel])]
+            if cost_bin:
+                # A coarse merge: the pair of most gain of each segment's cost bins.
+                cells = seg[sel] * (int(c.max() / cost_bin) + 1) + np.floor(c[sel] / cost_bin)
+                best = {cell: index for index, cell in sorted(zip(sel, cells),
+                                                              key=lambda item: g[item[0]])}
+                sel = np.array(sorted(best.values(), key=lambda index: (seg[index], c[index])),
+                               np.int64)
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
             got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c,
                                      ch_g, tree.cost, tree.gain, outside, fc)

@@ -49,7 +49,7 @@ The algorithm:
 4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
    trimmed (relevance), a given start, greedy walks from the Lagrangian sets of the best top
    assignments and, on a large tree whose incumbent is still more than 1% from the bound, a
-   beam run on them give a feasible incumbent. An exact run at a threshold t prunes every
+   coarse run on them give a feasible incumbent. An exact run at a threshold t prunes every
    point whose bound misses t, so it finds the optimum if the optimum reaches t and proves
    that it does not otherwise. Runs at thresholds from just inside the bound out towards the
    incumbent (a threshold near the bound prunes far more), each window about doubling the
@@ -109,8 +109,9 @@ rung, try, ladder
     less the gap allowed, which ends the solve either way; the ladder is their sequence.
 worker
     A forked process that runs one step of the ladder and sends back its result.
-beam
-    The heuristic mode of a run: each node also keeps its best few points past the bound.
+coarse run, cost bin
+    The heuristic mode of a run at the incumbent: each merge keeps, per node, only its point
+    of most gain in each cost bin (an interval of cost of a fixed width).
 
 Modules: :mod:`.levels` (the level structure and the tables Q+, Out), :mod:`.bounds` (the
 objective, its bounds, the multiplier grids), :mod:`.pareto` (staircases and the merge),

@@ -51,9 +51,9 @@ class Objective:
     threshold : float or None
         The incumbent the points must reach: a lower bound on the gain (rate) or an upper
         bound on the cost (relevance); None keeps every feasible point.
-    beam : int
-        If > 0, heuristic mode: each node also keeps its best ``beam`` points by each of the
-        rankings of :meth:`keep`.
+    cost_bin : float
+        If > 0, heuristic mode: a merge keeps, per node, only the point of most gain in each
+        cost bin ``[k cost_bin, (k + 1) cost_bin)`` (:func:`.pareto.best_per_bin`).
     cost_cap, gain_floor : float
         The budget with the rounding slack of plainly summed points.
     positive, inverse, zero : numpy.ndarray
@@ -77,7 +77,7 @@ class Objective:
         self.q_plus, self.outside = q_plus, outside
         self.deadline = deadline
         self.threshold = None
-        self.beam = 0
+        self.cost_bin = 0.0
         self.gain_scale = max(float(tree.gain.sum()), 1e-300)
         self.cost_scale = max(float(tree.cost.sum()), 1e-300)
         # Screens on plainly summed points allow for rounding; the chosen set is then checked
@@ -140,33 +140,10 @@ class Objective:
         scores = self.score(c, g, outside, forced_cost, rows)
         rate = self.form == 'rate'
         if self.threshold is None:
-            kept = scores < np.inf
-        elif rate:
-            kept = scores >= self.threshold - self.tolerance
-        else:
-            kept = scores <= self.threshold + self.tolerance
-        if self.beam and c.size:
-            # Heuristic: each node also keeps its best dropped points by their bound and by
-            # their Lagrangian value at the screen multiplier (near the tangent of its
-            # frontier, where sets within the budget are made), and its cheapest (rate) or
-            # max-gain (relevance) point, so that a feasible root point survives.
-            dropped = np.flatnonzero(np.isfinite(scores) & ~kept)
-            lam = self.lams[self.screen]
-            for ranking in (-scores[dropped] if rate else scores[dropped],
-                            lam * c[dropped] - g[dropped]):
-                kept[dropped[best_per_row(ranking, rows[dropped], self.beam)]] = True
-            finite = np.flatnonzero(np.isfinite(scores))
-            kept[finite[best_per_row(c[finite] if rate else -g[finite], rows[finite], 1)]] = True
-        return kept
-
-
-def best_per_row(ranking: np.ndarray, rows: np.ndarray, count: int) -> np.ndarray:
-    """Return the indices of the count lowest-ranked entries of each row (ties by index)."""
-    order = np.lexsort((ranking, rows))
-    ordered_rows = rows[order]
-    starts = np.r_[0, np.flatnonzero(ordered_rows[1:] != ordered_rows[:-1]) + 1]
-    rank = np.arange(order.size) - np.repeat(starts, np.diff(np.r_[starts, order.size]))
-    return order[rank < count]
+            return scores < np.inf
+        if rate:
+            return scores >= self.threshold - self.tolerance
+        return scores <= self.threshold + self.tolerance
 
 
 def top_bound(objective: Objective, cost: float | np.ndarray, gain: float | np.ndarray,

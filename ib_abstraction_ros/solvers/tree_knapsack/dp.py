@@ -161,7 +161,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
     """
     Run the exact pruned Pareto DP of a top assignment.
 
-    With a threshold (and no beam), each finished level whose frontiers hold more than
+    With a threshold, each finished level whose frontiers hold more than
     _TIGHTEN_POINTS points per node tightens the values above it (:class:`TightenedValues`):
     its frontiers are pruned again at them, and the next level is pruned at them. The root's
     last merge makes only its best pairs (:func:`best_root_pairs`).
@@ -173,7 +173,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
     forced = assignment.forced
     levels = active_levels(tree, assignment.active)
     tightened = (TightenedValues(objective, assignment, levels)
-                 if objective.threshold is not None and not objective.beam else None)
+                 if objective.threshold is not None else None)
     traces = [None] * tree.level_count
     below = below_values = above_outside = None
     for depth in range(tree.level_count - 1, -1, -1):

@@ -153,7 +153,8 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     Returns segment, acc_point, child_point, c, g: the segment (index into merging), the
     accumulated point and the child point of every kept pair, and its cost and gain without
     the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
-    Pareto staircase and passes the bounds.
+    Pareto staircase and passes the bounds, and in a coarse run (``objective.cost_bin``) if
+    it is the best of its cost bin.
 
     Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
     rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
@@ -165,7 +166,7 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     pairs, so memory stays bounded and the deadline is checked between them.
     """
     made = Staircase()
-    screen = objective.threshold is not None and not objective.beam
+    screen = objective.threshold is not None
     if screen:
         screen_index = objective.screen
         lam = objective.lams[screen_index]
@@ -241,6 +242,9 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
         selected = selected[objective.keep(c[selected] + node_cost[nodes],
                                            g[selected] + node_gain[nodes],
                                            outside, forced_cost, nodes)]
+        if objective.cost_bin:
+            selected = selected[best_per_bin(pair_segment[selected], c[selected],
+                                             objective.cost_bin)]
         parts.append((pair_segment[selected], acc_point[selected], child_point[selected],
                       c[selected], g[selected]))
     if not parts:
@@ -290,6 +294,18 @@ def best_root_pairs(objective: Objective, acc_cost: np.ndarray, acc_gain: np.nda
                                        segment[selected])]
     return (segment[selected], acc_point[selected], child_point[selected], c[selected],
             g[selected])
+
+
+def best_per_bin(segment: np.ndarray, c: np.ndarray, width: float) -> np.ndarray:
+    """
+    Return the indices of the last point of each cost bin of width width, per segment.
+
+    The points are staircases sorted by (segment, cost), so the last of a bin gains most.
+    """
+    cost_bin = np.floor(c / width)
+    last = np.ones(segment.size, bool)
+    last[:-1] = (segment[1:] != segment[:-1]) | (cost_bin[1:] != cost_bin[:-1])
+    return np.flatnonzero(last)
 
 
 def split_blocks(segment: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray,

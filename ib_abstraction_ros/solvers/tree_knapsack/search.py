@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""The solve schedule of TreeKnapsack: incumbents, the beam, deeper top trees, verification."""
+"""The solve schedule of TreeKnapsack: incumbents, the coarse run, deeper top trees, the proof."""
 
 from dataclasses import dataclass
 import math
@@ -54,14 +54,14 @@ _CORE_PER_DEEP_TOP = 50
 _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
-# On a tree of more than _SMALL_TREE nodes whose incumbent is more than _BEAM_GAP from the
-# bound (relative; the gap the anytime tree should be within), the beam runs on the best
-# _BEAM_ASSIGNMENTS top assignments, each node keeping _BEAM points beyond the bound by each
-# of its two rankings: on quantised noise it halved such a gap at 1 s (2.0% to 1.02%), and
-# it costs about a DP run, which is most of a solve that ends soon.
-_BEAM_GAP = 1e-2
-_BEAM_ASSIGNMENTS = 2
-_BEAM = 2
+# On a tree of more than _SMALL_TREE nodes whose incumbent is more than _COARSE_GAP from the
+# bound (relative; the gap the anytime tree should be within), a coarse run at the incumbent
+# on the best _COARSE_ASSIGNMENTS top assignments keeps, per node, the best point of each cost
+# bin of _COST_BIN times the budget (rate) or the incumbent's cost (relevance): on quantised
+# noise it takes a gap of 1.1% at D = 0.45 H(X) to 0.7% in about 0.1 s.
+_COARSE_GAP = 1e-2
+_COARSE_ASSIGNMENTS = 2
+_COST_BIN = 1e-4
 # The verification is a try at the incumbent alone, with no rung, on a tree of at most
 # _SMALL_TREE nodes (the rungs' fixed work per level would cost more than they save), and on
 # a larger tree when the incumbent is within _NEAR_GAP of the bound (relative): most
@@ -402,14 +402,14 @@ class TreeKnapsack:
         self._note_bound(best_bound, rate)
         if settled(best_bound, incumbent_value):
             return certified(incumbent.chosen, incumbent_value, best_bound)
-        # 1) Greedy walks on the Lagrangian sets of the best top assignments, and the beam on
-        # them if the incumbent is still far from the bound.
+        # 1) Greedy walks on the Lagrangian sets of the best top assignments, and a coarse run
+        # on them if the incumbent is still far from the bound.
         best, best_tops = self._top_lagrangian(objective, top_level,
                                                RankedTop(best_bound, best_mask), budget, rate,
                                                incumbent)
         value = best.value(rate)
-        if tree.n > _SMALL_TREE and _gap(best_bound, value, rate) > _BEAM_GAP * abs(value):
-            best = self._beam(objective, top_level, best_bound, budget, rate, best, best_tops)
+        if tree.n > _SMALL_TREE and _gap(best_bound, value, rate) > _COARSE_GAP * abs(value):
+            best = self._coarse_run(objective, top_level, budget, rate, best, best_tops)
         # 2) Deeper top trees, their assignments enumerated against that incumbent (which
         # prunes them hard), as long as they tighten the bound; the walks are made again where
         # the best top assignment disagrees with the incumbent.
@@ -472,7 +472,7 @@ class TreeKnapsack:
         try:
             tops = enumerate_top_assignments(objective, top_level, value,
                                              limit=_LAGRANGIAN_LIMIT)
-            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _BEAM_ASSIGNMENTS)] or [best_top]
+            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _COARSE_ASSIGNMENTS)] or [best_top]
         except OverflowError:
             tops = [best_top]
         masks = [ranked.mask for ranked in tops[:_LAGRANGIAN_ASSIGNMENTS]]
@@ -503,15 +503,16 @@ class TreeKnapsack:
         self._note(best, rate)
         return best, tops
 
-    def _beam(self, objective: Objective, top_level: int, bound: float, budget: float,
-              rate: bool, best: Solution, tops: list[RankedTop]) -> Solution:
-        """Return the better of best and the set of the beam at the bound, on tops."""
-        objective.beam = _BEAM
+    def _coarse_run(self, objective: Objective, top_level: int, budget: float, rate: bool,
+                    best: Solution, tops: list[RankedTop]) -> Solution:
+        """Return the better of best and the set of a coarse run at it, on tops."""
+        value = best.value(rate)
+        objective.cost_bin = _COST_BIN * (budget if rate else value)
         try:
-            solution = self._run(objective, top_level, bound, budget, rate,
-                                 pool=tops[:_BEAM_ASSIGNMENTS])
+            solution = self._run(objective, top_level, value, budget, rate,
+                                 pool=tops[:_COARSE_ASSIGNMENTS])
         finally:
-            objective.beam = 0
+            objective.cost_bin = 0.0
         return solution if solution is not None and solution.beats(best, rate) else best
 
     def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
@@ -661,6 +662,5 @@ class TreeKnapsack:
                 found = solution
             self._note(found, rate)
             value = found.value(rate)
-            if not objective.beam:
-                threshold = max(threshold, value) if rate else min(threshold, value)
+            threshold = max(threshold, value) if rate else min(threshold, value)
         return found
