@@ -322,6 +322,41 @@ def test_root_pairs_hold_the_best_pair(seed):
             assert (got_c[best], got_g[best]) == (c[want], g[want])
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_bounds_are_the_best_line_of_every_multiplier(monkeypatch, seed):
+    # The windows of multipliers against every multiplier, on nodes of one to 40 points.
+    monkeypatch.setattr(bounds, '_WINDOW_CALL', 0)
+    rng = np.random.default_rng(500 + seed)
+    count = 30
+    tree = levels.Tree(rng.random(count), rng.random(count),
+                       np.r_[-1, np.zeros(count - 1, np.int64)])
+    lams = bounds.fine_grid(tree, float(rng.uniform(0.2, 5.0)))
+    # Outside values as the tables make them (sums of Q+ of items, convex in lam), and random
+    # ones for a third of the nodes; points spread over narrow and wide ranges.
+    gains, costs = rng.random((count, 1, 20)), rng.random((count, 1, 20))
+    outside = np.maximum(gains - lams[None, :, None] * costs, 0.0).sum(2)
+    outside[::3] = rng.random((len(outside[::3]), lams.size))
+    rows = np.repeat(np.arange(count), rng.integers(1, 41, count))
+    spread = rng.choice([0.01, 0.1, 2.0], count)[rows]
+    c = rng.random(count)[rows] + rng.random(rows.size) * spread
+    g = rng.random(count)[rows] + rng.random(rows.size) * spread
+    forced_cost = rng.random(count) * 0.2
+    for form in ('rate', 'rel'):
+        objective = bounds.Objective(tree, form, 1.0, lams, None, outside, None)
+        got = objective.score(c, g, outside, forced_cost, rows)
+        if form == 'rate':
+            want = g + (lams * (1.0 - c[:, None]) + outside[rows]).min(1)
+            want[c + forced_cost[rows] > objective.cost_cap] = -np.inf
+        else:
+            positive = lams > 0
+            want = c + np.maximum(((1.0 - g[:, None] - outside[rows][:, positive])
+                                   / lams[positive]).max(1), forced_cost[rows])
+            want[g + outside[rows, 0] < 1.0 - 1e-11 * objective.gain_scale] = np.inf
+        assert np.array_equal(np.isinf(got), np.isinf(want))
+        finite = np.isfinite(want)
+        assert np.allclose(got[finite], want[finite], rtol=1e-13, atol=0)
+
+
 @pytest.mark.parametrize('seed', range(6))
 def test_tightened_runs_keep_exactly_the_best_set_that_reaches(monkeypatch, seed):
     # A run at a threshold, every level tightened by its frontiers, against every closed set

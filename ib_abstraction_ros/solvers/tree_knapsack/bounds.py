@@ -22,8 +22,13 @@ import numpy as np
 
 from .levels import Tree
 
-# Rows of a bound computed at once.
+# Rows of a bound computed at once over every multiplier, and the most multipliers a point's
+# bound is computed over one at a time.
 _BOUND_ROWS = 1 << 16
+_WINDOW_LINES = 8
+# The points a node, and a bound call, need for the window of multipliers to be looked for.
+_WINDOW_POINTS = 4
+_WINDOW_CALL = 1024
 # Trees larger than this get fewer far multipliers.
 _WIDE_NODES = 250_000
 _SUM_SLACK = 1e-12
@@ -84,6 +89,8 @@ class Objective:
         # with exactly rounded sums.
         self.cost_cap = self.budget + _SUM_SLACK * self.cost_scale
         self.gain_floor = self.budget - _SUM_SLACK * self.gain_scale
+        if np.any(np.diff(lams) <= 0):
+            raise ValueError('the multipliers must be increasing')
         positive = lams > 1.0 / np.finfo(np.float64).max     # 1 / lam is finite
         self.positive = np.flatnonzero(positive)
         self.inverse = 1.0 / lams[positive]
@@ -102,29 +109,78 @@ class Objective:
         Rate: an upper bound on the total gain, -inf if the cost is infeasible. Relevance: a
         lower bound on the total cost, inf if the gain is infeasible. outside and forced_cost
         are the per-node outside values and forced outside cost; rows is the node row of each
-        point.
+        point. The bound is the best over the multipliers of a line in x = D - c (rate) or
+        D - g (relevance), and where a node has many points only the multipliers of its
+        window (:meth:`_windows`) are evaluated.
         """
-        budget = self.budget
-        scores = np.empty(c.size)
-        for start in range(0, c.size, _BOUND_ROWS):
+        check_deadline(self.deadline)
+        rate = self.form == 'rate'
+        slopes = self.lams if rate else self.inverse
+        x = self.budget - (c if rate else g)
+        value = np.empty(c.size)
+        first, width = self._windows(x, outside, rows)
+        narrow = np.flatnonzero(width <= _WINDOW_LINES)
+        value[narrow] = np.inf if rate else -np.inf
+        for step in range(int(width[narrow].max(initial=0))):
+            line = first[narrow] + np.minimum(step, width[narrow] - 1)
+            column = line if rate else self.positive[line]
+            value[narrow] = (np.minimum if rate else np.maximum)(
+                value[narrow], self._line(slopes[line], x[narrow], outside[rows[narrow], column]))
+        wide = np.flatnonzero(width > _WINDOW_LINES)
+        for start in range(0, wide.size, _BOUND_ROWS):
             check_deadline(self.deadline)
-            stop = min(start + _BOUND_ROWS, c.size)
-            c_part, g_part = c[start:stop], g[start:stop]
-            outside_part, forced_part = outside[rows[start:stop]], forced_cost[rows[start:stop]]
-            if self.form == 'rate':
-                bound = g_part + (self.lams[None, :] * (budget - c_part[:, None])
-                                  + outside_part).min(1)
-                bound[c_part + forced_part > self.cost_cap] = -np.inf
-            else:
-                need = ((budget - g_part[:, None] - outside_part[:, self.positive])
-                        * self.inverse[None, :]).max(1)
-                bound = c_part + np.maximum(need, forced_part)
-                if self.zero.size:
-                    unreachable = (g_part + outside_part[:, self.zero[0]]
-                                   < budget - 1e-11 * self.gain_scale)
-                    bound[unreachable] = np.inf
-            scores[start:stop] = bound
-        return scores
+            part = wide[start:start + _BOUND_ROWS]
+            table = outside[rows[part]]
+            lines = self._line(slopes[None, :], x[part, None],
+                               table if rate else table[:, self.positive])
+            value[part] = lines.min(1) if rate else lines.max(1)
+        forced = forced_cost[rows]
+        if rate:
+            bound = g + value
+            bound[c + forced > self.cost_cap] = -np.inf
+            return bound
+        bound = c + np.maximum(value, forced)
+        if self.zero.size:
+            unreachable = g + outside[rows, self.zero[0]] < self.budget - 1e-11 * self.gain_scale
+            bound[unreachable] = np.inf
+        return bound
+
+    def _line(self, slope: np.ndarray, x: np.ndarray, outside: np.ndarray) -> np.ndarray:
+        """Return a multiplier's line at x: lam x + Out (rate), (x - Out) / lam (relevance)."""
+        return slope * x + outside if self.form == 'rate' else (x - outside) * slope
+
+    def _windows(self, x: np.ndarray, outside: np.ndarray,
+                 rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return per point the first multiplier of its window and the window's width.
+
+        The lines' slopes are ordered with lam, so the best multiplier does not fall as x
+        falls: for x between a node's least and most, some best one lies from the first best
+        at its most x to the last best at its least. A node of at most _WINDOW_POINTS points,
+        or a call of fewer than _WINDOW_CALL points, gets every multiplier (a width above K).
+        """
+        rate = self.form == 'rate'
+        count = outside.shape[0]
+        lines = self.lams.size if rate else self.positive.size
+        first = np.zeros(count, np.int64)
+        width = np.full(count, lines + 1, np.int64)
+        many = (np.bincount(rows, minlength=count) > _WINDOW_POINTS if x.size >= _WINDOW_CALL
+                else np.zeros(count, bool))
+        nodes = np.flatnonzero(many)
+        if nodes.size:
+            windowed = np.flatnonzero(many[rows])
+            x_low = np.full(count, np.inf)
+            x_high = np.full(count, -np.inf)
+            np.minimum.at(x_low, rows[windowed], x[windowed])
+            np.maximum.at(x_high, rows[windowed], x[windowed])
+            table = outside[nodes] if rate else outside[nodes][:, self.positive]
+            slopes = (self.lams if rate else self.inverse)[None, :]
+            at_largest = self._line(slopes, x_high[nodes, None], table)
+            at_smallest = self._line(slopes, x_low[nodes, None], table)[:, ::-1]
+            best = np.argmin if rate else np.argmax
+            first[nodes] = best(at_largest, 1)
+            width[nodes] = lines - best(at_smallest, 1) - first[nodes]
+        return first[rows], width[rows]
 
     def keep(self, c: np.ndarray, g: np.ndarray, outside: np.ndarray, forced_cost: np.ndarray,
              rows: np.ndarray) -> np.ndarray:
