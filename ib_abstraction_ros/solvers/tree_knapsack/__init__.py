@@ -48,8 +48,8 @@ The algorithm:
    next one. The root's last merge makes only the best pairs of each accumulated point.
 4. Incumbent and verification. The best feasible Lagrangian set, greedily filled (rate) or
    trimmed (relevance), a given start, greedy walks from the Lagrangian sets of the best top
-   assignments and, on a large tree whose incumbent is still more than 1.5e-3 from the bound,
-   a coarse run on them give a feasible incumbent. An exact run at a threshold t prunes every
+   assignments and, on a large tree whose incumbent is still more than 1% from the bound, a
+   coarse run on them give a feasible incumbent. An exact run at a threshold t prunes every
    point whose bound misses t, so it finds the optimum if the optimum reaches t and proves
    that it does not otherwise. Runs at thresholds from just inside the bound out towards the
    incumbent (a threshold near the bound prunes far more), each window about doubling the

@@ -55,13 +55,11 @@ _LAGRANGIAN_ASSIGNMENTS = 2
 _LAGRANGIAN_LIMIT = 300
 _LAGRANGIAN_STARTS = 1
 # On a tree of more than _SMALL_TREE nodes whose incumbent is more than _COARSE_GAP from the
-# bound (relative), a coarse run at the incumbent on the best _COARSE_ASSIGNMENTS top
-# assignments keeps, per node, the best point of each cost bin of _COST_BIN times the budget
-# (rate) or the incumbent's cost (relevance). In 0.02-0.16 s it takes quantised noise's gap at
-# D = 0.45 H(X) from 1.1% to 0.7%, and its incumbent prunes the enumerations of deeper top
-# trees (warehouse D_hat = 0.97 I(X;Y) gets a level more); below 1.5e-3 it cost more than it
-# saved.
-_COARSE_GAP = 1.5e-3
+# bound (relative; the gap the anytime tree should be within), a coarse run at the incumbent
+# on the best _COARSE_ASSIGNMENTS top assignments keeps, per node, the best point of each cost
+# bin of _COST_BIN times the budget (rate) or the incumbent's cost (relevance): on quantised
+# noise it takes a gap of 1.1% at D = 0.45 H(X) to 0.7% in about 0.1 s.
+_COARSE_GAP = 1e-2
 _COARSE_ASSIGNMENTS = 2
 _COST_BIN = 1e-4
 # The verification is a try at the incumbent alone, with no rung, on a tree of at most
