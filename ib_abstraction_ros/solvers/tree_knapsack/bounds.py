@@ -51,6 +51,8 @@ class Objective:
     """
     The objective of a solve, its Lagrangian tables and the bound tests.
 
+    The multipliers lams must be increasing: the bounds' windows of multipliers rely on it.
+
     Attributes
     ----------
     threshold : float or None
