@@ -41,6 +41,11 @@ class Timeout(Exception):
     """The deadline of a solve has passed."""
 
 
+def bound_gap(bound: float, value: float, rate: bool) -> float:
+    """Return how far the bound lies beyond the value: above it (rate), below it (relevance)."""
+    return bound - value if rate else value - bound
+
+
 def check_deadline(deadline: float | None) -> None:
     """Raise Timeout if the monotonic clock is past the deadline."""
     if deadline is not None and time.monotonic() > deadline:
@@ -120,7 +125,7 @@ class Objective:
         slopes = self.lams if rate else self.inverse
         x = self.budget - (c if rate else g)
         value = np.empty(c.size)
-        first, width = self._windows(x, outside, rows)
+        first, width = self._windows(x, slopes, outside, rows)
         narrow = np.flatnonzero(width <= _WINDOW_LINES)
         value[narrow] = np.inf if rate else -np.inf
         for step in range(int(width[narrow].max(initial=0))):
@@ -151,11 +156,12 @@ class Objective:
         """Return a multiplier's line at x: lam x + Out (rate), (x - Out) / lam (relevance)."""
         return slope * x + outside if self.form == 'rate' else (x - outside) * slope
 
-    def _windows(self, x: np.ndarray, outside: np.ndarray,
+    def _windows(self, x: np.ndarray, slopes: np.ndarray, outside: np.ndarray,
                  rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
         Return per point the first multiplier of its window and the window's width.
 
+        slopes are the lines' slopes: lam (rate) or 1 / lam of the positive ones (relevance).
         The lines' slopes are ordered with lam, so the best multiplier does not fall as x
         falls: for x between a node's least and most, some best one lies from the first best
         at its most x to the last best at its least. A node of at most _WINDOW_POINTS points,
@@ -163,7 +169,7 @@ class Objective:
         """
         rate = self.form == 'rate'
         count = outside.shape[0]
-        lines = self.lams.size if rate else self.positive.size
+        lines = slopes.size
         first = np.zeros(count, np.int64)
         width = np.full(count, lines + 1, np.int64)
         many = (np.bincount(rows, minlength=count) > _WINDOW_POINTS if x.size >= _WINDOW_CALL
@@ -176,9 +182,8 @@ class Objective:
             np.minimum.at(x_low, rows[windowed], x[windowed])
             np.maximum.at(x_high, rows[windowed], x[windowed])
             table = outside[nodes] if rate else outside[nodes][:, self.positive]
-            slopes = (self.lams if rate else self.inverse)[None, :]
-            at_largest = self._line(slopes, x_high[nodes, None], table)
-            at_smallest = self._line(slopes, x_low[nodes, None], table)[:, ::-1]
+            at_largest = self._line(slopes[None, :], x_high[nodes, None], table)
+            at_smallest = self._line(slopes[None, :], x_low[nodes, None], table)[:, ::-1]
             best = np.argmin if rate else np.argmax
             first[nodes] = best(at_largest, 1)
             width[nodes] = lines - best(at_smallest, 1) - first[nodes]

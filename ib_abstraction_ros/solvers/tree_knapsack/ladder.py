@@ -35,6 +35,8 @@ running if one runs there already, and a try is not made while another runs.
 import math
 from typing import NamedTuple, Sequence
 
+from .bounds import bound_gap
+
 # The first window's share of the gap from the bound to the incumbent, the factor by which a
 # rung's run should take longer than the last one's, and the steps of a window: at most a
 # doubling, as runs that find nothing stop early and understate the last run's time.
@@ -94,10 +96,9 @@ class Ladder:
     def __init__(self, bound: float, value: float, rate: bool, rel_gap: float,
                  try_only: bool) -> None:
         self._bound, self._value, self._rate, self._rel_gap = bound, value, rate, rel_gap
-        gap = bound - value if rate else value - bound
         self._at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
         self._incumbent_window = abs(self._at_incumbent - bound)
-        self._first_window = _FIRST_SHARE * gap
+        self._first_window = _FIRST_SHARE * bound_gap(bound, value, rate)
         # The rungs that found nothing: (window, seconds), by window.
         self._rungs: list[tuple[float, float]] = []
         self._spent = 0.0

@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from .bounds import check_deadline, coarse_grid, fine_grid, Objective, refine_multiplier
-from .bounds import Timeout, top_bound
+from .bounds import bound_gap, check_deadline, coarse_grid, fine_grid, Objective
+from .bounds import refine_multiplier, Timeout, top_bound
 from .dp import level_dp, reconstruct
 from .greedy import improve_greedily
 from .greedy import ratio_greedy
@@ -110,11 +110,6 @@ class KnapsackResult:
 def _inside(rel_gap: float) -> float:
     """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
     return float(rel_gap) * (1.0 - 1e-9)
-
-
-def _gap(bound: float, value: float, rate: bool) -> float:
-    """Return how far the bound lies beyond the value: above it (rate), below it (relevance)."""
-    return bound - value if rate else value - bound
 
 
 class TreeKnapsack:
@@ -358,7 +353,7 @@ class TreeKnapsack:
 
         def settled(bound: float, value: float) -> bool:
             """Whether the gap from the proven bound to the value is within tolerance."""
-            return _gap(bound, value, rate) <= max(rel_gap * abs(value), value_tolerance)
+            return bound_gap(bound, value, rate) <= max(rel_gap * abs(value), value_tolerance)
 
         def certified(chosen: np.ndarray, value: float,
                       bound: float) -> tuple[np.ndarray, float, float]:
@@ -408,7 +403,8 @@ class TreeKnapsack:
                                                RankedTop(best_bound, best_mask), budget, rate,
                                                incumbent)
         value = best.value(rate)
-        if tree.n > _SMALL_TREE and _gap(best_bound, value, rate) > _COARSE_GAP * abs(value):
+        far = bound_gap(best_bound, value, rate) > _COARSE_GAP * abs(value)
+        if tree.n > _SMALL_TREE and far:
             best = self._coarse_run(objective, top_level, budget, rate, best, best_tops)
         # 2) Deeper top trees, their assignments enumerated against that incumbent (which
         # prunes them hard), as long as they tighten the bound; the walks are made again where
@@ -530,7 +526,7 @@ class TreeKnapsack:
         many: each run then lists its own.
         """
         value = best.value(rate)
-        near = _gap(best_bound, value, rate) <= _NEAR_GAP * abs(value)
+        near = bound_gap(best_bound, value, rate) <= _NEAR_GAP * abs(value)
         try_only = pool is not None and (self._tree.n <= _SMALL_TREE or near)
         ladder = Ladder(best_bound, value, rate, rel_gap, try_only)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
