@@ -165,14 +165,27 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
             check(cost, gain, parent, sets, form, bound)
 
 
-@pytest.mark.parametrize('small_tree, near_gap, workers', [
-    (0, 0.0, 1), (0, math.inf, 1), (10 ** 9, 0.0, 1), (0, 0.0, 2), (10 ** 9, 0.0, 2)])
+def deepen_on_every_rung(monkeypatch):
+    """Make every failed rung deepen the top tree, as deep as it goes, and every run list it."""
+    monkeypatch.setattr(search, '_BRANCHES_PER_SECOND', 1e15)
+    monkeypatch.setattr(search, '_LEAST_BRANCHES', 0)
+    monkeypatch.setattr(search, '_CORE_PER_DEEP_TOP', 1)
+    monkeypatch.setattr(search, '_RUN_ASSIGNMENTS', 10 ** 6)
+
+
+@pytest.mark.parametrize('small_tree, near_gap, workers, deep', [
+    (0, 0.0, 1, False), (0, math.inf, 1, False), (10 ** 9, 0.0, 1, False), (0, 0.0, 2, False),
+    (10 ** 9, 0.0, 2, False), (0, 0.0, 1, True), (0, 0.0, 2, True)])
 @pytest.mark.parametrize('seed', range(8))
-def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap, workers):
+def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_gap, workers,
+                                           deep):
     # Each start of the verification: the ladder from the bound, a try at the incumbent as a
     # large tree makes it when the gap is small, and a small tree's try; in-process, and with
-    # every step of the ladder in two workers (whatever the cores). A large tree makes a coarse
-    # run first, whatever its gap, in bins that drop points on odd seeds.
+    # every step of the ladder in two workers (whatever the cores); and with a top tree
+    # deepened on the ladder. A large tree makes a coarse run first, whatever its gap, in bins
+    # that drop points on odd seeds.
+    if deep:
+        deepen_on_every_rung(monkeypatch)
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
     monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
     monkeypatch.setattr(search, '_COST_BIN', 0.05 if seed % 2 else 1e-4)
@@ -507,6 +520,37 @@ def test_any_start_leaves_the_optimum():
         TreeKnapsack(cost, gain, parent).solve('rate', 0.0, start=np.ones(parent.size + 1, bool))
     with pytest.raises(InputError, match='start'):
         TreeKnapsack(cost, gain, parent).solve('rate', 0.0, start=np.ones(parent.size))
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_top_trees_deepened_on_the_ladder_keep_the_optimum(monkeypatch, seed):
+    # Each failed rung deepens the top tree from its threshold, and each run lists the deepest
+    # level it can: the optima are those of the plain solve (checked by brute force above),
+    # and the ladder does start again from deeper top trees.
+    core = grid_core(seed, size=32)
+    budgets = [('rate', fraction * core.cost.sum()) for fraction in (0.2, 0.45)]
+    budgets += [('relevance', fraction * math.fsum(core.gain)) for fraction in (0.5, 0.9)]
+    plain = [TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+             for form, bound in budgets]
+    deepen_on_every_rung(monkeypatch)
+    monkeypatch.setattr(search, '_SMALL_TREE', 0)
+    monkeypatch.setattr(search, '_NEAR_GAP', 0.0)
+    monkeypatch.setattr(search, '_TOP_NODES', (1, 1))
+    monkeypatch.setattr(search, '_DEEPEN_LIMIT', 1)
+    restarts = []
+    climb = TreeKnapsack._climb
+
+    def counted(self, *args):
+        outcome = climb(self, *args)
+        restarts.append(isinstance(outcome, search.Deepening))
+        return outcome
+
+    monkeypatch.setattr(TreeKnapsack, '_climb', counted)
+    for (form, bound), expected in zip(budgets, plain):
+        result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+        assert result.optimal and expected.optimal
+        assert result.value == expected.value == result.bound == expected.bound
+    assert any(restarts)
 
 
 def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):

@@ -34,7 +34,10 @@ The algorithm:
    assignments at once, enumerates the ancestor-closed subsets sigma of the top tree
    ``T0 = {level <= k0}``; each sigma fixes those nodes, and the forest below
    has a tighter Lagrangian bound. Once an incumbent is known, the top tree grows a level at a
-   time while the enumeration against the incumbent stays small and tightens the bound.
+   time while the enumeration against the incumbent stays small and tightens the bound. An
+   enumeration at a threshold inside the incumbent prunes far harder: one that lists no
+   assignment proves its threshold, and one whose threshold reaches the deeper level's best
+   bound finds that bound.
 3. Per top assignment, an exact bottom-up Pareto DP over subtree frontiers, level by level
    and vectorised over all nodes of a level (ragged numpy arrays). Every frontier point,
    partial sums included, is pruned with ``g + min_k [lam_k (D - c) + Out_k] < LB`` (rate) or
@@ -58,10 +61,13 @@ The algorithm:
    itself, less the relative gap allowed, is tried between them once its time, predicted
    from theirs, is no more than they took. On a small tree, whose runs cost about their fixed
    work per level, that try is the only run, and on a large one when the incumbent is within
-   3e-4 of the bound. With workers, once a rung takes 50 ms the rungs run in forked worker
-   processes, as many at once: each next one a step beyond the widest running, the first to
-   find a set ends the solve (it has found the optimum), and one that finds nothing stops
-   those inside it.
+   3e-4 of the bound. Each run enumerates the deepest top tree of which few assignments reach
+   its threshold. On a large tree a rung that finds nothing deepens the top tree again, at
+   thresholds from the bound it proved towards the incumbent, its enumerations given about
+   the rung's time; a deepening that tightens the bound starts the ladder again from there.
+   With workers, once a rung takes 50 ms the rungs run in forked worker processes, as many at
+   once: each next one a step beyond the widest running, the first to find a set ends the
+   solve (it has found the optimum), and one that finds nothing stops those inside it.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 
@@ -88,6 +94,11 @@ top tree, top level, top assignment
     The top tree is {level <= k0} (``top_level`` in the code, ``'k0'`` in the stats); a top
     assignment fixes which of its nodes are chosen (an ancestor-closed subset), and the DP
     runs on the forest below its chosen nodes.
+deepening, top trees of the runs
+    A deepening grows the top tree a level at a time while that tightens the bound; the
+    levels it reached are the top trees the runs may enumerate, each run the deepest of them
+    that lists few assignments at its threshold. An enumeration keeps a number of partial
+    assignments, its branches, and overflows past its limit of them.
 frontier
     The Pareto frontier of a subtree: its (c, g) points, none dominated, sorted by cost.
 staircase

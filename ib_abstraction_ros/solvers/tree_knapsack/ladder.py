@@ -51,6 +51,11 @@ _INCUMBENT_SHARE = 0.5
 _PREDICTION_SLACK = 2.0
 
 
+def at_incumbent(value: float, rate: bool, rel_gap: float) -> float:
+    """Return the threshold of a try at the incumbent's value: less the gap allowed."""
+    return value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
+
+
 class Step(NamedTuple):
     """
     A threshold run of the ladder.
@@ -96,7 +101,7 @@ class Ladder:
     def __init__(self, bound: float, value: float, rate: bool, rel_gap: float,
                  try_only: bool) -> None:
         self._bound, self._value, self._rate, self._rel_gap = bound, value, rate, rel_gap
-        self._at_incumbent = value + rel_gap * abs(value) if rate else value - rel_gap * abs(value)
+        self._at_incumbent = at_incumbent(value, rate, rel_gap)
         self._incumbent_window = abs(self._at_incumbent - bound)
         self._first_window = _FIRST_SHARE * bound_gap(bound, value, rate)
         # The rungs that found nothing: (window, seconds), by window.

@@ -18,6 +18,7 @@
 from dataclasses import dataclass
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,10 +28,10 @@ from .dp import level_dp, reconstruct
 from .greedy import improve_greedily
 from .greedy import ratio_greedy
 from .inputs import as_mask, checked_tree, checked_workers
-from .ladder import Ladder, Step
+from .ladder import at_incumbent, Ladder, Step
 from .levels import ancestor_closed, lagrangian_sets
 from .solutions import finished, Solution
-from .top import enumerate_top_assignments, RankedTop, TopAssignment
+from .top import enumerate_top_assignments, RankedTop, TopAssignment, TopTrees
 from .workers import available_cores, Workers
 from ...errors import InputError
 
@@ -49,6 +50,19 @@ _NODES_PER_ASSIGNMENT = 8
 _DEEPEN_LEAST = 500
 _TOP_NODES_DEEPEST = 400
 _CORE_PER_DEEP_TOP = 50
+# On a tree of more than _SMALL_TREE nodes each deeper level is enumerated at thresholds these
+# shares of the way from the bound to the incumbent, first within the limit above, then again
+# after a rung of the ladder fails, from the bound it proved, keeping as many branches as
+# _BRANCHES_PER_SECOND of the rung's seconds (about what they cost), within _LEAST_BRANCHES
+# and _RUN_BRANCHES, once that is twice the last deepening's (those that fit kept up to
+# 72,000 on the sweep's maps, those that did not many times more). A run enumerates a deeper
+# level if at most _RUN_ASSIGNMENTS of its assignments reach its threshold, within
+# _RUN_BRANCHES branches.
+_DEEPEN_SHARES = (2.0 ** -4, 2.0 ** -2, 1.0)
+_BRANCHES_PER_SECOND = 400_000
+_LEAST_BRANCHES = 10_000
+_RUN_BRANCHES = 100_000
+_RUN_ASSIGNMENTS = 16
 # The best top assignments whose Lagrangian sets are walked on greedily, the most the
 # enumeration lists for them, and the sets walked on per assignment and side of the budget.
 _LAGRANGIAN_ASSIGNMENTS = 2
@@ -105,6 +119,40 @@ class KnapsackResult:
     value: float
     bound: float
     optimal: bool
+
+
+class Deepening(NamedTuple):
+    """
+    The top trees of a solve as far as they were deepened, and the incumbent.
+
+    Attributes
+    ----------
+    levels : list of int
+        The top levels the runs may enumerate, ascending.
+    level_bound : float
+        The best bound of the deepest level whose best assignment was found.
+    proven : float
+        The tightest bound proven (deeper levels' enumerations prove thresholds too).
+    best : Solution
+        The incumbent.
+    optimal : bool
+        Whether the incumbent is proven optimal: no deeper assignment reaches it.
+    branches : int
+        The most branches its enumerations kept (0 before the ladder).
+
+    """
+
+    levels: list[int]
+    level_bound: float
+    proven: float
+    best: Solution
+    optimal: bool = False
+    branches: int = 0
+
+
+def _tighter(bound: float, other: float, rate: bool) -> float:
+    """Return the tighter of two proven bounds: the lower gain (rate), the higher cost."""
+    return min(bound, other) if rate else max(bound, other)
 
 
 def _inside(rel_gap: float) -> float:
@@ -353,7 +401,7 @@ class TreeKnapsack:
 
         def settled(bound: float, value: float) -> bool:
             """Whether the gap from the proven bound to the value is within tolerance."""
-            return bound_gap(bound, value, rate) <= max(rel_gap * abs(value), value_tolerance)
+            return self._settled(objective, bound, value, rel_gap)
 
         def certified(chosen: np.ndarray, value: float,
                       bound: float) -> tuple[np.ndarray, float, float]:
@@ -406,47 +454,107 @@ class TreeKnapsack:
         far = bound_gap(best_bound, value, rate) > _COARSE_GAP * abs(value)
         if tree.n > _SMALL_TREE and far:
             best = self._coarse_run(objective, top_level, budget, rate, best, best_tops)
-        # 2) Deeper top trees, their assignments enumerated against that incumbent (which
-        # prunes them hard), as long as they tighten the bound; the walks are made again where
-        # the best top assignment disagrees with the incumbent.
-        tops = [(top_level, best_bound)]
-        deepen_limit = min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT, _DEEPEN_LEAST))
+        # 2) Deeper top trees, as long as they tighten the bound, their assignments enumerated
+        # against that incumbent (which prunes them hard), on a large tree from inside it.
+        deepening = self._deepen(objective, Deepening([top_level], best_bound, best_bound, best),
+                                 budget, rate, rel_gap,
+                                 _DEEPEN_SHARES if tree.n > _SMALL_TREE else (1.0,),
+                                 min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT,
+                                                        _DEEPEN_LEAST)))
+        best, value = deepening.best, deepening.best.value(rate)
+        if deepening.optimal or self._settled(objective, deepening.proven, value, rel_gap):
+            return certified(best.chosen, value, value if deepening.optimal
+                             else deepening.proven)
+        # 3) Verification, each run on the deepest top tree whose assignments reaching its
+        # threshold are few; the fallback is the deepest level whose assignments reaching the
+        # incumbent can all be listed.
+        stats['k0'], stats['ub'] = deepening.levels[-1], float(deepening.proven)
+        top_trees = self._top_trees(objective, deepening, rel_gap)
+        return certified(*self._verify(objective, top_trees, deepening, budget, rate, rel_gap))
+
+    @staticmethod
+    def _settled(objective: Objective, bound: float, value: float, rel_gap: float) -> bool:
+        """Whether the gap from a proven bound to the value is within rel_gap or rounding."""
+        rate = objective.form == 'rate'
+        tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
+        return bound_gap(bound, value, rate) <= max(rel_gap * abs(value), tolerance)
+
+    def _deepen(self, objective: Objective, deepening: 'Deepening', budget: float, rate: bool,
+                rel_gap: float, shares: tuple[float, ...], limit: int,
+                branch_limit: int | None = None) -> 'Deepening':
+        """
+        Deepen the top tree a level at a time while that tightens the bound.
+
+        The best assignment of the next level is enumerated at thresholds a share of the way
+        from the bound to the incumbent, the last at the incumbent (share 1): one that lists
+        none proves its threshold, and the next share is tried. The greedy walks are made
+        again where the best assignment disagrees with the incumbent. It stops when the
+        enumeration overflows its limits (the level then joins the levels if a threshold was
+        proven on it: runs nearer the bound may list it), when the bound does not tighten, at
+        the most top nodes, and when the incumbent is settled.
+        """
+        tree = self._tree
+        levels, level_bound, proven, best = deepening[:4]
+        levels = list(levels)
+        tolerance = objective.tolerance
         deepest = min(_TOP_NODES_DEEPEST, tree.n // _CORE_PER_DEEP_TOP)
-        while (top_level + 2 < tree.level_count
-               and tree.levels_up_to(top_level + 1) <= deepest
-               and not settled(best_bound, best.value(rate))):
-            value = best.value(rate)
+        while (levels[-1] + 2 < tree.level_count
+               and tree.levels_up_to(levels[-1] + 1) <= deepest
+               and not self._settled(objective, proven, best.value(rate), rel_gap)):
+            level, value = levels[-1] + 1, best.value(rate)
+            gap = bound_gap(proven, value, rate)
+            before = proven
+            deeper = mask = None
             try:
-                deeper, mask = enumerate_top_assignments(objective, top_level + 1, value,
-                                                         limit=deepen_limit, best_only=True)
+                for share in shares:
+                    threshold = (value if share == 1.0 else proven - share * gap if rate
+                                 else proven + share * gap)
+                    deeper, mask = enumerate_top_assignments(objective, level, threshold,
+                                                             limit=limit, best_only=True,
+                                                             branch_limit=branch_limit)
+                    if deeper is not None:
+                        break
+                    proven = _tighter(proven, threshold, rate)
+                    self._note_bound(proven, rate)
             except OverflowError:
+                if proven != before:
+                    levels.append(level)
                 break
             if deeper is None:           # no deeper top assignment reaches the incumbent
-                return certified(best.chosen, value, value)
-            if not (deeper < best_bound - value_tolerance if rate
-                    else deeper > best_bound + value_tolerance):
+                return deepening._replace(levels=levels, level_bound=level_bound, proven=value,
+                                          best=best, optimal=True)
+            if not (deeper < level_bound - tolerance if rate
+                    else deeper > level_bound + tolerance):
                 break
-            top_level, best_bound = top_level + 1, deeper
-            tops.append((top_level, best_bound))
-            self._note_bound(best_bound, rate)
-            if not np.array_equal(best.chosen[tree.level <= top_level], mask):
-                best, _ = self._top_lagrangian(objective, top_level,
-                                               RankedTop(best_bound, mask), budget, rate, best)
-        value = best.value(rate)
-        if settled(best_bound, value):
-            return certified(best.chosen, value, best_bound)
-        # 3) Verification on the top assignments that reach the incumbent, from the deepest
-        # level whose assignments can all be listed.
-        pool = None
-        for top_level, best_bound in reversed(tops):
+            levels.append(level)
+            level_bound = deeper
+            proven = _tighter(proven, deeper, rate)
+            self._note_bound(proven, rate)
+            if not np.array_equal(best.chosen[tree.level <= level], mask):
+                best, _ = self._top_lagrangian(objective, level, RankedTop(deeper, mask),
+                                               budget, rate, best)
+        return deepening._replace(levels=levels, level_bound=level_bound, proven=proven,
+                                  best=best)
+
+    def _top_trees(self, objective: Objective, deepening: 'Deepening',
+                   rel_gap: float) -> TopTrees:
+        """
+        Return the top trees of the runs, from the deepest level listable at the incumbent.
+
+        The try at the incumbent lists that level, as the deeper ones overflowed there.
+        """
+        levels = deepening.levels
+        rate = objective.form == 'rate'
+        value = deepening.best.value(rate)
+        listed_at = at_incumbent(value, rate, rel_gap)
+        for index in range(len(levels) - 1, -1, -1):
             try:
-                pool = enumerate_top_assignments(objective, top_level, value)
-                break
+                pool = enumerate_top_assignments(objective, levels[index], value)
+                return TopTrees(objective, levels[index:], pool, listed_at, _RUN_ASSIGNMENTS,
+                                _RUN_BRANCHES)
             except OverflowError:
                 pass
-        stats['k0'], stats['ub'] = top_level, float(best_bound)
-        return certified(*self._verify(objective, top_level, budget, rate, best, best_bound,
-                                       rel_gap, pool))
+        return TopTrees(objective, levels, None, listed_at, _RUN_ASSIGNMENTS, _RUN_BRANCHES)
 
     def _top_lagrangian(self, objective: Objective, top_level: int, best_top: RankedTop,
                         budget: float, rate: bool,
@@ -505,39 +613,66 @@ class TreeKnapsack:
         value = best.value(rate)
         objective.cost_bin = _COST_BIN * (budget if rate else value)
         try:
-            solution = self._run(objective, top_level, value, budget, rate,
-                                 pool=tops[:_COARSE_ASSIGNMENTS])
+            solution = self._run(objective, top_level, tops[:_COARSE_ASSIGNMENTS], value,
+                                 budget, rate)
         finally:
             objective.cost_bin = 0.0
         return solution if solution is not None and solution.beats(best, rate) else best
 
-    def _verify(self, objective: Objective, top_level: int, budget: float, rate: bool,
-                best: Solution, best_bound: float, rel_gap: float,
-                pool: list[RankedTop] | None) -> tuple[np.ndarray, float, float]:
+    def _verify(self, objective: Objective, top_trees: TopTrees, deepening: 'Deepening',
+                budget: float, rate: bool, rel_gap: float) -> tuple[np.ndarray, float, float]:
         """
         Prove the incumbent optimal within rel_gap, or find the optimum, up the ladder.
+
+        The ladder starts from the bound proven. On a tree of over _SMALL_TREE nodes, a rung
+        that fails deepens the top tree again from there, at thresholds inside the incumbent,
+        with as many branches as _BRANCHES_PER_SECOND of the rung's seconds, once they are at
+        least twice the last deepening's; if that tightens the bound, improves the incumbent
+        or gives the runs a deeper level, the ladder starts again from the new bound.
+        """
+        branches = 0 if self._tree.n > _SMALL_TREE else None
+        while True:
+            outcome = self._climb(objective, top_trees, deepening, budget, rate, rel_gap,
+                                  branches)
+            if not isinstance(outcome, Deepening):
+                return outcome
+            if outcome.optimal:
+                value = outcome.best.value(rate)
+                return outcome.best.chosen, value, value
+            deepening, branches = outcome, outcome.branches
+            top_trees = self._top_trees(objective, deepening, rel_gap)
+            self.stats['k0'] = deepening.levels[-1]
+            self.stats['ub'] = float(deepening.proven)
+
+    def _climb(self, objective: Objective, top_trees: TopTrees, deepening: 'Deepening',
+               budget: float, rate: bool, rel_gap: float,
+               branches: int | None) -> 'tuple[np.ndarray, float, float] | Deepening':
+        """
+        Climb the ladder from deepening's proven bound: return the result, or a new deepening.
 
         On a tree of at most _SMALL_TREE nodes, whose runs cost about their fixed work per
         level whatever the window, the ladder is a try at the incumbent alone, and on a larger
         tree too when the incumbent is within _NEAR_GAP of the bound. With workers, the steps
         run in as many worker processes at once once a rung is slow (_FORK_SECONDS): the first
         to find a set has found the optimum, and a rung that finds nothing stops those inside
-        it. pool lists the top assignments that reach the incumbent, or is None if there are too
-        many: each run then lists its own.
+        it. top_trees gives each run its top level and assignments. branches are those of the
+        last deepening (None: none is made); a deepening that changes anything is returned, to
+        start again.
         """
+        best, best_bound = deepening.best, deepening.proven
         value = best.value(rate)
         near = bound_gap(best_bound, value, rate) <= _NEAR_GAP * abs(value)
-        try_only = pool is not None and (self._tree.n <= _SMALL_TREE or near)
+        try_only = top_trees.pool is not None and (self._tree.n <= _SMALL_TREE or near)
         ladder = Ladder(best_bound, value, rate, rel_gap, try_only)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
-        with Workers(lambda step: self._counted_step(objective, top_level, budget, rate, pool,
+        with Workers(lambda step: self._counted_step(objective, top_trees, budget, rate,
                                                      step)) as workers:
             while True:
                 if workers.running or (width > 1 and ladder.slowest_rung >= _FORK_SECONDS):
                     finished = self._in_workers(objective, ladder, workers, width)
                 else:
                     step, started = ladder.next_step(), time.monotonic()
-                    solution = self._step(objective, top_level, budget, rate, pool, step)
+                    solution = self._step(objective, top_trees, budget, rate, step)
                     finished = [(step, solution, time.monotonic() - started)]
                 for step, solution, seconds in finished:
                     if step.at_incumbent:
@@ -559,6 +694,16 @@ class TreeKnapsack:
                         if ((not other.at_incumbent and other.window < step.window)
                                 or ladder.beyond_reach(other)):
                             workers.stop(other)
+                    allowed = min(int(seconds * _BRANCHES_PER_SECOND), _RUN_BRANCHES)
+                    if branches is not None and allowed >= max(2 * branches, _LEAST_BRANCHES):
+                        branches = allowed
+                        start = deepening._replace(proven=self._proven, best=best,
+                                                   branches=branches)
+                        deeper = self._deepen(objective, start, budget, rate, rel_gap,
+                                              _DEEPEN_SHARES, branches, branches)
+                        if (deeper.optimal or deeper.levels != start.levels
+                                or deeper.proven != start.proven or deeper.best is not best):
+                            return deeper
 
     def _in_workers(self, objective: Objective, ladder: Ladder, workers: Workers,
                     width: int) -> list[tuple[Step, Solution | None | bool, float]]:
@@ -584,31 +729,30 @@ class TreeKnapsack:
             finished.append((step, solution, seconds))
         return finished
 
-    def _counted_step(self, objective: Objective, top_level: int, budget: float, rate: bool,
-                      pool: list[RankedTop] | None,
-                      step: Step) -> tuple[Solution | None | bool, int]:
+    def _counted_step(self, objective: Objective, top_trees: TopTrees, budget: float,
+                      rate: bool, step: Step) -> tuple[Solution | None | bool, int]:
         """Return the result of a step, as a worker runs it, and the DPs it ran."""
         before = self.stats['dp_runs']
-        solution = self._step(objective, top_level, budget, rate, pool, step)
+        solution = self._step(objective, top_trees, budget, rate, step)
         return solution, self.stats['dp_runs'] - before
 
-    def _step(self, objective: Objective, top_level: int, budget: float, rate: bool,
-              pool: list[RankedTop] | None, step: Step) -> Solution | None | bool:
+    def _step(self, objective: Objective, top_trees: TopTrees, budget: float, rate: bool,
+              step: Step) -> Solution | None | bool:
         """Return the result of a step of the ladder: False if a try ran out of its time."""
         if step.at_incumbent:
-            return self._attempt(objective, step.seconds, top_level, step.threshold, budget,
-                                 rate, pool)
-        return self._run(objective, top_level, step.threshold, budget, rate, pool=pool)
+            return self._attempt(objective, step.seconds, top_trees, step.threshold, budget,
+                                 rate)
+        return self._run(objective, *top_trees.at(step.threshold), step.threshold, budget,
+                         rate)
 
-    def _attempt(self, objective: Objective, time_budget: float, top_level: int,
-                 threshold: float, budget: float, rate: bool,
-                 pool: list[RankedTop] | None) -> Solution | None | bool:
+    def _attempt(self, objective: Objective, time_budget: float, top_trees: TopTrees,
+                 threshold: float, budget: float, rate: bool) -> Solution | None | bool:
         """Return the result of a run, or False if it ran out of its time budget first."""
         deadline = objective.deadline
         objective.deadline = min(math.inf if deadline is None else deadline,
                                  time.monotonic() + time_budget)
         try:
-            return self._run(objective, top_level, threshold, budget, rate, pool=pool)
+            return self._run(objective, *top_trees.at(threshold), threshold, budget, rate)
         except Timeout:
             if deadline is not None and time.monotonic() > deadline:
                 raise
@@ -616,17 +760,16 @@ class TreeKnapsack:
         finally:
             objective.deadline = deadline
 
-    def _run(self, objective: Objective, top_level: int, threshold: float, budget: float,
-             rate: bool, pool: list[RankedTop] | None = None) -> Solution | None:
+    def _run(self, objective: Objective, top_level: int, ranked: list[RankedTop],
+             threshold: float, budget: float, rate: bool) -> Solution | None:
         """
         Run the level DP of each top assignment whose bound reaches threshold; return the best.
 
-        pool, if given, is an enumeration at a threshold no tighter than threshold.
+        ranked lists the top assignments of top_level, best first, from an enumeration at a
+        threshold no tighter than threshold.
         """
         tree = self._tree
         tolerance = objective.tolerance
-        ranked = (enumerate_top_assignments(objective, top_level, threshold) if pool is None
-                  else pool)
         found = None
         for top_bound_value, mask in ranked:
             check_deadline(objective.deadline)

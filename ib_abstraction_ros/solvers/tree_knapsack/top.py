@@ -133,7 +133,8 @@ class RankedTop(NamedTuple):
 
 
 def enumerate_top_assignments(objective: Objective, top_level: int, threshold: float | None,
-                              limit: int = _ASSIGNMENT_LIMIT, best_only: bool = False
+                              limit: int = _ASSIGNMENT_LIMIT, best_only: bool = False,
+                              branch_limit: int | None = None
                               ) -> list[RankedTop] | tuple[float | None, np.ndarray | None]:
     """
     Enumerate the top assignments whose bound can reach threshold, a top node at a time.
@@ -145,8 +146,10 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
     bound of a complete assignment at hand: each partial one, its open nodes left. Returns
     the list of RankedTop, best first, or with best_only the pair (bound, mask) of the best
     one, (None, None) if none. Raises OverflowError if more than limit assignments reach
-    threshold, or more than twice limit branches are kept.
+    threshold, or more than branch_limit branches are kept (twice limit if not given).
     """
+    if branch_limit is None:
+        branch_limit = 2 * limit
     tree = objective.tree
     top = np.flatnonzero(tree.level <= top_level)
     slot = np.full(tree.n, -1, np.int64)
@@ -170,11 +173,17 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         return bounds >= threshold - tolerance if rate else bounds <= threshold + tolerance
 
     # The partial assignments: chosen top nodes, their totals, the Q+ of the open subtrees
-    # and, of those, the Q+ of the open top nodes not yet branched on.
+    # and, of those, the Q+ of the open top nodes not yet branched on; with best_only, their
+    # bounds as they are and completed with their open top nodes left.
     chosen = np.zeros((1, top.size), bool)
     cost, gain = np.zeros(1), np.zeros(1)
     roots_value = q_plus[0][None, :].copy()
     pending = roots_value.copy()
+    partial = complete = None
+    if best_only:
+        partial = np.array([top_bound(objective, 0.0, 0.0, roots_value[0])])
+        complete = np.array([top_bound(objective, 0.0, 0.0, roots_value[0] - pending[0])])
+        threshold = _raised(threshold, float(complete[0]), rate)
     branches = 1
     for index, node in enumerate(top.tolist()):
         check_deadline(objective.deadline)
@@ -185,27 +194,32 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
             continue
         left_value = roots_value[rows] - q_plus[node]
         # The taken branches and the left ones, bounded in one call.
-        reach = reaching(top_bound(
+        branch_bounds = top_bound(
             objective, np.concatenate((cost[rows] + tree.cost[node], cost[rows])),
             np.concatenate((gain[rows] + tree.gain[node], gain[rows])),
-            np.concatenate((left_value + children[index], left_value))), threshold)
+            np.concatenate((left_value + children[index], left_value)))
+        reach = reaching(branch_bounds, threshold)
         take, leave = reach[:rows.size], reach[rows.size:]
         branches += int(take.sum() + leave.sum())
-        if branches > 2 * limit:
+        if branches > branch_limit:
             raise OverflowError
         # Each open row becomes its taken and its left branch, in this order, if kept; the
         # others stay as they are.
         copies = (~is_open).astype(np.int64)
         copies[rows] = take.astype(np.int64) + leave
-        source = np.repeat(np.arange(cost.size), copies)
         takes = np.zeros(cost.size, bool)
         takes[rows] = take
-        first_copy = np.ones(source.size, bool)
-        first_copy[1:] = source[1:] != source[:-1]
-        taken = takes[source] & first_copy
-        branched = is_open[source]
-        chosen, cost, gain = chosen[source], cost[source], gain[source]
-        roots_value, pending = roots_value[source], pending[source]
+        if (copies == 1).all():          # no row split or dropped: update in place
+            source = None
+            taken, branched = takes, is_open
+        else:
+            source = np.repeat(np.arange(cost.size), copies)
+            first_copy = np.ones(source.size, bool)
+            first_copy[1:] = source[1:] != source[:-1]
+            taken = takes[source] & first_copy
+            branched = is_open[source]
+            chosen, cost, gain = chosen[source], cost[source], gain[source]
+            roots_value, pending = roots_value[source], pending[source]
         chosen[taken, index] = True
         cost[taken] += tree.cost[node]
         gain[taken] += tree.gain[node]
@@ -214,18 +228,25 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         pending[branched] -= q_plus[node]
         pending[taken] += top_children[index]
         if best_only and cost.size:
-            # Each partial assignment's bound, completed with its open top nodes left, and
-            # as it is.
-            bounds = top_bound(objective, np.concatenate((cost, cost)),
-                               np.concatenate((gain, gain)),
-                               np.concatenate((roots_value - pending, roots_value)))
-            complete = bounds[:cost.size]
-            best = float(complete.max() if rate else complete.min())
-            if threshold is None or (best > threshold if rate else best < threshold):
-                threshold = best
-            alive = reaching(bounds[cost.size:], threshold)
-            chosen, cost, gain = chosen[alive], cost[alive], gain[alive]
-            roots_value, pending = roots_value[alive], pending[alive]
+            # The bounds of the new branches: as they are from the branching, completed with
+            # their open top nodes left anew; the threshold rises to the best completed one.
+            old_row = np.arange(is_open.size) if source is None else source
+            rank = (np.cumsum(is_open) - 1)[old_row]
+            partial = np.where(taken, branch_bounds[rank],
+                               np.where(branched, branch_bounds[rows.size + rank],
+                                        partial[old_row]))
+            complete = complete[old_row]
+            changed = np.flatnonzero(branched)
+            if changed.size:
+                complete[changed] = top_bound(objective, cost[changed], gain[changed],
+                                              roots_value[changed] - pending[changed])
+                threshold = _raised(threshold, float(complete[changed].max() if rate
+                                                     else complete[changed].min()), rate)
+            alive = reaching(partial, threshold)
+            if not alive.all():
+                chosen, cost, gain = chosen[alive], cost[alive], gain[alive]
+                roots_value, pending = roots_value[alive], pending[alive]
+                partial, complete = partial[alive], complete[alive]
     if cost.size > limit:
         raise OverflowError
     # Bounds as proofs: a relevance bound less the rounding it may carry.
@@ -234,3 +255,72 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
     if best_only:
         return (float(bounds[order[0]]), chosen[order[0]]) if order.size else (None, None)
     return [RankedTop(float(bounds[row]), chosen[row]) for row in order]
+
+
+def _raised(threshold: float | None, bound: float, rate: bool) -> float:
+    """Return the threshold raised to a complete assignment's bound (None: no threshold)."""
+    if threshold is None:
+        return bound
+    return max(threshold, bound) if rate else min(threshold, bound)
+
+
+class TopTrees:
+    """
+    The top trees of a verification's runs: for each threshold, the deepest that fits.
+
+    A run at a threshold near the bound lists few assignments of a deeper top tree, and their
+    tighter bounds prune its DPs far harder. So a run enumerates the deepest top tree of levels
+    whose assignments reaching its threshold number at most assignment_limit, within
+    branch_limit branches; a level that overflowed at a threshold is not tried at a looser one.
+    The shallowest level is the fallback: pool lists its assignments at a threshold no tighter
+    than the runs', or is None, and each run then lists its own (which may overflow). The
+    deeper levels overflowed at about listed_at, and are not tried there or beyond.
+
+    Parameters
+    ----------
+    objective : Objective
+        The objective of the runs.
+    levels : list of int
+        The top levels, ascending.
+    pool : list of RankedTop or None
+        The assignments of the shallowest level that reach the loosest threshold of the runs.
+    listed_at : float
+        The threshold from which on the deeper levels are not tried.
+    assignment_limit, branch_limit : int
+        The most assignments a deeper level may list, and the most branches it may keep.
+
+    """
+
+    def __init__(self, objective: Objective, levels: list[int], pool: list[RankedTop] | None,
+                 listed_at: float, assignment_limit: int, branch_limit: int) -> None:
+        self._objective = objective
+        self._levels = levels
+        self._pool = pool
+        self._assignment_limit = assignment_limit
+        self._branch_limit = branch_limit
+        # Per deeper level, the tightest threshold at which it overflowed.
+        self._overflowed = {level: listed_at for level in levels[1:]}
+
+    @property
+    def pool(self) -> list[RankedTop] | None:
+        """Return the assignments of the shallowest level, or None if each run lists its own."""
+        return self._pool
+
+    def at(self, threshold: float) -> tuple[int, list[RankedTop]]:
+        """Return the top level of a run at threshold and the assignments that reach it."""
+        objective = self._objective
+        rate = objective.form == 'rate'
+        for level in reversed(self._levels[1:]):
+            overflowed = self._overflowed[level]
+            if threshold <= overflowed if rate else threshold >= overflowed:
+                continue
+            try:
+                return level, enumerate_top_assignments(objective, level, threshold,
+                                                        limit=self._assignment_limit,
+                                                        branch_limit=self._branch_limit)
+            except OverflowError:
+                self._overflowed[level] = threshold
+        level = self._levels[0]
+        if self._pool is not None:
+            return level, self._pool
+        return level, enumerate_top_assignments(objective, level, threshold)
