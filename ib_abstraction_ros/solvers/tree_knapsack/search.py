@@ -55,9 +55,9 @@ _CORE_PER_DEEP_TOP = 50
 # after a rung of the ladder fails, from the bound it proved, keeping as many branches as
 # _BRANCHES_PER_SECOND of the rung's seconds (about what they cost), within _LEAST_BRANCHES
 # and _RUN_BRANCHES, once that is twice the last deepening's (those that fit kept up to
-# 72,000 on the sweep's maps, those that did not many times more). A run enumerates a deeper
-# level if at most _RUN_ASSIGNMENTS of its assignments reach its threshold, within
-# _RUN_BRANCHES branches.
+# 72,000 on the nav2 maps and the large generated ones, those that did not over 870,000). A
+# run enumerates a deeper level if at most _RUN_ASSIGNMENTS of its assignments reach its
+# threshold, within _RUN_BRANCHES branches.
 _DEEPEN_SHARES = (2.0 ** -4, 2.0 ** -2, 1.0)
 _BRANCHES_PER_SECOND = 400_000
 _LEAST_BRANCHES = 10_000
@@ -167,8 +167,9 @@ class TreeKnapsack:
     The object keeps the level structure and caches the Lagrangian tables, so solving several
     budgets on the same tree costs less. After a solve, ``stats`` holds ``'k0'`` (the deepest
     level of the top tree whose assignments were enumerated), ``'dp_runs'`` (the level DPs
-    run, one per top assignment and threshold) and, when it was computed, ``'ub'`` (the best
-    top-assignment bound on the fine multiplier grid).
+    run, one per top assignment and threshold) and, when it was computed, ``'ub'`` (the
+    tightest bound the top assignments proved on the fine multiplier grid, before the
+    verification's last start).
 
     Parameters
     ----------
