@@ -400,10 +400,6 @@ class TreeKnapsack:
         incumbent_value = incumbent.value(rate)
         value_tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
 
-        def settled(bound: float, value: float) -> bool:
-            """Whether the gap from the proven bound to the value is within tolerance."""
-            return self._settled(objective, bound, value, rel_gap)
-
         def certified(chosen: np.ndarray, value: float,
                       bound: float) -> tuple[np.ndarray, float, float]:
             """Return the solution with its bound, the value itself if rounding is the gap."""
@@ -427,7 +423,8 @@ class TreeKnapsack:
 
         # Best top assignment on the coarse grid, then refine lambda and use the fine grid.
         top_level, best_bound, best_mask = best_top(objective, top_level)
-        if best_bound is None or settled(best_bound, incumbent_value):
+        if best_bound is None or self._settled(objective, best_bound, incumbent_value,
+                                               rel_gap):
             return certified(incumbent.chosen, incumbent_value,
                              incumbent_value if best_bound is None else best_bound)
         self._note_bound(best_bound, rate)
@@ -444,7 +441,7 @@ class TreeKnapsack:
             return incumbent.chosen, incumbent_value, incumbent_value
         stats['ub'] = float(best_bound)
         self._note_bound(best_bound, rate)
-        if settled(best_bound, incumbent_value):
+        if self._settled(objective, best_bound, incumbent_value, rel_gap):
             return certified(incumbent.chosen, incumbent_value, best_bound)
         # 1) Greedy walks on the Lagrangian sets of the best top assignments, and a coarse run
         # on them if the incumbent is still far from the bound.
@@ -480,9 +477,9 @@ class TreeKnapsack:
         tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
         return bound_gap(bound, value, rate) <= max(rel_gap * abs(value), tolerance)
 
-    def _deepen(self, objective: Objective, deepening: 'Deepening', budget: float, rate: bool,
+    def _deepen(self, objective: Objective, deepening: Deepening, budget: float, rate: bool,
                 rel_gap: float, shares: tuple[float, ...], limit: int,
-                branch_limit: int | None = None) -> 'Deepening':
+                branch_limit: int | None = None) -> Deepening:
         """
         Deepen the top tree a level at a time while that tightens the bound.
 
@@ -537,7 +534,7 @@ class TreeKnapsack:
         return deepening._replace(levels=levels, level_bound=level_bound, proven=proven,
                                   best=best)
 
-    def _top_trees(self, objective: Objective, deepening: 'Deepening',
+    def _top_trees(self, objective: Objective, deepening: Deepening,
                    rel_gap: float) -> TopTrees:
         """
         Return the top trees of the runs, from the deepest level listable at the incumbent.
@@ -620,7 +617,7 @@ class TreeKnapsack:
             objective.cost_bin = 0.0
         return solution if solution is not None and solution.beats(best, rate) else best
 
-    def _verify(self, objective: Objective, top_trees: TopTrees, deepening: 'Deepening',
+    def _verify(self, objective: Objective, top_trees: TopTrees, deepening: Deepening,
                 budget: float, rate: bool, rel_gap: float) -> tuple[np.ndarray, float, float]:
         """
         Prove the incumbent optimal within rel_gap, or find the optimum, up the ladder.
@@ -645,9 +642,9 @@ class TreeKnapsack:
             self.stats['k0'] = deepening.levels[-1]
             self.stats['ub'] = float(deepening.proven)
 
-    def _climb(self, objective: Objective, top_trees: TopTrees, deepening: 'Deepening',
+    def _climb(self, objective: Objective, top_trees: TopTrees, deepening: Deepening,
                budget: float, rate: bool, rel_gap: float,
-               branches: int | None) -> 'tuple[np.ndarray, float, float] | Deepening':
+               branches: int | None) -> tuple[np.ndarray, float, float] | Deepening:
         """
         Climb the ladder from deepening's proven bound: return the result, or a new deepening.
 
