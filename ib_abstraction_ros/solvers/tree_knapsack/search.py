@@ -466,7 +466,6 @@ class TreeKnapsack:
         # 3) Verification, each run on the deepest top tree whose assignments reaching its
         # threshold are few; the fallback is the deepest level whose assignments reaching the
         # incumbent can all be listed.
-        stats['k0'], stats['ub'] = deepening.levels[-1], float(deepening.proven)
         top_trees = self._top_trees(objective, deepening, rel_gap)
         return certified(*self._verify(objective, top_trees, deepening, budget, rate, rel_gap))
 
@@ -492,8 +491,8 @@ class TreeKnapsack:
         the most top nodes, and when the incumbent is settled.
         """
         tree = self._tree
-        levels, level_bound, proven, best = deepening[:4]
-        levels = list(levels)
+        levels = list(deepening.levels)
+        level_bound, proven, best = deepening.level_bound, deepening.proven, deepening.best
         tolerance = objective.tolerance
         deepest = min(_TOP_NODES_DEEPEST, tree.n // _CORE_PER_DEEP_TOP)
         while (levels[-1] + 2 < tree.level_count
@@ -630,6 +629,8 @@ class TreeKnapsack:
         """
         branches = 0 if self._tree.n > _SMALL_TREE else None
         while True:
+            self.stats['k0'] = deepening.levels[-1]
+            self.stats['ub'] = float(deepening.proven)
             outcome = self._climb(objective, top_trees, deepening, budget, rate, rel_gap,
                                   branches)
             if not isinstance(outcome, Deepening):
@@ -639,8 +640,6 @@ class TreeKnapsack:
                 return outcome.best.chosen, value, value
             deepening, branches = outcome, outcome.branches
             top_trees = self._top_trees(objective, deepening, rel_gap)
-            self.stats['k0'] = deepening.levels[-1]
-            self.stats['ub'] = float(deepening.proven)
 
     def _climb(self, objective: Objective, top_trees: TopTrees, deepening: Deepening,
                budget: float, rate: bool, rel_gap: float,
