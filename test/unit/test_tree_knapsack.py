@@ -224,12 +224,16 @@ def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
             check(cost, gain, parent, sets, form, total * rng.choice([0.2, 0.5, 0.8]))
 
 
+@pytest.mark.parametrize('lattice', [False, True])
 @pytest.mark.parametrize('form, fraction', [('rate', 0.2), ('rate', 0.5), ('relevance', 0.5),
                                             ('relevance', 0.9)])
-def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
+def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction, lattice):
+    # Merged block by block, or by key where the segments are small, in small groups.
     core = grid_core(5, size=32)
     bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+    if not lattice:
+        monkeypatch.setattr(pareto, '_LATTICE_SPREAD', 0)
     monkeypatch.setattr(pareto, '_LEAF_PAIRS', 2)
     monkeypatch.setattr(pareto, '_PAIR_CHUNK', 64)
     monkeypatch.setattr(levels, '_TABLE_ROWS', 5)
@@ -240,21 +244,61 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction):
     assert np.array_equal(screened.chosen, plain.chosen)
 
 
-def staircases(rng, nseg, longest):
-    """Return ragged frontiers sorted by cost with non-decreasing gains, ties included."""
+def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force(monkeypatch):
+    # Costs in tenths: sets of one cost key differ by rounding, and at a budget that is the
+    # exact cost of a set, only the cheaper may fit; the DP then runs again off the lattice.
+    reruns = []
+
+    def counted(objective, assignment):
+        reruns.append(not objective.lattice)
+        return level_dp(objective, assignment)
+
+    level_dp = search.level_dp
+    monkeypatch.setattr(search, 'level_dp', counted)
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(3, 13))
+        parent = random_tree(rng, n)
+        cost = rng.integers(1, 4, n) * 0.1
+        gain = rng.random(n)
+        sets = closed_sets(parent)
+        for chosen in sets[rng.integers(len(sets), size=3)]:
+            check(cost, gain, parent, sets, 'rate', math.fsum(cost[chosen]))
+    assert any(reruns)
+
+
+def staircases(rng, nseg, longest, unit=0.0):
+    """
+    Return ragged frontiers sorted by cost with non-decreasing gains, ties included.
+
+    With a unit, the costs are multiples of it (exact in binary), with gains tied at some.
+    """
     lens = rng.integers(1, longest + 1, nseg)
     c, g = [], []
     for n in lens:
-        step_c = rng.random(n) * (rng.random(n) < 0.8)
-        step_g = rng.random(n) * (rng.random(n) < 0.8)
-        c.append(np.cumsum(step_c) / n)
+        if unit:
+            step_c = rng.integers(0, 4, n) * unit
+            step_g = rng.integers(0, 3, n) / 2
+        else:
+            step_c = rng.random(n) * (rng.random(n) < 0.8) / n
+            step_g = rng.random(n) * (rng.random(n) < 0.8)
+        c.append(np.cumsum(step_c))
         g.append(np.cumsum(step_g) / n)
     return np.cumsum(lens) - lens, lens, np.concatenate(c), np.concatenate(g)
 
 
+def lattice_keys(offset, length, cost, unit, on):
+    """Return the keys of the points, NaN in the segments not on the lattice."""
+    keys = cost / unit if unit else np.full(cost.size, np.nan)
+    keys[np.repeat(~on, length)] = np.nan
+    return keys
+
+
+@pytest.mark.parametrize('lattice', ['off', 'on', 'mixed'])
 @pytest.mark.parametrize('seed', range(6))
-def test_merge_is_the_staircase_of_all_pairs(seed):
-    # The block-refined merge against every pair made, Pareto-filtered and kept by the bounds.
+def test_merge_is_the_staircase_of_all_pairs(seed, lattice):
+    # The merge, block-refined and by key, against every pair made, Pareto-filtered and kept
+    # by the bounds; in 'mixed', some segments off the lattice.
     rng = np.random.default_rng(300 + seed)
     nseg = int(rng.integers(1, 6))
     parent = np.r_[-1, np.zeros(nseg - 1, np.int64)]
@@ -262,8 +306,15 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
     lams = bounds.coarse_grid(tree)
     q_plus, outside = tree.lagrangian(lams)
     P = np.arange(nseg)
-    a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60)
-    b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60)
+    unit = 0.0 if lattice == 'off' else 2.0 ** -7
+    a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60, unit)
+    b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60, unit)
+    on = rng.random(nseg) < 0.5 if lattice == 'mixed' else np.ones(nseg, bool)
+    acc_key = lattice_keys(a_off, a_len, acc_c, unit, on)
+    ch_key = lattice_keys(b_off, b_len, ch_c, unit, on)
+    expected_on = np.zeros(nseg, bool) if lattice == 'off' else on
+    assert np.array_equal(pareto.lattice_segments(a_off, a_len, acc_key, b_off, b_len, ch_key),
+                          expected_on)
     a_seg = np.repeat(P, a_len)
     rows = np.repeat(np.arange(a_seg.size), b_len[a_seg])
     seg = a_seg[rows]
@@ -291,8 +342,8 @@ def test_merge_is_the_staircase_of_all_pairs(seed):
                 sel = np.array(sorted(best.values(), key=lambda index: (seg[index], c[index])),
                                np.int64)
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
-            got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, b_off, b_len, ch_c,
-                                     ch_g, tree.cost, tree.gain, outside, fc)
+            got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, acc_key, b_off, b_len,
+                                     ch_c, ch_g, ch_key, tree.cost, tree.gain, outside, fc)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
 

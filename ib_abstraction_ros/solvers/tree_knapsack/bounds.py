@@ -66,6 +66,9 @@ class Objective:
     cost_bin : float
         If > 0, heuristic mode: a merge keeps, per node, only the point of most gain in each
         cost bin ``[k cost_bin, (k + 1) cost_bin)`` (:func:`.pareto.best_per_bin`).
+    lattice : bool
+        Whether the DP merges the frontiers on the cost lattice by key
+        (:func:`.pareto.lattice_pairs`); False merges them block by block only.
     cost_cap, gain_floor : float
         The budget with the rounding slack of plainly summed points.
     positive, inverse, zero : numpy.ndarray
@@ -90,6 +93,7 @@ class Objective:
         self.deadline = deadline
         self.threshold = None
         self.cost_bin = 0.0
+        self.lattice = True
         self.gain_scale = max(float(tree.gain.sum()), 1e-300)
         self.cost_scale = max(float(tree.cost.sum()), 1e-300)
         # Screens on plainly summed points allow for rounding; the chosen set is then checked

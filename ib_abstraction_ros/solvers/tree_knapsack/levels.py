@@ -20,6 +20,33 @@ import numpy as np
 _TABLE_ROWS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
+# A cost is on the lattice if within _LATTICE_SLACK of its size from a multiple of the unit;
+# the lattice's keys stay below _LATTICE_KEYS in all, so their sums are exact doubles.
+_LATTICE_SLACK = 1e-12
+_LATTICE_KEYS = 2.0 ** 52
+
+
+def cost_lattice(cost: np.ndarray) -> np.ndarray:
+    """
+    Return each cost in units of the most common positive cost, NaN if not a multiple of it.
+
+    Under a uniform prior a quadtree node wholly inside the map costs a multiple of the cost of
+    its smallest nodes, so sums of such costs fall on few keys; the nodes that touch the padding
+    are off the lattice. Within _LATTICE_SLACK of their size, costs that are multiples of the
+    unit only up to rounding are on it.
+    """
+    positive = cost[cost > 0]
+    keys = np.full(cost.size, np.nan)
+    if positive.size == 0:
+        keys[:] = 0.0
+        return keys
+    values, counts = np.unique(positive, return_counts=True)
+    scaled = cost / values[np.argmax(counts)]
+    rounded = np.rint(scaled)
+    on = np.abs(scaled - rounded) <= _LATTICE_SLACK * np.maximum(rounded, 1.0)
+    if rounded[on].sum() < _LATTICE_KEYS:
+        keys[on] = rounded[on]
+    return keys
 
 
 class Tree:
@@ -43,6 +70,8 @@ class Tree:
         The nodes of each level, in index order.
     ancestor_cost : numpy.ndarray
         The total cost of each node's proper ancestors.
+    cost_key : numpy.ndarray
+        Each node's cost in units of the cost lattice (:func:`cost_lattice`), NaN off it.
 
     """
 
@@ -68,6 +97,7 @@ class Tree:
             parents = parent[nodes]
             ancestor_cost[nodes] = ancestor_cost[parents] + self.cost[parents]
         self.ancestor_cost = ancestor_cost
+        self.cost_key = cost_lattice(self.cost)
         self._cache = {}
         self._tables = {}
 

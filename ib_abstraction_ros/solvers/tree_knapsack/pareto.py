@@ -15,6 +15,8 @@
 
 """Pareto staircases of subtree frontiers, and the block-refined merge of two frontiers."""
 
+from typing import Iterator
+
 import numpy as np
 
 from .bounds import check_deadline, Objective
@@ -24,6 +26,9 @@ _PAIR_CHUNK = 1 << 20
 _LEAF_PAIRS = 16
 # Grids of at most this many pairs are made whole: refining them costs more than it saves.
 _DIRECT_PAIRS = 1 << 16
+# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD keys each, and its
+# pairs and keys are at most _PAIR_CHUNK, as are about those of the segments merged at once.
+_LATTICE_SPREAD = 4
 # The best pairs the root's last merge makes per accumulated point.
 _ROOT_PAIRS = 8
 # The staircase keys: bits of a double dropped, and where the segment starts (a group of
@@ -144,9 +149,10 @@ class Staircase:
 
 def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarray,
                 acc_length: np.ndarray, acc_cost: np.ndarray, acc_gain: np.ndarray,
-                child_offset: np.ndarray, child_length: np.ndarray, child_cost: np.ndarray,
-                child_gain: np.ndarray, node_cost: np.ndarray, node_gain: np.ndarray,
-                outside: np.ndarray, forced_cost: np.ndarray) -> MergedPoints:
+                acc_key: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
+                child_cost: np.ndarray, child_gain: np.ndarray, child_key: np.ndarray,
+                node_cost: np.ndarray, node_gain: np.ndarray, outside: np.ndarray,
+                forced_cost: np.ndarray) -> MergedPoints:
     """
     Merge one child into the accumulated frontiers of the nodes merging: the kept pairs.
 
@@ -154,39 +160,174 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     accumulated point and the child point of every kept pair, and its cost and gain without
     the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
     Pareto staircase and passes the bounds, and in a coarse run (``objective.cost_bin``) if
-    it is the best of its cost bin.
-
-    Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
-    rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
-    at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in four, and a block is dropped when
-    a pair already made beats that corner (its corners are the pairs made), or when, with a
-    threshold, the corner misses the bound of one multiplier, linear in the pair. Pairs are
-    made only in the blocks of at most _LEAF_PAIRS that remain, so the work follows the
-    staircase rather than the grid. Rows are taken in groups of at most about _PAIR_CHUNK
-    pairs, so memory stays bounded and the deadline is checked between them.
+    it is the best of its cost bin. acc_key and child_key are the points' costs in lattice
+    units (NaN off the lattice): a segment whose points are all on it, over few keys for its
+    pairs, is merged by key (:func:`lattice_pairs`), the others block by block
+    (:func:`block_pairs`). Equal pairs resolve the same way in both: the first in row-major
+    order wins.
     """
-    made = Staircase()
-    screen = objective.threshold is not None
-    if screen:
-        screen_index = objective.screen
-        lam = objective.lams[screen_index]
+    screen = None
+    if objective.threshold is not None:
+        lam = objective.lams[objective.screen]
         own = (node_gain[merging] - lam * node_cost[merging]
-               + outside[merging, screen_index])
+               + outside[merging, objective.screen])
         slack = 1e-10 * (objective.gain_scale + lam * objective.cost_scale)
         if objective.form == 'rate':
             floor = objective.threshold - lam * objective.budget - own - slack
         else:
             floor = objective.budget - lam * objective.threshold - own - slack
+        screen = lam, floor
+    parts = []
+    on_lattice = lattice_segments(acc_offset, acc_length, acc_key, child_offset, child_length,
+                                  child_key)
+    for rows, merge in ((np.flatnonzero(on_lattice), lattice_pairs),
+                        (np.flatnonzero(~on_lattice), block_pairs)):
+        if rows.size == 0:
+            continue
+        for segment, acc_point, child_point, c, g in merge(
+                objective, screen and (screen[0], screen[1][rows]), acc_offset[rows],
+                acc_length[rows], acc_cost, acc_gain, acc_key, child_offset[rows],
+                child_length[rows], child_cost, child_gain, child_key):
+            nodes = merging[rows[segment]]
+            selected = np.flatnonzero(objective.keep(c + node_cost[nodes], g + node_gain[nodes],
+                                                     outside, forced_cost, nodes))
+            if objective.cost_bin:
+                selected = selected[best_per_bin(segment[selected], c[selected],
+                                                 objective.cost_bin)]
+            parts.append((rows[segment[selected]], acc_point[selected], child_point[selected],
+                          c[selected], g[selected]))
+    if not parts:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, empty, np.zeros(0), np.zeros(0)
+    segment, acc_point, child_point, c, g = (np.concatenate(column) for column in zip(*parts))
+    if len(parts) > 1:
+        # Each part is sorted by (segment, cost); a segment whose rows were split over parts is
+        # a staircase again only once merged.
+        part = np.repeat(np.arange(len(parts)), [column[0].size for column in parts])
+        selected = np.argsort(segment, kind='stable')
+        if np.any((segment[selected][1:] == segment[selected][:-1])
+                  & (part[selected][1:] != part[selected][:-1])):
+            selected = segment_pareto(segment, c, g)
+        segment, acc_point, child_point, c, g = (segment[selected], acc_point[selected],
+                                                 child_point[selected], c[selected],
+                                                 g[selected])
+    return segment, acc_point, child_point, c, g
+
+
+def lattice_segments(acc_offset: np.ndarray, acc_length: np.ndarray, acc_key: np.ndarray,
+                     child_offset: np.ndarray, child_length: np.ndarray,
+                     child_key: np.ndarray) -> np.ndarray:
+    """
+    Return the segments to merge by key: all points on the lattice, and few keys.
+
+    A segment's pairs fall on at most ``(last - first acc key) + (last - first child key) + 1``
+    keys; it is merged by key if those are at most _LATTICE_SPREAD per pair, and with its pairs
+    at most _PAIR_CHUNK.
+    """
+    merged = np.zeros(acc_offset.size, bool)
+    filled = (acc_length > 0) & (child_length > 0)
+    if not filled.any():
+        return merged
+    off_acc = np.concatenate(([0], np.cumsum(np.isnan(acc_key))))
+    off_child = np.concatenate(([0], np.cumsum(np.isnan(child_key))))
+    rows = np.flatnonzero(filled)
+    acc_first, acc_end = acc_offset[rows], acc_offset[rows] + acc_length[rows]
+    child_first, child_end = child_offset[rows], child_offset[rows] + child_length[rows]
+    on = ((off_acc[acc_end] == off_acc[acc_first])
+          & (off_child[child_end] == off_child[child_first]))
+    rows, acc_first, acc_end = rows[on], acc_first[on], acc_end[on]
+    child_first, child_end = child_first[on], child_end[on]
+    slots = (acc_key[acc_end - 1] - acc_key[acc_first]
+             + child_key[child_end - 1] - child_key[child_first] + 1)
+    pairs = acc_length[rows].astype(np.float64) * child_length[rows]
+    merged[rows[(slots <= _LATTICE_SPREAD * pairs) & (slots + pairs <= _PAIR_CHUNK)]] = True
+    return merged
+
+
+def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
+                  acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
+                  acc_gain: np.ndarray, acc_key: np.ndarray, child_offset: np.ndarray,
+                  child_length: np.ndarray, child_cost: np.ndarray, child_gain: np.ndarray,
+                  child_key: np.ndarray) -> Iterator[MergedPoints]:
+    """
+    Yield the staircases of every pair of the segments, merged by cost key.
+
+    A segment's pairs fall on the slots of its keys, counted from the sum of its first keys.
+    Every pair is made, in row-major order, and each slot keeps the pair of most gain, the
+    first among equals; the slots filled, in key order, are the candidates of the staircase.
+    The segments go in groups of about _PAIR_CHUNK pairs and slots.
+    """
+    acc_keys = np.nan_to_num(acc_key).astype(np.int64)
+    child_keys = np.nan_to_num(child_key).astype(np.int64)
+    acc_first, child_first = acc_keys[acc_offset], child_keys[child_offset]
+    slots = (acc_keys[acc_offset + acc_length - 1] - acc_first
+             + child_keys[child_offset + child_length - 1] - child_first + 1)
+    group = np.cumsum(slots + acc_length * child_length) // _PAIR_CHUNK
+    for members in np.split(np.arange(acc_offset.size), np.flatnonzero(np.diff(group)) + 1):
+        check_deadline(objective.deadline)
+        base = np.cumsum(slots[members]) - slots[members]
+        rows = ragged_range(acc_offset[members], acc_length[members])
+        row_segment = np.repeat(np.arange(members.size), acc_length[members])
+        width = child_length[members][row_segment]
+        row_slot = ((base - acc_first[members] - child_first[members])[row_segment]
+                    + acc_keys[rows])
+        pair_row = np.repeat(np.arange(rows.size), width)
+        acc_point = rows[pair_row]
+        child_point = ragged_range(child_offset[members][row_segment], width)
+        slot = row_slot[pair_row] + child_keys[child_point]
+        pair_gain = acc_gain[acc_point] + child_gain[child_point]
+        best = np.full(int(base[-1] + slots[members[-1]]), -np.inf)
+        np.maximum.at(best, slot, pair_gain)
+        top = np.flatnonzero(pair_gain == best[slot])
+        first = np.full(best.size, slot.size)
+        np.minimum.at(first, slot[top], top)
+        filled = np.flatnonzero(first < slot.size)
+        pair = first[filled]
+        segment = members[np.searchsorted(base, filled, side='right') - 1]
+        acc_point, child_point = acc_point[pair], child_point[pair]
+        c = acc_cost[acc_point] + child_cost[child_point]
+        g = pair_gain[pair]
+        # The slots are in key order per segment: a slot is on the staircase if it gains more
+        # than every earlier one of its segment.
+        g_rank, g_count = dense_ranks(g)
+        key = segment * g_count + g_rank
+        selected = np.flatnonzero(np.r_[True, key[1:] > np.maximum.accumulate(key)[:-1]])
+        if screen is not None:
+            lam, floor = screen
+            selected = selected[g[selected] - lam * c[selected] >= floor[segment[selected]]]
+        yield (segment[selected], acc_point[selected], child_point[selected], c[selected],
+               g[selected])
+
+
+def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
+                acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
+                acc_gain: np.ndarray, acc_key: np.ndarray, child_offset: np.ndarray,
+                child_length: np.ndarray, child_cost: np.ndarray, child_gain: np.ndarray,
+                child_key: np.ndarray) -> Iterator[MergedPoints]:
+    """
+    Yield the staircases of the pairs of the segments, block by block, in groups of rows.
+
+    Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
+    rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
+    at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in four, and a block is dropped when
+    a pair already made beats that corner (its corners are the pairs made), or when, with a
+    screen, the corner misses the bound of one multiplier, linear in the pair. Pairs are
+    made only in the blocks of at most _LEAF_PAIRS that remain, so the work follows the
+    staircase rather than the grid. Rows are taken in groups of at most about _PAIR_CHUNK
+    pairs, so memory stays bounded and the deadline is checked between them.
+    """
+    made = Staircase()
 
     def passes(segment: np.ndarray, c: np.ndarray, g: np.ndarray) -> np.ndarray:
-        return ~made.beats(segment, c, g) & ((g - lam * c >= floor[segment]) if screen else True)
-
+        kept = ~made.beats(segment, c, g)
+        if screen is not None:
+            kept &= g - screen[0] * c >= screen[1][segment]
+        return kept
     row_start = np.cumsum(acc_length) - acc_length
-    acc_segment = np.repeat(np.arange(merging.size), acc_length)
+    acc_segment = np.repeat(np.arange(acc_length.size), acc_length)
     ends = np.cumsum(child_length[acc_segment])
     cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
                                            _PAIR_CHUNK), side='right')
-    parts = []
     for low, high in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [acc_segment.size]))):
         check_deadline(objective.deadline)
         if high <= low:
@@ -238,25 +379,8 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
         selected = selected[np.argsort(acc_point[selected] * (int(child_length.max()) + 1)
                                        + child_column[selected], kind='stable')]
         selected = selected[segment_pareto(pair_segment[selected], c[selected], g[selected])]
-        nodes = merging[pair_segment[selected]]
-        selected = selected[objective.keep(c[selected] + node_cost[nodes],
-                                           g[selected] + node_gain[nodes],
-                                           outside, forced_cost, nodes)]
-        if objective.cost_bin:
-            selected = selected[best_per_bin(pair_segment[selected], c[selected],
-                                             objective.cost_bin)]
-        parts.append((pair_segment[selected], acc_point[selected], child_point[selected],
-                      c[selected], g[selected]))
-    if not parts:
-        empty = np.zeros(0, np.int64)
-        return empty, empty, empty, np.zeros(0), np.zeros(0)
-    segment, acc_point, child_point, c, g = (np.concatenate(column) for column in zip(*parts))
-    if len(parts) > 1:
-        selected = segment_pareto(segment, c, g)
-        segment, acc_point, child_point, c, g = (segment[selected], acc_point[selected],
-                                                 child_point[selected], c[selected],
-                                                 g[selected])
-    return segment, acc_point, child_point, c, g
+        yield (pair_segment[selected], acc_point[selected], child_point[selected], c[selected],
+               g[selected])
 
 
 def best_root_pairs(objective: Objective, acc_cost: np.ndarray, acc_gain: np.ndarray,

@@ -88,6 +88,8 @@ _NEAR_GAP = 3e-4
 # tables are its own, so the memory grows with the workers).
 _FORK_SECONDS = 0.05
 _FORK_NODES = 250_000
+# The root points, best first, of which the first that meets the budget exactly is the set.
+_ROOT_CANDIDATES = 8
 
 
 @dataclass(frozen=True)
@@ -765,7 +767,6 @@ class TreeKnapsack:
         ranked lists the top assignments of top_level, best first, from an enumeration at a
         threshold no tighter than threshold.
         """
-        tree = self._tree
         tolerance = objective.tolerance
         found = None
         for top_bound_value, mask in ranked:
@@ -776,23 +777,19 @@ class TreeKnapsack:
             objective.threshold = threshold
             assignment = TopAssignment(objective, top_level, mask)
             self.stats['dp_runs'] += 1
-            frontier = level_dp(objective, assignment)
-            if frontier is None:
-                continue
-            root_cost, root_gain, traces = frontier
-            if rate:
-                candidates = np.flatnonzero(root_cost <= objective.cost_cap)
-                candidates = candidates[np.lexsort((root_cost[candidates],
-                                                    -root_gain[candidates]))]
-            else:
-                candidates = np.flatnonzero(root_gain >= objective.gain_floor)
-                candidates = candidates[np.lexsort((-root_gain[candidates],
-                                                    root_cost[candidates]))]
-            for point in candidates[:8]:
-                solution = finished(tree, reconstruct(tree, traces, point))
-                if solution.meets(budget, rate):
-                    break
-            else:
+            solution = self._root_solution(objective, level_dp(objective, assignment), budget,
+                                           rate)
+            if solution is False:
+                # Merged by key, the pairs of a cost key keep only the one of most gain; a
+                # cheaper one, by rounding, may be what fits.
+                objective.lattice = False
+                try:
+                    self.stats['dp_runs'] += 1
+                    solution = self._root_solution(objective, level_dp(objective, assignment),
+                                                   budget, rate)
+                finally:
+                    objective.lattice = True
+            if not solution:
                 continue
             if found is None or solution.beats(found, rate):
                 found = solution
@@ -800,3 +797,31 @@ class TreeKnapsack:
             value = found.value(rate)
             threshold = max(threshold, value) if rate else min(threshold, value)
         return found
+
+    def _root_solution(self, objective: Objective,
+                       frontier: tuple[np.ndarray, np.ndarray, list] | None, budget: float,
+                       rate: bool) -> Solution | None | bool:
+        """
+        Return the best set of a root frontier that meets the budget, exactly summed.
+
+        The candidates are the root's points within the screens, best first: the first of
+        _ROOT_CANDIDATES that meets the budget is the set. None if there is none; False if the
+        best of them fails while the DP merged on the cost lattice.
+        """
+        if frontier is None:
+            return None
+        tree = self._tree
+        root_cost, root_gain, traces = frontier
+        if rate:
+            candidates = np.flatnonzero(root_cost <= objective.cost_cap)
+            candidates = candidates[np.lexsort((root_cost[candidates], -root_gain[candidates]))]
+        else:
+            candidates = np.flatnonzero(root_gain >= objective.gain_floor)
+            candidates = candidates[np.lexsort((-root_gain[candidates], root_cost[candidates]))]
+        for rank, point in enumerate(candidates[:_ROOT_CANDIDATES]):
+            solution = finished(tree, reconstruct(tree, traces, point))
+            if solution.meets(budget, rate):
+                return solution
+            if rank == 0 and objective.lattice:
+                return False
+        return None
