@@ -145,9 +145,12 @@ def random_instance(rng, trial):
 def test_random_trees_match_brute_force(monkeypatch, chunk):
     # Every other chunk with every level tightened by its frontiers, however few their points;
     # the first three with the top tree as deep as it goes (a tiny tree's is the root alone);
-    # two with the coarse run (in bins that drop points) and the ladder of a large tree.
+    # two with the coarse run (in bins that drop points) and the ladder of a large tree; the
+    # others merging on the cost lattice wherever it holds (ties in quarters).
     if chunk % 2:
         monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
+    else:
+        merge_by_key_whenever(monkeypatch)
     if chunk % 3 == 1:
         monkeypatch.setattr(search, '_SMALL_TREE', 0)
         monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
@@ -163,6 +166,12 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
             fractions = [0.0, 0.2, 0.5, 0.8, 1.0] + ([1.1] if form == 'rate' else [])
             bound = total * fractions[rng.integers(len(fractions))]
             check(cost, gain, parent, sets, form, bound)
+
+
+def merge_by_key_whenever(monkeypatch):
+    """Merge every segment on the cost lattice by key, however few its pairs."""
+    monkeypatch.setattr(pareto, '_LATTICE_PAIRS', (1, 1 << 18))
+    monkeypatch.setattr(pareto, '_LATTICE_LEAST', 0)
 
 
 def deepen_on_every_rung(monkeypatch):
@@ -183,9 +192,10 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     # large tree makes it when the gap is small, and a small tree's try; in-process, and with
     # every step of the ladder in two workers (whatever the cores); and with a top tree
     # deepened on the ladder. A large tree makes a coarse run first, whatever its gap, in bins
-    # that drop points on odd seeds.
+    # that drop points on odd seeds. Frontiers merge by key on the even seeds' lattice.
     if deep:
         deepen_on_every_rung(monkeypatch)
+    merge_by_key_whenever(monkeypatch)
     monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
     monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
     monkeypatch.setattr(search, '_COST_BIN', 0.05 if seed % 2 else 1e-4)
@@ -232,7 +242,9 @@ def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction, l
     core = grid_core(5, size=32)
     bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-    if not lattice:
+    if lattice:
+        merge_by_key_whenever(monkeypatch)
+    else:
         monkeypatch.setattr(pareto, '_LATTICE_SPREAD', 0)
     monkeypatch.setattr(pareto, '_LEAF_PAIRS', 2)
     monkeypatch.setattr(pareto, '_PAIR_CHUNK', 64)
@@ -255,6 +267,7 @@ def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force(monke
 
     level_dp = search.level_dp
     monkeypatch.setattr(search, 'level_dp', counted)
+    merge_by_key_whenever(monkeypatch)
     rng = np.random.default_rng(7)
     for trial in range(300):
         n = int(rng.integers(3, 13))
@@ -296,9 +309,10 @@ def lattice_keys(offset, length, cost, unit, on):
 
 @pytest.mark.parametrize('lattice', ['off', 'on', 'mixed'])
 @pytest.mark.parametrize('seed', range(6))
-def test_merge_is_the_staircase_of_all_pairs(seed, lattice):
+def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
     # The merge, block-refined and by key, against every pair made, Pareto-filtered and kept
     # by the bounds; in 'mixed', some segments off the lattice.
+    merge_by_key_whenever(monkeypatch)
     rng = np.random.default_rng(300 + seed)
     nseg = int(rng.integers(1, 6))
     parent = np.r_[-1, np.zeros(nseg - 1, np.int64)]

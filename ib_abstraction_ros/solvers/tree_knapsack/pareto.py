@@ -26,9 +26,14 @@ _PAIR_CHUNK = 1 << 20
 _LEAF_PAIRS = 16
 # Grids of at most this many pairs are made whole: refining them costs more than it saves.
 _DIRECT_PAIRS = 1 << 16
-# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD keys each, and its
-# pairs and keys are at most _PAIR_CHUNK, as are about those of the segments merged at once.
+# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD keys each and number
+# from _LATTICE_PAIRS[0] to [1], and the segments of a merge that qualify have
+# _LATTICE_LEAST pairs in all: below, the fixed work costs more than blocks (which also win on
+# the largest grids, whose staircases are short), measured on the nav2 warehouse and a 2048 x
+# 2048 floor plan. Keys and pairs are merged in groups of about _PAIR_CHUNK.
 _LATTICE_SPREAD = 4
+_LATTICE_PAIRS = (8, 1 << 18)
+_LATTICE_LEAST = 1 << 12
 # The best pairs the root's last merge makes per accumulated point.
 _ROOT_PAIRS = 8
 # The staircase keys: bits of a double dropped, and where the segment starts (a group of
@@ -221,12 +226,12 @@ def lattice_segments(acc_offset: np.ndarray, acc_length: np.ndarray, acc_key: np
     Return the segments to merge by key: all points on the lattice, and few keys.
 
     A segment's pairs fall on at most ``(last - first acc key) + (last - first child key) + 1``
-    keys; it is merged by key if those are at most _LATTICE_SPREAD per pair, and with its pairs
-    at most _PAIR_CHUNK.
+    keys; it is merged by key if those are at most _LATTICE_SPREAD per pair, its pairs within
+    _LATTICE_PAIRS, and those of the segments merged by key at least _LATTICE_LEAST.
     """
     merged = np.zeros(acc_offset.size, bool)
     filled = (acc_length > 0) & (child_length > 0)
-    if not filled.any():
+    if np.sum(acc_length * child_length) < _LATTICE_LEAST or not filled.any():
         return merged
     off_acc = np.concatenate(([0], np.cumsum(np.isnan(acc_key))))
     off_child = np.concatenate(([0], np.cumsum(np.isnan(child_key))))
@@ -239,8 +244,11 @@ def lattice_segments(acc_offset: np.ndarray, acc_length: np.ndarray, acc_key: np
     child_first, child_end = child_first[on], child_end[on]
     slots = (acc_key[acc_end - 1] - acc_key[acc_first]
              + child_key[child_end - 1] - child_key[child_first] + 1)
-    pairs = acc_length[rows].astype(np.float64) * child_length[rows]
-    merged[rows[(slots <= _LATTICE_SPREAD * pairs) & (slots + pairs <= _PAIR_CHUNK)]] = True
+    pairs = acc_length[rows] * child_length[rows]
+    least, most = _LATTICE_PAIRS
+    by_key = (slots <= _LATTICE_SPREAD * pairs) & (pairs >= least) & (pairs <= most)
+    if pairs[by_key].sum() >= _LATTICE_LEAST:
+        merged[rows[by_key]] = True
     return merged
 
 
