@@ -789,7 +789,7 @@ class TreeKnapsack:
                                                    budget, rate)
                 finally:
                     objective.lattice = True
-            if not solution:
+            if solution is None or solution is False:
                 continue
             if found is None or solution.beats(found, rate):
                 found = solution

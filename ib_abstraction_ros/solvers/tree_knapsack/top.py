@@ -173,14 +173,14 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         return bounds >= threshold - tolerance if rate else bounds <= threshold + tolerance
 
     # The partial assignments: chosen top nodes, their totals, the Q+ of the open subtrees
-    # and, of those, the Q+ of the open top nodes not yet branched on; with best_only, their
+    # and, with best_only, of those the Q+ of the open top nodes not yet branched on, and their
     # bounds as they are and completed with their open top nodes left.
     chosen = np.zeros((1, top.size), bool)
     cost, gain = np.zeros(1), np.zeros(1)
     roots_value = q_plus[0][None, :].copy()
-    pending = roots_value.copy()
-    partial = complete = None
+    pending = partial = complete = None
     if best_only:
+        pending = roots_value.copy()
         partial = np.array([top_bound(objective, 0.0, 0.0, roots_value[0])])
         complete = np.array([top_bound(objective, 0.0, 0.0, roots_value[0] - pending[0])])
         threshold = _raised(threshold, float(complete[0]), rate)
@@ -219,14 +219,17 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
             taken = takes[source] & first_copy
             branched = is_open[source]
             chosen, cost, gain = chosen[source], cost[source], gain[source]
-            roots_value, pending = roots_value[source], pending[source]
+            roots_value = roots_value[source]
         chosen[taken, index] = True
         cost[taken] += tree.cost[node]
         gain[taken] += tree.gain[node]
         roots_value[branched] -= q_plus[node]
         roots_value[taken] += children[index]
-        pending[branched] -= q_plus[node]
-        pending[taken] += top_children[index]
+        if best_only:
+            if source is not None:
+                pending = pending[source]
+            pending[branched] -= q_plus[node]
+            pending[taken] += top_children[index]
         if best_only and cost.size:
             # The bounds of the new branches: as they are from the branching, completed with
             # their open top nodes left anew; the threshold rises to the best completed one.
