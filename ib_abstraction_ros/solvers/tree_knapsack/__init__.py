@@ -44,7 +44,13 @@ The algorithm:
    the analogous cost bound (relevance), plus the cost cap from forced ancestors. Two
    frontiers are merged by refining their grid of pairs in blocks: a block goes whole when a
    pair already made dominates its cheapest corner or its best corner misses the bound of one
-   multiplier, linear in the pair; pairs are made only in the small blocks left. At a
+   multiplier, linear in the pair; pairs are made only in the small blocks left. Under a
+   uniform prior a node wholly inside the map costs a multiple of the smallest nodes' cost, so
+   where both frontiers of a node are on that lattice (no node touching the padding), every
+   pair is made and each cost key keeps its pair of most gain: about 4x faster than blocks on
+   grids of hundreds to thousands of pairs per node. Pairs of one key differ in cost by
+   rounding only; should the root's best point fail the budget for it, the DP runs again
+   block by block. At a
    threshold, each finished level tightens the values above it: a set that reaches the
    threshold takes one of each node's points there, so the node is worth at most its frontier
    value V <= Q+; Q and Out, recomputed above the level with V, prune the level again and the
@@ -106,6 +112,10 @@ staircase
     merge keeps the staircase of the pairs it has made so far, to drop the blocks it beats.
 segment
     The points of one node in a ragged array of many nodes' points.
+cost lattice, cost key
+    The multiples of the most common positive cost (``Tree.cost_key``: a node's cost in those
+    units, NaN for the nodes that are not on it, those touching the padding); a point's key is
+    the sum of its nodes'. A segment on the lattice is merged by key.
 round
     A level's merges: round r merges the child r of every node with more than r children.
 threshold run

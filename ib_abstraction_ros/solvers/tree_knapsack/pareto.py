@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""Pareto staircases of subtree frontiers, and the block-refined merge of two frontiers."""
+"""Pareto staircases of subtree frontiers, and the merge of two frontiers: by blocks or by key."""
 
 from typing import Iterator
 
