@@ -26,7 +26,7 @@ from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core, solve
-from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack, verification
 from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers
 import numpy as np
 import pytest
@@ -151,9 +151,9 @@ def noise_core(seed, size):
 @pytest.fixture
 def forked_steps(monkeypatch):
     """Climb the ladder with every step in two workers, whatever the tree and the cores."""
-    monkeypatch.setattr(search, '_SMALL_TREE', 0)
-    monkeypatch.setattr(search, '_NEAR_GAP', 0.0)
-    monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
+    monkeypatch.setattr(verification, '_SMALL_TREE', 0)
+    monkeypatch.setattr(verification, '_NEAR_GAP', 0.0)
+    monkeypatch.setattr(verification, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
     steps = []
     start = Workers.start

@@ -22,7 +22,7 @@ from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
 from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, ladder, levels, pareto, search
 from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack
-from ib_abstraction_ros.solvers.tree_knapsack import top
+from ib_abstraction_ros.solvers.tree_knapsack import top, verification
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily
 import numpy as np
 import pytest
@@ -152,7 +152,7 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
     else:
         merge_by_key_whenever(monkeypatch)
     if chunk % 3 == 1:
-        monkeypatch.setattr(search, '_SMALL_TREE', 0)
+        monkeypatch.setattr(verification, '_SMALL_TREE', 0)
         monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
         monkeypatch.setattr(search, '_COST_BIN', 0.05)
     if chunk < 3:
@@ -176,10 +176,10 @@ def merge_by_key_whenever(monkeypatch):
 
 def deepen_on_every_rung(monkeypatch):
     """Make every failed rung deepen the top tree, as deep as it goes, and every run list it."""
-    monkeypatch.setattr(search, '_BRANCHES_PER_SECOND', 1e15)
-    monkeypatch.setattr(search, '_LEAST_BRANCHES', 0)
-    monkeypatch.setattr(search, '_CORE_PER_DEEP_TOP', 1)
-    monkeypatch.setattr(search, '_RUN_ASSIGNMENTS', 10 ** 6)
+    monkeypatch.setattr(verification, '_BRANCHES_PER_SECOND', 1e15)
+    monkeypatch.setattr(verification, '_LEAST_BRANCHES', 0)
+    monkeypatch.setattr(verification, '_CORE_PER_DEEP_TOP', 1)
+    monkeypatch.setattr(verification, '_RUN_ASSIGNMENTS', 10 ** 6)
 
 
 @pytest.mark.parametrize('small_tree, near_gap, workers, deep', [
@@ -196,11 +196,11 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     if deep:
         deepen_on_every_rung(monkeypatch)
     merge_by_key_whenever(monkeypatch)
-    monkeypatch.setattr(search, '_SMALL_TREE', small_tree)
+    monkeypatch.setattr(verification, '_SMALL_TREE', small_tree)
     monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
     monkeypatch.setattr(search, '_COST_BIN', 0.05 if seed % 2 else 1e-4)
-    monkeypatch.setattr(search, '_NEAR_GAP', near_gap)
-    monkeypatch.setattr(search, '_FORK_SECONDS', 0.0)
+    monkeypatch.setattr(verification, '_NEAR_GAP', near_gap)
+    monkeypatch.setattr(verification, '_FORK_SECONDS', 0.0)
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
     if seed % 2:
         monkeypatch.setattr(search, '_TINY_PER_TOP', 1)     # a top tree of up to 40 nodes
@@ -598,8 +598,8 @@ def test_top_trees_deepened_on_the_ladder_keep_the_optimum(monkeypatch, seed):
     plain = [TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
              for form, bound in budgets]
     deepen_on_every_rung(monkeypatch)
-    monkeypatch.setattr(search, '_SMALL_TREE', 0)
-    monkeypatch.setattr(search, '_NEAR_GAP', 0.0)
+    monkeypatch.setattr(verification, '_SMALL_TREE', 0)
+    monkeypatch.setattr(verification, '_NEAR_GAP', 0.0)
     monkeypatch.setattr(search, '_TOP_NODES', (1, 1))
     monkeypatch.setattr(search, '_DEEPEN_LIMIT', 1)
     restarts = []
@@ -607,7 +607,7 @@ def test_top_trees_deepened_on_the_ladder_keep_the_optimum(monkeypatch, seed):
 
     def counted(self, *args):
         outcome = climb(self, *args)
-        restarts.append(isinstance(outcome, search.Deepening))
+        restarts.append(isinstance(outcome, verification.Deepening))
         return outcome
 
     monkeypatch.setattr(TreeKnapsack, '_climb', counted)
@@ -622,8 +622,8 @@ def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatc
     # Every verification climbs the ladder and tries the incumbent early (its run predicted to
     # take as long as the last one inside, with no cap on the share); the first try runs out
     # of its budget.
-    monkeypatch.setattr(search, '_SMALL_TREE', 0)
-    monkeypatch.setattr(search, '_NEAR_GAP', 0.0)
+    monkeypatch.setattr(verification, '_SMALL_TREE', 0)
+    monkeypatch.setattr(verification, '_NEAR_GAP', 0.0)
     monkeypatch.setattr(ladder, '_WINDOW_POWER', (0.0, 0.0))
     monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', math.inf)
     attempt = TreeKnapsack._attempt
@@ -723,8 +723,7 @@ def test_deadline_during_solve(monkeypatch, checks):
                         ('relevance', 0.5 * math.fsum(core.gain))):
         exact = solver.solve(form, bound)
         calls = iter(range(10 ** 9))
-        monkeypatch.setattr(search.time, 'monotonic',
-                            lambda: 0.0 if next(calls) < checks else 2.0)
+        monkeypatch.setattr(time, 'monotonic', lambda: 0.0 if next(calls) < checks else 2.0)
         result = solver.solve(form, bound, deadline=1.0)
         monkeypatch.undo()
         if result.optimal:
