@@ -111,11 +111,6 @@ class Ladder:
         self._last_given = False
         self._try_only = try_only
 
-    @property
-    def slowest_rung(self) -> float:
-        """Return the seconds of the slowest rung that found nothing, 0 if none."""
-        return max((seconds for _, seconds in self._rungs), default=0.0)
-
     def next_step(self, running: Sequence[Step] = ()) -> Step | None:
         """Return the next step, given the steps still running; None after the last."""
         if self._last_given:

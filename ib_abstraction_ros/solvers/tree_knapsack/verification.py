@@ -230,11 +230,12 @@ class Verification:
         On a tree of at most _SMALL_TREE nodes, whose runs cost about their fixed work per
         level whatever the window, the ladder is a try at the incumbent alone, and on a larger
         tree too when the incumbent is within _NEAR_GAP of the bound. With workers, the steps
-        run in as many worker processes at once once a rung is slow (_FORK_SECONDS): the first
-        to find a set has found the optimum, and a rung that finds nothing stops those inside
-        it. top_trees gives each run its top level and assignments. branches are those of the
-        last deepening (None: none is made); a deepening that changes anything is returned, to
-        start again.
+        run in as many worker processes at once once a rung that ran a DP has taken
+        _FORK_SECONDS (a rung whose enumeration lists no top assignment is a proof at once, and
+        says nothing of the DPs' time): the first to find a set has found the optimum, and a
+        rung that finds nothing stops those inside it. top_trees gives each run its top level
+        and assignments. branches are those of the last deepening (None: none is made); a
+        deepening that changes anything is returned, to start again.
         """
         best, best_bound = deepening.best, deepening.proven
         value = best.value(rate)
@@ -242,16 +243,18 @@ class Verification:
         try_only = top_trees.pool is not None and (self._small_tree() or near)
         ladder = Ladder(best_bound, value, rate, rel_gap, try_only)
         width = self._workers if self._tree.n <= _FORK_NODES else 1
+        slowest_run = 0.0        # the slowest rung that ran a DP and found nothing
         with Workers(lambda step: self._counted_step(objective, top_trees, budget, rate,
                                                      step)) as workers:
             while True:
-                if workers.running or (width > 1 and ladder.slowest_rung >= _FORK_SECONDS):
+                if workers.running or (width > 1 and slowest_run >= _FORK_SECONDS):
                     finished = self._in_workers(objective, ladder, workers, width)
                 else:
                     step, started = ladder.next_step(), time.monotonic()
-                    solution = self._step(objective, top_trees, budget, rate, step)
-                    finished = [(step, solution, time.monotonic() - started)]
-                for step, solution, seconds in finished:
+                    solution, dp_runs = self._counted_step(objective, top_trees, budget, rate,
+                                                           step)
+                    finished = [(step, solution, time.monotonic() - started, dp_runs)]
+                for step, solution, seconds, dp_runs in finished:
                     if step.at_incumbent:
                         ladder.tried(seconds, ran_out=solution is False)
                     if solution is False:
@@ -266,6 +269,8 @@ class Verification:
                     if ladder.ends(step):
                         return best.chosen, value, step.threshold
                     ladder.failed(step, seconds)
+                    if dp_runs:
+                        slowest_run = max(slowest_run, seconds)
                     for other in workers.running:
                         # A rung inside would find nothing either; one far out is too slow.
                         if ((not other.at_incumbent and other.window < step.window)
@@ -283,9 +288,11 @@ class Verification:
                             return deeper
 
     def _in_workers(self, objective: Objective, ladder: Ladder, workers: Workers,
-                    width: int) -> list[tuple[Step, Solution | None | bool, float]]:
+                    width: int) -> list[tuple[Step, Solution | None | bool, float, int]]:
         """
         Start the ladder's next steps in workers, up to width, and return those that finish.
+
+        Each is returned with its result, its seconds and the DPs it ran.
 
         A worker's error, Timeout at the solve's deadline included, is raised here.
         """
@@ -303,7 +310,7 @@ class Verification:
                 raise result
             solution, dp_runs = result
             self.stats['dp_runs'] += dp_runs
-            finished.append((step, solution, seconds))
+            finished.append((step, solution, seconds, dp_runs))
         return finished
 
     def _counted_step(self, objective: Objective, top_trees: TopTrees, budget: float,
