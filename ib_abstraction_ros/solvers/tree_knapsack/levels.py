@@ -21,9 +21,10 @@ _TABLE_ROWS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
 # A cost is on the lattice if within _LATTICE_SLACK of its size from a multiple of the unit;
-# the lattice's keys stay below _LATTICE_KEYS in all, so their sums are exact doubles.
+# the lattice's keys stay below _LATTICE_KEYS in all, so that every sum of them is a 32-bit
+# integer (and an exact double).
 _LATTICE_SLACK = 1e-12
-_LATTICE_KEYS = 2.0 ** 52
+_LATTICE_KEYS = 2.0 ** 31
 
 
 def cost_lattice(cost: np.ndarray) -> np.ndarray:

@@ -265,8 +265,9 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
     first among equals; the slots filled, in key order, are the candidates of the staircase.
     The segments go in groups of about _PAIR_CHUNK pairs and slots.
     """
-    acc_keys = np.nan_to_num(acc_key).astype(np.int64)
-    child_keys = np.nan_to_num(child_key).astype(np.int64)
+    # Pair-sized arrays in 32 bits: a group holds under 2^31 pairs, slots and points.
+    acc_keys = np.nan_to_num(acc_key).astype(np.int32)
+    child_keys = np.nan_to_num(child_key).astype(np.int32)
     acc_first, child_first = acc_keys[acc_offset], child_keys[child_offset]
     slots = (acc_keys[acc_offset + acc_length - 1] - acc_first
              + child_keys[child_offset + child_length - 1] - child_first + 1)
@@ -277,13 +278,17 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         rows = ragged_range(acc_offset[members], acc_length[members])
         row_segment = np.repeat(np.arange(members.size), acc_length[members])
         width = child_length[members][row_segment]
+        row_start = np.cumsum(width) - width
+        # Row by row, the pairs of each accumulated point with every child point.
         row_slot = ((base - acc_first[members] - child_first[members])[row_segment]
-                    + acc_keys[rows])
-        pair_row = np.repeat(np.arange(rows.size), width)
-        acc_point = rows[pair_row]
-        child_point = ragged_range(child_offset[members][row_segment], width)
-        slot = row_slot[pair_row] + child_keys[child_point]
-        pair_gain = acc_gain[acc_point] + child_gain[child_point]
+                    + acc_keys[rows]).astype(np.int32)
+        child_point = np.repeat((child_offset[members][row_segment] - row_start)
+                                .astype(np.int32), width)
+        child_point += np.arange(child_point.size, dtype=np.int32)
+        slot = np.repeat(row_slot, width)
+        slot += child_keys[child_point]
+        pair_gain = np.repeat(acc_gain[rows], width)
+        pair_gain += child_gain[child_point]
         best = np.full(int(base[-1] + slots[members[-1]]), -np.inf)
         np.maximum.at(best, slot, pair_gain)
         top = np.flatnonzero(pair_gain == best[slot])
@@ -292,7 +297,8 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         filled = np.flatnonzero(first < slot.size)
         pair = first[filled]
         segment = members[np.searchsorted(base, filled, side='right') - 1]
-        acc_point, child_point = acc_point[pair], child_point[pair]
+        acc_point = rows[np.searchsorted(row_start, pair, side='right') - 1]
+        child_point = child_point[pair].astype(np.int64)
         c = acc_cost[acc_point] + child_cost[child_point]
         g = pair_gain[pair]
         # The slots are in key order per segment: a slot is on the staircase if it gains more
