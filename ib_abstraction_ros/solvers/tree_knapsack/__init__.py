@@ -71,9 +71,10 @@ The algorithm:
    its threshold. On a large tree a rung that finds nothing deepens the top tree again, at
    thresholds from the bound it proved towards the incumbent, its enumerations given about
    the rung's time; a deepening that tightens the bound starts the ladder again from there.
-   With workers, once a rung takes 50 ms the rungs run in forked worker processes, as many at
-   once: each next one a step beyond the widest running, the first to find a set ends the
-   solve (it has found the optimum), and one that finds nothing stops those inside it.
+   With workers, once a rung that ran a DP takes 50 ms the rungs run in forked worker
+   processes, as many at once: each next one a step beyond the widest running, the first to
+   find a set ends the solve (it has found the optimum), and one that finds nothing stops
+   those inside it.
 
 Back-pointers are kept per level and round, so the chosen set is rebuilt top-down, vectorised.
 
