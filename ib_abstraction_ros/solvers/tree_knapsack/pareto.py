@@ -189,10 +189,11 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
                         (np.flatnonzero(~on_lattice), block_pairs)):
         if rows.size == 0:
             continue
+        rows_screen = None if screen is None else (screen[0], screen[1][rows])
         for segment, acc_point, child_point, c, g in merge(
-                objective, screen and (screen[0], screen[1][rows]), acc_offset[rows],
-                acc_length[rows], acc_cost, acc_gain, acc_key, child_offset[rows],
-                child_length[rows], child_cost, child_gain, child_key):
+                objective, rows_screen, acc_offset[rows], acc_length[rows], acc_cost, acc_gain,
+                acc_key, child_offset[rows], child_length[rows], child_cost, child_gain,
+                child_key):
             nodes = merging[rows[segment]]
             selected = np.flatnonzero(objective.keep(c + node_cost[nodes], g + node_gain[nodes],
                                                      outside, forced_cost, nodes))
