@@ -225,12 +225,11 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         gain[taken] += tree.gain[node]
         roots_value[branched] -= q_plus[node]
         roots_value[taken] += children[index]
-        if best_only:
+        if best_only and cost.size:
             if source is not None:
                 pending = pending[source]
             pending[branched] -= q_plus[node]
             pending[taken] += top_children[index]
-        if best_only and cost.size:
             # The bounds of the new branches: as they are from the branching, completed with
             # their open top nodes left anew; the threshold rises to the best completed one.
             old_row = np.arange(is_open.size) if source is None else source
