@@ -115,8 +115,11 @@ def check(cost, gain, parent, sets, form, bound, workers=1):
     g = math.fsum(gain[chosen])
     assert result.value == (g if form == 'rate' else c)
     key = (g, -c) if form == 'rate' else (-c, g)
-    for got, want in zip(key, expected):
-        assert abs(got - want) <= REL * max(1.0, abs(want))
+    # The objective is the optimum's; its tie break (the cost, or the gain) no worse. Merged by
+    # key, sets whose costs differ by rounding only tie, and the one of more gain wins.
+    (got, got_tie), (want, want_tie) = key, expected
+    assert abs(got - want) <= REL * max(1.0, abs(want))
+    assert got_tie >= want_tie - REL * max(1.0, abs(want_tie))
     assert all(not chosen[i] or chosen[parent[i]] for i in range(1, len(parent)))
     assert (c <= bound) if form == 'rate' else (g >= bound)
     # No chosen node has a chosen subtree of total gain exactly 0.
@@ -218,6 +221,34 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
 
 
 @pytest.mark.parametrize('seed', range(3))
+def test_padded_quadtree_cores_match_brute_force(monkeypatch, seed):
+    # Under the uniform prior the nodes that touch the padding are off the lattice by a few
+    # offsets: their frontiers merge by key on shifted lattices, against brute force.
+    merge_by_key_whenever(monkeypatch)
+    classes = []
+
+    def recorded(objective, screen, grid, *frontiers):
+        classes.append(int(grid.classes.max()))
+        return lattice_pairs(objective, screen, grid, *frontiers)
+
+    lattice_pairs = pareto.lattice_pairs
+    monkeypatch.setattr(pareto, 'lattice_pairs', recorded)
+    rng = np.random.default_rng(600 + seed)
+    for shape in ((5, 7), (6, 6), (7, 8), (3, 5), (8, 6), (7, 7)):
+        p = rng.random(shape)
+        p[rng.random(shape) < 0.3] = 0.5
+        core = informative_core(QuadTree.from_grid(p))
+        assert levels.Tree(core.cost, core.gain, core.parent).cost_unit is not None
+        sets = closed_sets(core.parent)
+        for form in ('rate', 'relevance'):
+            for fraction in (0.05, 0.3, 0.6, 0.95):
+                bound = fraction * (core.cost.sum() if form == 'rate'
+                                    else math.fsum(core.gain))
+                check(core.cost, core.gain, core.parent, sets, form, bound)
+    assert max(classes) > 1
+
+
+@pytest.mark.parametrize('seed', range(3))
 def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
     # Every merge's grid taken a few pairs at a time and cut down to single pairs, and the
     # Lagrangian tables and the bounds done a few nodes at a time.
@@ -280,38 +311,44 @@ def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force(monke
     assert any(reruns)
 
 
-def staircases(rng, nseg, longest, unit=0.0):
+def staircases(rng, nseg, longest, unit=0.0, shifted=None):
     """
     Return ragged frontiers sorted by cost with non-decreasing gains, ties included.
 
-    With a unit, the costs are multiples of it (exact in binary), with gains tied at some.
+    With a unit, the costs are multiples of it (exact in binary), with gains tied at some; in
+    the segments shifted, each point is off the lattice by 0, 1/4 or 5/8 of the unit.
     """
     lens = rng.integers(1, longest + 1, nseg)
     c, g = [], []
-    for n in lens:
+    for segment, n in enumerate(lens):
         if unit:
             step_c = rng.integers(0, 4, n) * unit
             step_g = rng.integers(0, 3, n) / 2
         else:
             step_c = rng.random(n) * (rng.random(n) < 0.8) / n
             step_g = rng.random(n) * (rng.random(n) < 0.8)
-        c.append(np.cumsum(step_c))
+        cost = np.cumsum(step_c)
+        if shifted is not None and shifted[segment]:
+            cost = np.sort(cost + rng.choice([0.0, 0.25, 0.625], n) * unit)
+        c.append(cost)
         g.append(np.cumsum(step_g) / n)
     return np.cumsum(lens) - lens, lens, np.concatenate(c), np.concatenate(g)
 
 
-def lattice_keys(offset, length, cost, unit, on):
-    """Return the keys of the points, NaN in the segments not on the lattice."""
-    keys = cost / unit if unit else np.full(cost.size, np.nan)
-    keys[np.repeat(~on, length)] = np.nan
-    return keys
+def slot_spread(offset, length, cost, unit):
+    """Return per segment its least and greatest key and its distinct offsets."""
+    keys = np.rint(cost / unit)
+    spans = [(keys[o:o + n].min(), keys[o:o + n].max(),
+              np.unique(cost[o:o + n] - keys[o:o + n] * unit).size)
+             for o, n in zip(offset, length)]
+    return np.array(spans).T
 
 
-@pytest.mark.parametrize('lattice', ['off', 'on', 'mixed'])
+@pytest.mark.parametrize('lattice', ['off', 'on', 'shifted'])
 @pytest.mark.parametrize('seed', range(6))
 def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
     # The merge, block-refined and by key, against every pair made, Pareto-filtered and kept
-    # by the bounds; in 'mixed', some segments off the lattice.
+    # by the bounds; in 'shifted', some segments' points off the lattice by a few offsets.
     merge_by_key_whenever(monkeypatch)
     rng = np.random.default_rng(300 + seed)
     nseg = int(rng.integers(1, 6))
@@ -320,15 +357,23 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
     lams = bounds.coarse_grid(tree)
     q_plus, outside = tree.lagrangian(lams)
     P = np.arange(nseg)
-    unit = 0.0 if lattice == 'off' else 2.0 ** -7
-    a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60, unit)
-    b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60, unit)
-    on = rng.random(nseg) < 0.5 if lattice == 'mixed' else np.ones(nseg, bool)
-    acc_key = lattice_keys(a_off, a_len, acc_c, unit, on)
-    ch_key = lattice_keys(b_off, b_len, ch_c, unit, on)
-    expected_on = np.zeros(nseg, bool) if lattice == 'off' else on
-    assert np.array_equal(pareto.lattice_segments(a_off, a_len, acc_key, b_off, b_len, ch_key),
-                          expected_on)
+    unit = None if lattice == 'off' else 2.0 ** -7
+    shifted = rng.random(nseg) < 0.6 if lattice == 'shifted' else None
+    a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60, unit or 0.0, shifted)
+    b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60, unit or 0.0, shifted)
+    acc_key = np.rint(acc_c / unit) if unit else np.zeros(acc_c.size)
+    ch_key = np.rint(ch_c / unit) if unit else np.zeros(ch_c.size)
+    if unit:
+        # Merged by key: the segments whose class pairs and keys make few slots per pair.
+        a_first, a_last, a_classes = slot_spread(a_off, a_len, acc_c, unit)
+        b_first, b_last, b_classes = slot_spread(b_off, b_len, ch_c, unit)
+        slots = a_classes * b_classes * (a_last - a_first + b_last - b_first + 1)
+        expected = np.flatnonzero(slots <= pareto._LATTICE_SPREAD * a_len * b_len)
+        grid = pareto.key_grid(a_off, a_len, acc_c, acc_key, b_off, b_len, ch_c, ch_key, unit,
+                               2.0 ** -40)
+        assert np.array_equal(grid.rows if grid else [], expected)
+        if lattice == 'shifted':
+            assert np.array_equal(grid.classes, (a_classes * b_classes)[expected])
     a_seg = np.repeat(P, a_len)
     rows = np.repeat(np.arange(a_seg.size), b_len[a_seg])
     seg = a_seg[rows]
@@ -342,7 +387,8 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
         fc = np.zeros(nseg)
         scores = ctx.score(c + tree.cost[seg], g + tree.gain[seg], outside, fc, seg)
         finite = scores[np.isfinite(scores)]
-        thresholds = [None] + [float(np.quantile(finite, q)) for q in (0.2, 0.6, 0.95)]
+        thresholds = [None] + [float(np.quantile(finite, q)) if finite.size else None
+                               for q in (0.2, 0.6, 0.95)]
         for thr, cost_bin in zip(thresholds * 2, [0.0] * 4 + [0.03 * c.max()] * 4):
             ctx.threshold, ctx.cost_bin = thr, cost_bin
             sel = pareto.segment_pareto(seg, c, g)
@@ -357,7 +403,8 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
                                np.int64)
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
             got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, acc_key, b_off, b_len,
-                                     ch_c, ch_g, ch_key, tree.cost, tree.gain, outside, fc)
+                                     ch_c, ch_g, ch_key, tree.cost, tree.gain, outside, fc,
+                                     unit)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
 

@@ -45,10 +45,11 @@ The algorithm:
    frontiers are merged by refining their grid of pairs in blocks: a block goes whole when a
    pair already made dominates its cheapest corner or its best corner misses the bound of one
    multiplier, linear in the pair; pairs are made only in the small blocks left. Under a
-   uniform prior a node wholly inside the map costs a multiple of the smallest nodes' cost, so
-   where both frontiers of a node are on that lattice (no node touching the padding), every
-   pair is made and each cost key keeps its pair of most gain: about 4x faster than blocks on
-   grids of hundreds to thousands of pairs per node. Pairs of one key differ in cost by
+   uniform prior a node wholly inside the map costs a multiple of the smallest nodes' cost,
+   and a node that touches the padding is off that lattice by one of a few offsets. Where a
+   node's pairs fall on few slots (a cost key on one of the lattices shifted by the offsets),
+   every pair is made and each slot keeps its pair of most gain: about 3x faster than blocks
+   on grids of hundreds to millions of pairs per node. Pairs of one slot differ in cost by
    rounding only; should the root's best point fail the budget for it, the DP runs again
    block by block. At a
    threshold, each finished level tightens the values above it: a set that reaches the
@@ -113,10 +114,13 @@ staircase
     merge keeps the staircase of the pairs it has made so far, to drop the blocks it beats.
 segment
     The points of one node in a ragged array of many nodes' points.
-cost lattice, cost key
-    The multiples of the most common positive cost (``Tree.cost_key``: a node's cost in those
-    units, NaN for the nodes that are not on it, those touching the padding); a point's key is
-    the sum of its nodes'. A segment on the lattice is merged by key.
+cost lattice, cost key, offset class, slot
+    The multiples of the most common positive cost, its unit (``Tree.cost_unit``); a node's
+    key is its cost in units, rounded (``Tree.cost_key``), and a point's key the sum of its
+    nodes'. A point's offset is its cost less its key's: 0 on the lattice, and one of a few
+    values for the points with nodes that touch the padding. The points of a segment with one
+    offset form an offset class; a pair's slot is its two points' classes and its key. A
+    segment whose pairs fall on few slots is merged by key.
 round
     A level's merges: round r merges the child r of every node with more than r children.
 threshold run

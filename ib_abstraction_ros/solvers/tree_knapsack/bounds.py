@@ -67,7 +67,7 @@ class Objective:
         If > 0, heuristic mode: a merge keeps, per node, only the point of most gain in each
         cost bin ``[k cost_bin, (k + 1) cost_bin)`` (:func:`.pareto.best_per_bin`).
     lattice : bool
-        Whether the DP merges the frontiers on the cost lattice by key
+        Whether the DP merges the frontiers on the cost lattice by key, if the tree has one
         (:func:`.pareto.lattice_pairs`); False merges them block by block only.
     cost_cap, gain_floor : float
         The budget with the rounding slack of plainly summed points.

@@ -57,7 +57,7 @@ class LevelFrontier:
     """
     The frontiers of the active nodes of a level, ragged per node and sorted by cost.
 
-    key is each point's cost in lattice units (``Tree.cost_key``), NaN off the lattice.
+    key is each point's cost in lattice units, rounded: the sum of its nodes' ``Tree.cost_key``.
     """
 
     nodes: np.ndarray
@@ -176,7 +176,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
     """
     tree = objective.tree
     cost, gain = tree.cost, tree.gain
-    cost_key = tree.cost_key if objective.lattice else np.full(tree.n, np.nan)
+    cost_key, unit = tree.cost_key, tree.cost_unit if objective.lattice else None
     forced = assignment.forced
     levels = active_levels(tree, assignment.active)
     tightened = (TightenedValues(objective, assignment, levels)
@@ -231,7 +231,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
                         objective, merging, acc_offset[merging], acc_length[merging],
                         acc_cost, acc_gain, acc_key, below.offset[child], below.length[child],
                         below.cost, below.gain, below.key, node_cost, node_gain, outside,
-                        forced_cost)
+                        forced_cost, unit)
                 new_length = np.bincount(segment, minlength=merging.size)
                 acc_offset = np.zeros(count, np.int64)
                 acc_offset[merging] = np.cumsum(new_length) - new_length

@@ -20,34 +20,40 @@ import numpy as np
 _TABLE_ROWS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
-# A cost is on the lattice if within _LATTICE_SLACK of its size from a multiple of the unit;
-# the lattice's keys stay below _LATTICE_KEYS in all, so that every sum of them is a 32-bit
-# integer (and an exact double).
-_LATTICE_SLACK = 1e-12
+# The lattice's keys stay below _LATTICE_KEYS in all, so that every sum of them is a 32-bit
+# integer (and an exact double). There is a lattice if the positive costs' offsets from it, in
+# multiples of _OFFSET_STEP units, take at most _LATTICE_OFFSETS values: under a uniform prior
+# 17 on the nav2 warehouse, 14 on depot, 1 on a map of 2^L x 2^L cells; under any other prior,
+# about as many as the nodes.
 _LATTICE_KEYS = 2.0 ** 31
+_OFFSET_STEP = 2.0 ** -20
+_LATTICE_OFFSETS = 64
 
 
-def cost_lattice(cost: np.ndarray) -> np.ndarray:
+def cost_lattice(cost: np.ndarray) -> tuple[float | None, np.ndarray]:
     """
-    Return each cost in units of the most common positive cost, NaN if not a multiple of it.
+    Return the unit of the cost lattice, the most common positive cost, and each cost's key.
 
     Under a uniform prior a quadtree node wholly inside the map costs a multiple of the cost of
-    its smallest nodes, so sums of such costs fall on few keys; the nodes that touch the padding
-    are off the lattice. Within _LATTICE_SLACK of their size, costs that are multiples of the
-    unit only up to rounding are on it.
+    its smallest nodes, so sums of such costs fall on few keys. A node's key is its cost in
+    units, rounded to the nearest integer: the nodes that touch the padding are off the lattice
+    by an offset, and their sums fall on few lattices shifted by the offsets. The unit is None,
+    and the keys 0, when there is no positive cost, when the costs have more than
+    _LATTICE_OFFSETS offsets from the lattice (a prior that is not uniform) or when the keys
+    would not stay 32-bit.
     """
+    keys = np.zeros(cost.size)
     positive = cost[cost > 0]
-    keys = np.full(cost.size, np.nan)
     if positive.size == 0:
-        keys[:] = 0.0
-        return keys
+        return None, keys
     values, counts = np.unique(positive, return_counts=True)
-    scaled = cost / values[np.argmax(counts)]
+    unit = float(values[np.argmax(counts)])
+    scaled = cost / unit
     rounded = np.rint(scaled)
-    on = np.abs(scaled - rounded) <= _LATTICE_SLACK * np.maximum(rounded, 1.0)
-    if rounded[on].sum() < _LATTICE_KEYS:
-        keys[on] = rounded[on]
-    return keys
+    offsets = np.unique(np.rint((scaled - rounded) / _OFFSET_STEP))
+    if offsets.size > _LATTICE_OFFSETS or rounded.sum() >= _LATTICE_KEYS:
+        return None, keys
+    return unit, rounded
 
 
 class Tree:
@@ -71,8 +77,10 @@ class Tree:
         The nodes of each level, in index order.
     ancestor_cost : numpy.ndarray
         The total cost of each node's proper ancestors.
+    cost_unit : float or None
+        The unit of the cost lattice (:func:`cost_lattice`); None if there is none.
     cost_key : numpy.ndarray
-        Each node's cost in units of the cost lattice (:func:`cost_lattice`), NaN off it.
+        Each node's cost in that unit, rounded to an integer.
 
     """
 
@@ -98,7 +106,7 @@ class Tree:
             parents = parent[nodes]
             ancestor_cost[nodes] = ancestor_cost[parents] + self.cost[parents]
         self.ancestor_cost = ancestor_cost
-        self.cost_key = cost_lattice(self.cost)
+        self.cost_unit, self.cost_key = cost_lattice(self.cost)
         self._cache = {}
         self._tables = {}
 

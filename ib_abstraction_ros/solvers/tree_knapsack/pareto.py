@@ -15,7 +15,7 @@
 
 """Pareto staircases of subtree frontiers, and the merge of two frontiers: by blocks or by key."""
 
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import numpy as np
 
@@ -26,14 +26,17 @@ _PAIR_CHUNK = 1 << 20
 _LEAF_PAIRS = 16
 # Grids of at most this many pairs are made whole: refining them costs more than it saves.
 _DIRECT_PAIRS = 1 << 16
-# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD keys each and number
+# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD slots each and number
 # from _LATTICE_PAIRS[0] to [1], and the segments of a merge that qualify have
-# _LATTICE_LEAST pairs in all: below, the fixed work costs more than blocks (which also win on
-# the largest grids, whose staircases are short), measured on the nav2 warehouse and a 2048 x
-# 2048 floor plan. Keys and pairs are merged in groups of about _PAIR_CHUNK.
+# _LATTICE_LEAST pairs in all: below, the fixed work costs more than blocks, measured on the
+# nav2 warehouse and a 2048 x 2048 floor plan; above, a segment's pairs take too much memory
+# at once (about 20 bytes each). Keys and pairs are merged in groups of about _PAIR_CHUNK.
+# Offsets from the lattice are told apart in multiples of _OFFSET_QUANTUM of the cost scale,
+# above the rounding of a sum of costs and below the solver's tolerance (1e-11 of it).
 _LATTICE_SPREAD = 4
-_LATTICE_PAIRS = (8, 1 << 18)
+_LATTICE_PAIRS = (8, 1 << 22)
 _LATTICE_LEAST = 1 << 12
+_OFFSET_QUANTUM = 2.0 ** -40
 # The best pairs the root's last merge makes per accumulated point.
 _ROOT_PAIRS = 8
 # The staircase keys: bits of a double dropped, and where the segment starts (a group of
@@ -157,7 +160,7 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
                 acc_key: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
                 child_cost: np.ndarray, child_gain: np.ndarray, child_key: np.ndarray,
                 node_cost: np.ndarray, node_gain: np.ndarray, outside: np.ndarray,
-                forced_cost: np.ndarray) -> MergedPoints:
+                forced_cost: np.ndarray, unit: float | None) -> MergedPoints:
     """
     Merge one child into the accumulated frontiers of the nodes merging: the kept pairs.
 
@@ -166,8 +169,8 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
     Pareto staircase and passes the bounds, and in a coarse run (``objective.cost_bin``) if
     it is the best of its cost bin. acc_key and child_key are the points' costs in lattice
-    units (NaN off the lattice): a segment whose points are all on it, over few keys for its
-    pairs, is merged by key (:func:`lattice_pairs`), the others block by block
+    units of size unit (None: no lattice), rounded: a segment whose pairs fall on few keys is
+    merged by key (:func:`key_grid`, :func:`lattice_pairs`), the others block by block
     (:func:`block_pairs`). Equal pairs resolve the same way in both: the first in row-major
     order wins.
     """
@@ -182,18 +185,29 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
         else:
             floor = objective.budget - lam * objective.threshold - own - slack
         screen = lam, floor
+    grid = None
+    if unit is not None:
+        grid = key_grid(acc_offset, acc_length, acc_cost, acc_key, child_offset, child_length,
+                        child_cost, child_key, unit, _OFFSET_QUANTUM * objective.cost_scale)
+
+    def rows_screen(rows: np.ndarray) -> tuple[float, np.ndarray] | None:
+        return None if screen is None else (screen[0], screen[1][rows])
+    by_key = np.zeros(merging.size, bool)
+    merged = []
+    if grid is not None:
+        by_key[grid.rows] = True
+        merged.append((grid.rows, lattice_pairs(
+            objective, rows_screen(grid.rows), grid, acc_offset[grid.rows],
+            acc_length[grid.rows], acc_cost, acc_gain, acc_key, child_offset[grid.rows],
+            child_length[grid.rows], child_cost, child_gain, child_key)))
+    rows = np.flatnonzero(~by_key)
+    if rows.size:
+        merged.append((rows, block_pairs(
+            objective, rows_screen(rows), acc_offset[rows], acc_length[rows], acc_cost,
+            acc_gain, child_offset[rows], child_length[rows], child_cost, child_gain)))
     parts = []
-    on_lattice = lattice_segments(acc_offset, acc_length, acc_key, child_offset, child_length,
-                                  child_key)
-    for rows, merge in ((np.flatnonzero(on_lattice), lattice_pairs),
-                        (np.flatnonzero(~on_lattice), block_pairs)):
-        if rows.size == 0:
-            continue
-        rows_screen = None if screen is None else (screen[0], screen[1][rows])
-        for segment, acc_point, child_point, c, g in merge(
-                objective, rows_screen, acc_offset[rows], acc_length[rows], acc_cost, acc_gain,
-                acc_key, child_offset[rows], child_length[rows], child_cost, child_gain,
-                child_key):
+    for rows, pairs in merged:
+        for segment, acc_point, child_point, c, g in pairs:
             nodes = merging[rows[segment]]
             selected = np.flatnonzero(objective.keep(c + node_cost[nodes], g + node_gain[nodes],
                                                      outside, forced_cost, nodes))
@@ -220,58 +234,138 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     return segment, acc_point, child_point, c, g
 
 
-def lattice_segments(acc_offset: np.ndarray, acc_length: np.ndarray, acc_key: np.ndarray,
-                     child_offset: np.ndarray, child_length: np.ndarray,
-                     child_key: np.ndarray) -> np.ndarray:
+class FrontierKeys(NamedTuple):
     """
-    Return the segments to merge by key: all points on the lattice, and few keys.
+    The keys of some segments of a frontier: their range, and the offsets of their points.
 
-    A segment's pairs fall on at most ``(last - first acc key) + (last - first child key) + 1``
-    keys; it is merged by key if those are at most _LATTICE_SPREAD per pair, its pairs within
-    _LATTICE_PAIRS, and those of the segments merged by key at least _LATTICE_LEAST.
+    Attributes
+    ----------
+    first, last : numpy.ndarray
+        Per segment, its least and greatest key.
+    classes : numpy.ndarray
+        Per segment, its offset classes: its points' distinct offsets from the lattice.
+    point_class : numpy.ndarray
+        Per point of the frontier, its offset class in its segment, 0 outside the segments.
+
     """
-    merged = np.zeros(acc_offset.size, bool)
-    filled = (acc_length > 0) & (child_length > 0)
-    if np.sum(acc_length * child_length) < _LATTICE_LEAST or not filled.any():
-        return merged
-    off_acc = np.concatenate(([0], np.cumsum(np.isnan(acc_key))))
-    off_child = np.concatenate(([0], np.cumsum(np.isnan(child_key))))
-    rows = np.flatnonzero(filled)
-    acc_first, acc_end = acc_offset[rows], acc_offset[rows] + acc_length[rows]
-    child_first, child_end = child_offset[rows], child_offset[rows] + child_length[rows]
-    on = ((off_acc[acc_end] == off_acc[acc_first])
-          & (off_child[child_end] == off_child[child_first]))
-    rows, acc_first, acc_end = rows[on], acc_first[on], acc_end[on]
-    child_first, child_end = child_first[on], child_end[on]
-    slots = (acc_key[acc_end - 1] - acc_key[acc_first]
-             + child_key[child_end - 1] - child_key[child_first] + 1)
-    pairs = acc_length[rows] * child_length[rows]
+
+    first: np.ndarray
+    last: np.ndarray
+    classes: np.ndarray
+    point_class: np.ndarray
+
+
+class KeyGrid(NamedTuple):
+    """
+    The slots of the pairs of the segments merged by key.
+
+    A pair of accumulated class a and child class b whose keys sum to k takes the slot
+    ``(a * child_classes + b) * span + k - acc_first - child_first`` of its segment's.
+
+    Attributes
+    ----------
+    rows : numpy.ndarray
+        The segments merged by key, ascending.
+    acc_first, child_first : numpy.ndarray
+        Per segment, the least key of each frontier.
+    span : numpy.ndarray
+        Per segment, the keys a pair of one class pair may take.
+    child_classes, classes : numpy.ndarray
+        Per segment, the child frontier's offset classes, and the class pairs.
+    acc_class, child_class : numpy.ndarray
+        Per point of each frontier, its offset class (:class:`FrontierKeys`).
+
+    """
+
+    rows: np.ndarray
+    acc_first: np.ndarray
+    child_first: np.ndarray
+    span: np.ndarray
+    child_classes: np.ndarray
+    classes: np.ndarray
+    acc_class: np.ndarray
+    child_class: np.ndarray
+
+
+def frontier_keys(offset: np.ndarray, length: np.ndarray, cost: np.ndarray, key: np.ndarray,
+                  unit: float, quantum: float) -> FrontierKeys:
+    """
+    Return the keys of the (non-empty) segments of a frontier.
+
+    A point's offset is its cost less its key's, in multiples of quantum: points of one offset
+    class whose keys are equal have costs equal but for rounding. In a segment of one class
+    the keys rise with the costs.
+    """
+    points = ragged_range(offset, length)
+    keys = key[points]
+    offsets = np.rint((cost[points] - keys * unit) / quantum).astype(np.int64)
+    starts = np.cumsum(length) - length
+    ends = starts + length - 1
+    changes = np.concatenate(([0], np.cumsum(offsets[1:] != offsets[:-1])))
+    first, last = keys[starts], keys[ends]
+    classes = np.ones(offset.size, np.int64)
+    point_class = np.zeros(cost.size, np.int32)
+    varied = np.flatnonzero(changes[ends] != changes[starts])
+    if varied.size:
+        inside = ragged_range(starts[varied], length[varied])
+        inner_starts = np.cumsum(length[varied]) - length[varied]
+        first[varied] = np.minimum.reduceat(keys[inside], inner_starts)
+        last[varied] = np.maximum.reduceat(keys[inside], inner_starts)
+        segment = np.repeat(np.arange(varied.size), length[varied])
+        order = np.lexsort((offsets[inside], segment))
+        segment, ordered = segment[order], offsets[inside][order]
+        new = np.r_[True, (segment[1:] != segment[:-1]) | (ordered[1:] != ordered[:-1])]
+        counts = np.bincount(segment, weights=new, minlength=varied.size).astype(np.int64)
+        classes[varied] = counts
+        point_class[points[inside[order]]] = (np.cumsum(new) - 1
+                                              - (np.cumsum(counts) - counts)[segment])
+    return FrontierKeys(first, last, classes, point_class)
+
+
+def key_grid(acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
+             acc_key: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
+             child_cost: np.ndarray, child_key: np.ndarray, unit: float,
+             quantum: float) -> KeyGrid | None:
+    """
+    Return the slots of the segments to merge by key, None if there are none.
+
+    A segment's pairs fall on the slots of its class pairs and keys; it is merged by key if
+    those are at most _LATTICE_SPREAD per pair, its pairs within _LATTICE_PAIRS, and those of
+    the segments merged by key at least _LATTICE_LEAST.
+    """
+    pairs = acc_length * child_length
     least, most = _LATTICE_PAIRS
-    by_key = (slots <= _LATTICE_SPREAD * pairs) & (pairs >= least) & (pairs <= most)
-    if pairs[by_key].sum() >= _LATTICE_LEAST:
-        merged[rows[by_key]] = True
-    return merged
+    rows = np.flatnonzero((pairs >= max(least, 1)) & (pairs <= most))
+    if pairs[rows].sum() < _LATTICE_LEAST:
+        return None
+    acc = frontier_keys(acc_offset[rows], acc_length[rows], acc_cost, acc_key, unit, quantum)
+    child = frontier_keys(child_offset[rows], child_length[rows], child_cost, child_key, unit,
+                          quantum)
+    span = (acc.last - acc.first + child.last - child.first + 1).astype(np.int64)
+    classes = acc.classes * child.classes
+    by_key = classes * span <= _LATTICE_SPREAD * pairs[rows]
+    if by_key.sum() == 0 or pairs[rows[by_key]].sum() < _LATTICE_LEAST:
+        return None
+    return KeyGrid(rows[by_key], acc.first[by_key], child.first[by_key], span[by_key],
+                   child.classes[by_key], classes[by_key], acc.point_class, child.point_class)
 
 
 def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
-                  acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
-                  acc_gain: np.ndarray, acc_key: np.ndarray, child_offset: np.ndarray,
-                  child_length: np.ndarray, child_cost: np.ndarray, child_gain: np.ndarray,
-                  child_key: np.ndarray) -> Iterator[MergedPoints]:
+                  grid: KeyGrid, acc_offset: np.ndarray, acc_length: np.ndarray,
+                  acc_cost: np.ndarray, acc_gain: np.ndarray, acc_key: np.ndarray,
+                  child_offset: np.ndarray, child_length: np.ndarray, child_cost: np.ndarray,
+                  child_gain: np.ndarray, child_key: np.ndarray) -> Iterator[MergedPoints]:
     """
-    Yield the staircases of every pair of the segments, merged by cost key.
+    Yield the staircases of every pair of the segments of grid, merged by cost key.
 
-    A segment's pairs fall on the slots of its keys, counted from the sum of its first keys.
-    Every pair is made, in row-major order, and each slot keeps the pair of most gain, the
-    first among equals; the slots filled, in key order, are the candidates of the staircase.
-    The segments go in groups of about _PAIR_CHUNK pairs and slots.
+    A segment's pairs fall on its slots (:class:`KeyGrid`). Every pair is made, in row-major
+    order, and each slot keeps the pair of most gain, the first among equals: the slots filled
+    are the candidates of the staircase, in cost order if the segment has one class pair. The
+    segments go in groups of about _PAIR_CHUNK pairs and slots.
     """
     # Pair-sized arrays in 32 bits: a group holds under 2^31 pairs, slots and points.
-    acc_keys = np.nan_to_num(acc_key).astype(np.int32)
-    child_keys = np.nan_to_num(child_key).astype(np.int32)
-    acc_first, child_first = acc_keys[acc_offset], child_keys[child_offset]
-    slots = (acc_keys[acc_offset + acc_length - 1] - acc_first
-             + child_keys[child_offset + child_length - 1] - child_first + 1)
+    acc_keys, child_keys = acc_key.astype(np.int32), child_key.astype(np.int32)
+    slots = grid.classes * grid.span
     group = np.cumsum(slots + acc_length * child_length) // _PAIR_CHUNK
     for members in np.split(np.arange(acc_offset.size), np.flatnonzero(np.diff(group)) + 1):
         check_deadline(objective.deadline)
@@ -281,13 +375,20 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         width = child_length[members][row_segment]
         row_start = np.cumsum(width) - width
         # Row by row, the pairs of each accumulated point with every child point.
-        row_slot = ((base - acc_first[members] - child_first[members])[row_segment]
+        row_slot = ((base - grid.acc_first[members] - grid.child_first[members])[row_segment]
                     + acc_keys[rows]).astype(np.int32)
+        shifted = bool(np.any(grid.classes[members] > 1))
+        if shifted:
+            class_stride = grid.span[members] * grid.child_classes[members]
+            row_slot += (grid.acc_class[rows] * class_stride[row_segment]).astype(np.int32)
         child_point = np.repeat((child_offset[members][row_segment] - row_start)
                                 .astype(np.int32), width)
         child_point += np.arange(child_point.size, dtype=np.int32)
         slot = np.repeat(row_slot, width)
         slot += child_keys[child_point]
+        if shifted:
+            slot += grid.child_class[child_point] * np.repeat(
+                grid.span[members][row_segment].astype(np.int32), width)
         pair_gain = np.repeat(acc_gain[rows], width)
         pair_gain += child_gain[child_point]
         best = np.full(int(base[-1] + slots[members[-1]]), -np.inf)
@@ -297,16 +398,22 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         np.minimum.at(first, slot[top], top)
         filled = np.flatnonzero(first < slot.size)
         pair = first[filled]
-        segment = members[np.searchsorted(base, filled, side='right') - 1]
-        acc_point = rows[np.searchsorted(row_start, pair, side='right') - 1]
+        if shifted:
+            pair.sort()              # row-major, for the tie breaks of segment_pareto
+        segment = np.searchsorted(row_start, pair, side='right') - 1
+        acc_point = rows[segment]
+        segment = members[row_segment[segment]]
         child_point = child_point[pair].astype(np.int64)
         c = acc_cost[acc_point] + child_cost[child_point]
         g = pair_gain[pair]
-        # The slots are in key order per segment: a slot is on the staircase if it gains more
-        # than every earlier one of its segment.
-        g_rank, g_count = dense_ranks(g)
-        key = segment * g_count + g_rank
-        selected = np.flatnonzero(np.r_[True, key[1:] > np.maximum.accumulate(key)[:-1]])
+        if shifted:
+            selected = segment_pareto(segment, c, g)
+        else:
+            # The slots are in key order per segment: a slot is on the staircase if it gains
+            # more than every earlier one of its segment.
+            g_rank, g_count = dense_ranks(g)
+            key = segment * g_count + g_rank
+            selected = np.flatnonzero(np.r_[True, key[1:] > np.maximum.accumulate(key)[:-1]])
         if screen is not None:
             lam, floor = screen
             selected = selected[g[selected] - lam * c[selected] >= floor[segment[selected]]]
@@ -316,9 +423,8 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
 
 def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
                 acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
-                acc_gain: np.ndarray, acc_key: np.ndarray, child_offset: np.ndarray,
-                child_length: np.ndarray, child_cost: np.ndarray, child_gain: np.ndarray,
-                child_key: np.ndarray) -> Iterator[MergedPoints]:
+                acc_gain: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
+                child_cost: np.ndarray, child_gain: np.ndarray) -> Iterator[MergedPoints]:
     """
     Yield the staircases of the pairs of the segments, block by block, in groups of rows.
 
