@@ -169,7 +169,7 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
     Pareto staircase and passes the bounds, and in a coarse run (``objective.cost_bin``) if
     it is the best of its cost bin. acc_key and child_key are the points' costs in lattice
-    units of size unit (None: no lattice), rounded: a segment whose pairs fall on few keys is
+    units of size unit (None: no lattice), rounded: a segment whose pairs fall on few slots is
     merged by key (:func:`key_grid`, :func:`lattice_pairs`), the others block by block
     (:func:`block_pairs`). Equal pairs resolve the same way in both: the first in row-major
     order wins.
