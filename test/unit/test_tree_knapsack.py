@@ -220,11 +220,15 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
             check(core.cost, core.gain, core.parent, sets, form, bound, workers)
 
 
+@pytest.mark.parametrize('shifted', [True, False])
 @pytest.mark.parametrize('seed', range(3))
-def test_padded_quadtree_cores_match_brute_force(monkeypatch, seed):
+def test_padded_quadtree_cores_match_brute_force(monkeypatch, seed, shifted):
     # Under the uniform prior the nodes that touch the padding are off the lattice by a few
-    # offsets: their frontiers merge by key on shifted lattices, against brute force.
+    # offsets: their frontiers merge by key on shifted lattices, against brute force; with too
+    # many of them for their shifts, they have no key, and their frontiers go by blocks.
     merge_by_key_whenever(monkeypatch)
+    if not shifted:
+        monkeypatch.setattr(levels, '_SHIFTED_NODES', 0)
     classes = []
 
     def recorded(objective, screen, grid, *frontiers):
@@ -245,7 +249,26 @@ def test_padded_quadtree_cores_match_brute_force(monkeypatch, seed):
                 bound = fraction * (core.cost.sum() if form == 'rate'
                                     else math.fsum(core.gain))
                 check(core.cost, core.gain, core.parent, sets, form, bound)
-    assert max(classes) > 1
+    assert max(classes) > 1 if shifted else max(classes) == 1
+
+
+def test_near_twin_costs_off_the_lattice_match_brute_force(monkeypatch):
+    # Two pairs of nodes off the lattice whose offsets differ by under 1e-12 of the total cost:
+    # told apart by their shifts, the set at the budget, which takes the cheaper twins, is
+    # found; kept in one slot with the dearer twins, it was lost.
+    merge_by_key_whenever(monkeypatch)
+    parent = np.array([-1, 0, 1, 2, 2, 1, 5, 5])
+    gain = np.array([0, 0, 10, 1, 1.01, 0.1, 5, 5.01])
+    total = 6.2
+    for _ in range(2):
+        step = 2.0 ** -40 * total
+        low = (round(0.3 / step) - 0.48) * step
+        high = (round(0.3 / step) + 0.48) * step
+        cost = np.array([1, 1, 1, low, low + 0.95 * step, 1, 1 - high,
+                         1 - high + 0.95 * step])
+        total = cost.sum()
+    sets = closed_sets(parent)
+    check(cost, gain, parent, sets, 'rate', math.fsum(cost[[0, 1, 2, 3, 5, 6]]))
 
 
 @pytest.mark.parametrize('seed', range(3))
@@ -316,7 +339,7 @@ def staircases(rng, nseg, longest, unit=0.0, shifted=None):
     Return ragged frontiers sorted by cost with non-decreasing gains, ties included.
 
     With a unit, the costs are multiples of it (exact in binary), with gains tied at some; in
-    the segments shifted, each point is off the lattice by 0, 1/4 or 5/8 of the unit.
+    the segments shifted, each point is off the lattice by 0, 2^-34, 1/4 or 5/8 of the unit.
     """
     lens = rng.integers(1, longest + 1, nseg)
     c, g = [], []
@@ -329,10 +352,16 @@ def staircases(rng, nseg, longest, unit=0.0, shifted=None):
             step_g = rng.random(n) * (rng.random(n) < 0.8)
         cost = np.cumsum(step_c)
         if shifted is not None and shifted[segment]:
-            cost = np.sort(cost + rng.choice([0.0, 0.25, 0.625], n) * unit)
+            cost = np.sort(cost + rng.choice([0.0, 2.0 ** -34, 0.25, 0.625], n) * unit)
         c.append(cost)
         g.append(np.cumsum(step_g) / n)
     return np.cumsum(lens) - lens, lens, np.concatenate(c), np.concatenate(g)
+
+
+def lattice_of(cost, unit):
+    """Return the keys of exactly summed costs, and their shifts in 2^-50 (exact here)."""
+    keys = np.rint(cost / unit)
+    return keys, np.rint((cost - keys * unit) * 2.0 ** 50).astype(np.int64)
 
 
 def slot_spread(offset, length, cost, unit):
@@ -361,16 +390,16 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
     shifted = rng.random(nseg) < 0.6 if lattice == 'shifted' else None
     a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60, unit or 0.0, shifted)
     b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60, unit or 0.0, shifted)
-    acc_key = np.rint(acc_c / unit) if unit else np.zeros(acc_c.size)
-    ch_key = np.rint(ch_c / unit) if unit else np.zeros(ch_c.size)
+    acc_key, acc_shift = lattice_of(acc_c, unit or 1.0)
+    ch_key, ch_shift = lattice_of(ch_c, unit or 1.0)
     if unit:
         # Merged by key: the segments whose class pairs and keys make few slots per pair.
         a_first, a_last, a_classes = slot_spread(a_off, a_len, acc_c, unit)
         b_first, b_last, b_classes = slot_spread(b_off, b_len, ch_c, unit)
         slots = a_classes * b_classes * (a_last - a_first + b_last - b_first + 1)
         expected = np.flatnonzero(slots <= pareto._LATTICE_SPREAD * a_len * b_len)
-        grid = pareto.key_grid(a_off, a_len, acc_c, acc_key, b_off, b_len, ch_c, ch_key, unit,
-                               2.0 ** -40)
+        grid = pareto.key_grid(a_off, a_len, acc_key, acc_shift, b_off, b_len, ch_key,
+                               ch_shift)
         assert np.array_equal(grid.rows if grid else [], expected)
         if lattice == 'shifted':
             assert np.array_equal(grid.classes, (a_classes * b_classes)[expected])
@@ -402,9 +431,9 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
                 sel = np.array(sorted(best.values(), key=lambda index: (seg[index], c[index])),
                                np.int64)
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
-            got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, acc_key, b_off, b_len,
-                                     ch_c, ch_g, ch_key, tree.cost, tree.gain, outside, fc,
-                                     unit)
+            got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, acc_key, acc_shift,
+                                     b_off, b_len, ch_c, ch_g, ch_key, ch_shift, tree.cost,
+                                     tree.gain, outside, fc, unit is not None)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
 

@@ -114,13 +114,14 @@ staircase
     merge keeps the staircase of the pairs it has made so far, to drop the blocks it beats.
 segment
     The points of one node in a ragged array of many nodes' points.
-cost lattice, cost key, offset class, slot
+cost lattice, cost key, shift, offset class, slot
     The multiples of the most common positive cost, its unit (``Tree.cost_unit``); a node's
-    key is its cost in units, rounded (``Tree.cost_key``), and a point's key the sum of its
-    nodes'. A point's offset is its cost less its key's: 0 on the lattice, and one of a few
-    values for the points with nodes that touch the padding. The points of a segment with one
-    offset form an offset class; a pair's slot is its two points' classes and its key. A
-    segment whose pairs fall on few slots is merged by key.
+    key is its cost in units, rounded (``Tree.cost_key``), and its shift its cost less its
+    key's, an integer number of 2^-48 of the total cost (``Tree.cost_shift``): 0 on the
+    lattice, one of a few values for the nodes that touch the padding. A point's key and shift
+    are the sums of its nodes'. The points of a segment with one shift form an offset class; a
+    pair's slot is its two points' classes and its key. A segment whose pairs fall on few
+    slots is merged by key.
 round
     A level's merges: round r merges the child r of every node with more than r children.
 threshold run

@@ -50,6 +50,7 @@ class MergeRound:
     cost: np.ndarray
     gain: np.ndarray
     key: np.ndarray
+    shift: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +58,8 @@ class LevelFrontier:
     """
     The frontiers of the active nodes of a level, ragged per node and sorted by cost.
 
-    key is each point's cost in lattice units, rounded: the sum of its nodes' ``Tree.cost_key``.
+    key and shift are each point's cost in lattice units, rounded, and its offset from it: the
+    sums of its nodes' ``Tree.cost_key`` and ``Tree.cost_shift``.
     """
 
     nodes: np.ndarray
@@ -66,6 +68,7 @@ class LevelFrontier:
     cost: np.ndarray
     gain: np.ndarray
     key: np.ndarray
+    shift: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,7 +179,8 @@ def level_dp(objective: Objective, assignment: TopAssignment
     """
     tree = objective.tree
     cost, gain = tree.cost, tree.gain
-    cost_key, unit = tree.cost_key, tree.cost_unit if objective.lattice else None
+    cost_key, cost_shift = tree.cost_key, tree.cost_shift
+    by_key = objective.lattice and tree.cost_unit is not None
     forced = assignment.forced
     levels = active_levels(tree, assignment.active)
     tightened = (TightenedValues(objective, assignment, levels)
@@ -193,6 +197,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
             traces[depth] = None
             continue
         node_cost, node_gain, node_key = cost[nodes], gain[nodes], cost_key[nodes]
+        node_shift = cost_shift[nodes]
         node_outside = assignment.outside(nodes) if above_outside is None else above_outside
         forced_cost = assignment.forced_cost(nodes)
         is_forced = forced[nodes]
@@ -212,6 +217,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
         acc_cost = np.zeros(count)
         acc_gain = np.zeros(count)
         acc_key = np.zeros(count)
+        acc_shift = np.zeros(count, np.int64)
         if most_children:
             # The outside of a partial point: the node's outside and its unmerged children.
             outside = segment_sums(child_values, child_row, count)
@@ -229,9 +235,9 @@ def level_dp(objective: Objective, assignment: TopAssignment
                 else:
                     segment, acc_point, child_point, c, g = merge_child(
                         objective, merging, acc_offset[merging], acc_length[merging],
-                        acc_cost, acc_gain, acc_key, below.offset[child], below.length[child],
-                        below.cost, below.gain, below.key, node_cost, node_gain, outside,
-                        forced_cost, unit)
+                        acc_cost, acc_gain, acc_key, acc_shift, below.offset[child],
+                        below.length[child], below.cost, below.gain, below.key, below.shift,
+                        node_cost, node_gain, outside, forced_cost, by_key)
                 new_length = np.bincount(segment, minlength=merging.size)
                 acc_offset = np.zeros(count, np.int64)
                 acc_offset[merging] = np.cumsum(new_length) - new_length
@@ -239,8 +245,9 @@ def level_dp(objective: Objective, assignment: TopAssignment
                 acc_length[merging] = new_length
                 acc_cost, acc_gain = c, g
                 acc_key = acc_key[acc_point] + below.key[child_point]
+                acc_shift = acc_shift[acc_point] + below.shift[child_point]
                 rounds.append(MergeRound(PointLinks(acc_point, child_point), acc_offset,
-                                         acc_length, acc_cost, acc_gain, acc_key))
+                                         acc_length, acc_cost, acc_gain, acc_key, acc_shift))
         # Candidate points: a node with j children uses round j - 1, a leaf (0, 0); the empty
         # points of the free nodes come first.
         point_node = [np.flatnonzero(~is_forced)]
@@ -248,6 +255,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
         point_gain = [np.zeros(point_node[0].size)]
         point_source = [np.full(point_node[0].size, -1, np.int64)]
         point_key = [np.zeros(point_node[0].size)]
+        point_shift = [np.zeros(point_node[0].size, np.int64)]
         empty_count = point_node[0].size
         leaf = np.flatnonzero(child_count == 0)
         point_node.append(leaf)
@@ -255,6 +263,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
         point_gain.append(np.zeros(leaf.size))
         point_source.append(np.full(leaf.size, -1, np.int64))
         point_key.append(np.zeros(leaf.size))
+        point_shift.append(np.zeros(leaf.size, np.int64))
         for children in range(1, most_children + 1):
             parents = np.flatnonzero(child_count == children)
             if parents.size == 0:
@@ -266,17 +275,20 @@ def level_dp(objective: Objective, assignment: TopAssignment
             point_gain.append(last_round.gain[points])
             point_source.append(points)
             point_key.append(last_round.key[points])
+            point_shift.append(last_round.shift[points])
         point_node = np.concatenate(point_node)
         point_cost = np.concatenate(point_cost)
         point_gain = np.concatenate(point_gain)
         point_source = np.concatenate(point_source)
         point_key = np.concatenate(point_key)
+        point_shift = np.concatenate(point_shift)
         point_empty = np.zeros(point_node.size, bool)
         point_empty[:empty_count] = True
         taken = ~point_empty
         point_cost[taken] += node_cost[point_node[taken]]
         point_gain[taken] += node_gain[point_node[taken]]
         point_key[taken] += node_key[point_node[taken]]
+        point_shift[taken] += node_shift[point_node[taken]]
         kept = np.ones(point_node.size, bool)
         kept[taken] = (objective.keep(point_cost[taken], point_gain[taken], node_outside,
                                       forced_cost, point_node[taken])
@@ -284,7 +296,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
         order = np.argsort(point_node, kind='stable')
         point_node, point_cost = point_node[order], point_cost[order]
         point_gain, point_source = point_gain[order], point_source[order]
-        point_key = point_key[order]
+        point_key, point_shift = point_key[order], point_shift[order]
         point_empty, kept = point_empty[order], kept[order]
         # Pass 0 keeps the points that pass the bounds so far; each next pass, those that pass
         # the values tightened by this level's frontiers (stale values stay valid bounds).
@@ -301,12 +313,12 @@ def level_dp(objective: Objective, assignment: TopAssignment
             point_node, point_cost, point_gain = (point_node[kept], point_cost[kept],
                                                   point_gain[kept])
             point_source, point_empty = point_source[kept], point_empty[kept]
-            point_key = point_key[kept]
+            point_key, point_shift = point_key[kept], point_shift[kept]
             length = np.bincount(point_node, minlength=count).astype(np.int64)
             if (length == 0).any():
                 return None     # a forced node lost all its points: the top assignment is dead
             below = LevelFrontier(nodes, np.cumsum(length) - length, length, point_cost,
-                                  point_gain, point_key)
+                                  point_gain, point_key, point_shift)
         traces[depth] = LevelTrace(nodes, tuple(merge_round.links for merge_round in rounds),
                                    point_source, point_empty, child_count, child_start)
     return below.cost, below.gain, traces

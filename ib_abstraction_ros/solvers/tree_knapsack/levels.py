@@ -21,39 +21,47 @@ _TABLE_ROWS = 1 << 16
 # Pairs of Lagrangian tables a tree keeps: they are n x K each.
 _TABLES_KEPT = 1
 # The lattice's keys stay below _LATTICE_KEYS in all, so that every sum of them is a 32-bit
-# integer (and an exact double). There is a lattice if the positive costs' offsets from it, in
-# multiples of _OFFSET_STEP units, take at most _LATTICE_OFFSETS values: under a uniform prior
-# 17 on the nav2 warehouse, 14 on depot, 1 on a map of 2^L x 2^L cells; under any other prior,
-# about as many as the nodes.
+# integer (and an exact double). A cost more than _LATTICE_SLACK units from a multiple of the
+# unit is off the lattice, by an offset it keeps as a shift: an integer number of
+# 2^-_SHIFT_BITS of the total cost (above the rounding of a node's cost), so that shifts sum
+# exactly. Summed over at most _SHIFTED_NODES nodes off the lattice, the shifts' rounding stays
+# within 512 * 2^-49 < 1e-12 of the total cost, the slack of the budget (bounds._SUM_SLACK);
+# with more of them (434 on the nav2 warehouse), the nodes off the lattice get no key (NaN).
 _LATTICE_KEYS = 2.0 ** 31
-_OFFSET_STEP = 2.0 ** -20
-_LATTICE_OFFSETS = 64
+_LATTICE_SLACK = 1e-9
+_SHIFT_BITS = 48
+_SHIFTED_NODES = 512
 
 
-def cost_lattice(cost: np.ndarray) -> tuple[float | None, np.ndarray]:
+def cost_lattice(cost: np.ndarray) -> tuple[float | None, np.ndarray, np.ndarray]:
     """
     Return the unit of the cost lattice, the most common positive cost, and each cost's key.
 
     Under a uniform prior a quadtree node wholly inside the map costs a multiple of the cost of
     its smallest nodes, so sums of such costs fall on few keys. A node's key is its cost in
-    units, rounded to the nearest integer: the nodes that touch the padding are off the lattice
-    by an offset, and their sums fall on few lattices shifted by the offsets. The unit is None,
-    and the keys 0, when there is no positive cost, when the costs have more than
-    _LATTICE_OFFSETS offsets from the lattice (a prior that is not uniform) or when the keys
-    would not stay 32-bit.
+    units, rounded to the nearest integer, and its shift its offset from the key in
+    2^-_SHIFT_BITS of the total cost: 0 on the lattice. The nodes that touch the padding are
+    off it, by one of a few offsets (17 on the nav2 warehouse), so their sums fall on few
+    lattices shifted by the offsets. Returns unit, keys and shifts; the unit is None, and keys
+    and shifts 0, when there is no positive cost or the keys would not stay 32-bit.
     """
-    keys = np.zeros(cost.size)
+    keys, shifts = np.zeros(cost.size), np.zeros(cost.size, np.int64)
     positive = cost[cost > 0]
     if positive.size == 0:
-        return None, keys
+        return None, keys, shifts
     values, counts = np.unique(positive, return_counts=True)
     unit = float(values[np.argmax(counts)])
     scaled = cost / unit
     rounded = np.rint(scaled)
-    offsets = np.unique(np.rint((scaled - rounded) / _OFFSET_STEP))
-    if offsets.size > _LATTICE_OFFSETS or rounded.sum() >= _LATTICE_KEYS:
-        return None, keys
-    return unit, rounded
+    if rounded.sum() >= _LATTICE_KEYS:
+        return None, keys, shifts
+    off = np.abs(scaled - rounded) > _LATTICE_SLACK
+    if np.count_nonzero(off) > _SHIFTED_NODES:
+        rounded[off] = np.nan
+        return unit, rounded, shifts
+    step = 2.0 ** -_SHIFT_BITS * float(positive.sum())
+    shifts[off] = np.rint((cost[off] - rounded[off] * unit) / step)
+    return unit, rounded, shifts
 
 
 class Tree:
@@ -79,8 +87,10 @@ class Tree:
         The total cost of each node's proper ancestors.
     cost_unit : float or None
         The unit of the cost lattice (:func:`cost_lattice`); None if there is none.
-    cost_key : numpy.ndarray
-        Each node's cost in that unit, rounded to an integer.
+    cost_key, cost_shift : numpy.ndarray
+        Each node's cost in that unit, rounded to an integer (NaN for a node off the lattice if
+        there are too many of them), and its offset from it in 2^-_SHIFT_BITS of the total
+        cost (int64).
 
     """
 
@@ -106,7 +116,7 @@ class Tree:
             parents = parent[nodes]
             ancestor_cost[nodes] = ancestor_cost[parents] + self.cost[parents]
         self.ancestor_cost = ancestor_cost
-        self.cost_unit, self.cost_key = cost_lattice(self.cost)
+        self.cost_unit, self.cost_key, self.cost_shift = cost_lattice(self.cost)
         self._cache = {}
         self._tables = {}
 

@@ -26,17 +26,15 @@ _PAIR_CHUNK = 1 << 20
 _LEAF_PAIRS = 16
 # Grids of at most this many pairs are made whole: refining them costs more than it saves.
 _DIRECT_PAIRS = 1 << 16
-# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD slots each and number
-# from _LATTICE_PAIRS[0] to [1], and the segments of a merge that qualify have
-# _LATTICE_LEAST pairs in all: below, the fixed work costs more than blocks, measured on the
-# nav2 warehouse and a 2048 x 2048 floor plan; above, a segment's pairs take too much memory
-# at once (about 20 bytes each). Keys and pairs are merged in groups of about _PAIR_CHUNK.
-# Offsets from the lattice are told apart in multiples of _OFFSET_QUANTUM of the cost scale,
-# above the rounding of a sum of costs and below the solver's tolerance (1e-11 of it).
+# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD slots each (and
+# _LATTICE_PAIRS[1] in all) and number from _LATTICE_PAIRS[0] to [1], and the segments of a
+# merge that qualify have _LATTICE_LEAST pairs in all: below, the fixed work costs more than
+# blocks, measured on the nav2 warehouse and a 2048 x 2048 floor plan; above, a segment's pairs
+# and slots take too much memory at once (about 20 and 16 bytes each). Keys and pairs are
+# merged in groups of about _PAIR_CHUNK.
 _LATTICE_SPREAD = 4
 _LATTICE_PAIRS = (8, 1 << 22)
 _LATTICE_LEAST = 1 << 12
-_OFFSET_QUANTUM = 2.0 ** -40
 # The best pairs the root's last merge makes per accumulated point.
 _ROOT_PAIRS = 8
 # The staircase keys: bits of a double dropped, and where the segment starts (a group of
@@ -157,10 +155,11 @@ class Staircase:
 
 def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarray,
                 acc_length: np.ndarray, acc_cost: np.ndarray, acc_gain: np.ndarray,
-                acc_key: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
-                child_cost: np.ndarray, child_gain: np.ndarray, child_key: np.ndarray,
-                node_cost: np.ndarray, node_gain: np.ndarray, outside: np.ndarray,
-                forced_cost: np.ndarray, unit: float | None) -> MergedPoints:
+                acc_key: np.ndarray, acc_shift: np.ndarray, child_offset: np.ndarray,
+                child_length: np.ndarray, child_cost: np.ndarray, child_gain: np.ndarray,
+                child_key: np.ndarray, child_shift: np.ndarray, node_cost: np.ndarray,
+                node_gain: np.ndarray, outside: np.ndarray, forced_cost: np.ndarray,
+                by_key: bool) -> MergedPoints:
     """
     Merge one child into the accumulated frontiers of the nodes merging: the kept pairs.
 
@@ -168,11 +167,11 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     accumulated point and the child point of every kept pair, and its cost and gain without
     the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
     Pareto staircase and passes the bounds, and in a coarse run (``objective.cost_bin``) if
-    it is the best of its cost bin. acc_key and child_key are the points' costs in lattice
-    units of size unit (None: no lattice), rounded: a segment whose pairs fall on few slots is
-    merged by key (:func:`key_grid`, :func:`lattice_pairs`), the others block by block
-    (:func:`block_pairs`). Equal pairs resolve the same way in both: the first in row-major
-    order wins.
+    it is the best of its cost bin. The keys and shifts are the points' costs in lattice units,
+    rounded, and their offsets from them (``Tree.cost_key``, ``Tree.cost_shift``): with by_key,
+    a segment whose pairs fall on few slots is merged by key (:func:`key_grid`,
+    :func:`lattice_pairs`), the others block by block (:func:`block_pairs`). Equal pairs
+    resolve the same way in both: the first in row-major order wins.
     """
     screen = None
     if objective.threshold is not None:
@@ -186,21 +185,21 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
             floor = objective.budget - lam * objective.threshold - own - slack
         screen = lam, floor
     grid = None
-    if unit is not None:
-        grid = key_grid(acc_offset, acc_length, acc_cost, acc_key, child_offset, child_length,
-                        child_cost, child_key, unit, _OFFSET_QUANTUM * objective.cost_scale)
+    if by_key:
+        grid = key_grid(acc_offset, acc_length, acc_key, acc_shift, child_offset, child_length,
+                        child_key, child_shift)
 
     def rows_screen(rows: np.ndarray) -> tuple[float, np.ndarray] | None:
         return None if screen is None else (screen[0], screen[1][rows])
-    by_key = np.zeros(merging.size, bool)
+    keyed = np.zeros(merging.size, bool)
     merged = []
     if grid is not None:
-        by_key[grid.rows] = True
+        keyed[grid.rows] = True
         merged.append((grid.rows, lattice_pairs(
             objective, rows_screen(grid.rows), grid, acc_offset[grid.rows],
             acc_length[grid.rows], acc_cost, acc_gain, acc_key, child_offset[grid.rows],
             child_length[grid.rows], child_cost, child_gain, child_key)))
-    rows = np.flatnonzero(~by_key)
+    rows = np.flatnonzero(~keyed)
     if rows.size:
         merged.append((rows, block_pairs(
             objective, rows_screen(rows), acc_offset[rows], acc_length[rows], acc_cost,
@@ -243,7 +242,7 @@ class FrontierKeys(NamedTuple):
     first, last : numpy.ndarray
         Per segment, its least and greatest key.
     classes : numpy.ndarray
-        Per segment, its offset classes: its points' distinct offsets from the lattice.
+        Per segment, its offset classes: its points' distinct shifts.
     point_class : numpy.ndarray
         Per point of the frontier, its offset class in its segment, 0 outside the segments.
 
@@ -287,24 +286,23 @@ class KeyGrid(NamedTuple):
     child_class: np.ndarray
 
 
-def frontier_keys(offset: np.ndarray, length: np.ndarray, cost: np.ndarray, key: np.ndarray,
-                  unit: float, quantum: float) -> FrontierKeys:
+def frontier_keys(offset: np.ndarray, length: np.ndarray, key: np.ndarray,
+                  shift: np.ndarray) -> FrontierKeys:
     """
     Return the keys of the (non-empty) segments of a frontier.
 
-    A point's offset is its cost less its key's, in multiples of quantum: points of one offset
-    class whose keys are equal have costs equal but for rounding. In a segment of one class
-    the keys rise with the costs.
+    Points of one shift (an offset class) whose keys are equal have costs equal but for
+    rounding (of the costs, and of the nodes' shifts: :func:`.levels.cost_lattice`), and in a
+    segment of one class the keys rise with the costs.
     """
     points = ragged_range(offset, length)
-    keys = key[points]
-    offsets = np.rint((cost[points] - keys * unit) / quantum).astype(np.int64)
+    keys, shifts = key[points], shift[points]
     starts = np.cumsum(length) - length
     ends = starts + length - 1
-    changes = np.concatenate(([0], np.cumsum(offsets[1:] != offsets[:-1])))
+    changes = np.concatenate(([0], np.cumsum(shifts[1:] != shifts[:-1])))
     first, last = keys[starts], keys[ends]
     classes = np.ones(offset.size, np.int64)
-    point_class = np.zeros(cost.size, np.int32)
+    point_class = np.zeros(key.size, np.int32)
     varied = np.flatnonzero(changes[ends] != changes[starts])
     if varied.size:
         inside = ragged_range(starts[varied], length[varied])
@@ -312,8 +310,8 @@ def frontier_keys(offset: np.ndarray, length: np.ndarray, cost: np.ndarray, key:
         first[varied] = np.minimum.reduceat(keys[inside], inner_starts)
         last[varied] = np.maximum.reduceat(keys[inside], inner_starts)
         segment = np.repeat(np.arange(varied.size), length[varied])
-        order = np.lexsort((offsets[inside], segment))
-        segment, ordered = segment[order], offsets[inside][order]
+        order = np.lexsort((shifts[inside], segment))
+        segment, ordered = segment[order], shifts[inside][order]
         new = np.r_[True, (segment[1:] != segment[:-1]) | (ordered[1:] != ordered[:-1])]
         counts = np.bincount(segment, weights=new, minlength=varied.size).astype(np.int64)
         classes[varied] = counts
@@ -322,28 +320,35 @@ def frontier_keys(offset: np.ndarray, length: np.ndarray, cost: np.ndarray, key:
     return FrontierKeys(first, last, classes, point_class)
 
 
-def key_grid(acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
-             acc_key: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
-             child_cost: np.ndarray, child_key: np.ndarray, unit: float,
-             quantum: float) -> KeyGrid | None:
+def key_grid(acc_offset: np.ndarray, acc_length: np.ndarray, acc_key: np.ndarray,
+             acc_shift: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
+             child_key: np.ndarray, child_shift: np.ndarray) -> KeyGrid | None:
     """
     Return the slots of the segments to merge by key, None if there are none.
 
-    A segment's pairs fall on the slots of its class pairs and keys; it is merged by key if
-    those are at most _LATTICE_SPREAD per pair, its pairs within _LATTICE_PAIRS, and those of
-    the segments merged by key at least _LATTICE_LEAST.
+    A segment's pairs fall on the slots of its class pairs and keys; it is merged by key if its
+    points have keys, its slots are at most _LATTICE_SPREAD per pair and _LATTICE_PAIRS[1] in
+    all, its pairs within _LATTICE_PAIRS, and those of the segments merged by key at least
+    _LATTICE_LEAST.
     """
     pairs = acc_length * child_length
     least, most = _LATTICE_PAIRS
     rows = np.flatnonzero((pairs >= max(least, 1)) & (pairs <= most))
     if pairs[rows].sum() < _LATTICE_LEAST:
         return None
-    acc = frontier_keys(acc_offset[rows], acc_length[rows], acc_cost, acc_key, unit, quantum)
-    child = frontier_keys(child_offset[rows], child_length[rows], child_cost, child_key, unit,
-                          quantum)
+    # Segments with a point that has no key (NaN) go by blocks.
+    keyless_acc = np.concatenate(([0], np.cumsum(np.isnan(acc_key))))
+    keyless_child = np.concatenate(([0], np.cumsum(np.isnan(child_key))))
+    acc_end, child_end = acc_offset + acc_length, child_offset + child_length
+    rows = rows[(keyless_acc[acc_end[rows]] == keyless_acc[acc_offset[rows]])
+                & (keyless_child[child_end[rows]] == keyless_child[child_offset[rows]])]
+    if pairs[rows].sum() < _LATTICE_LEAST:
+        return None
+    acc = frontier_keys(acc_offset[rows], acc_length[rows], acc_key, acc_shift)
+    child = frontier_keys(child_offset[rows], child_length[rows], child_key, child_shift)
     span = (acc.last - acc.first + child.last - child.first + 1).astype(np.int64)
     classes = acc.classes * child.classes
-    by_key = classes * span <= _LATTICE_SPREAD * pairs[rows]
+    by_key = classes * span <= np.minimum(_LATTICE_SPREAD * pairs[rows], most)
     if by_key.sum() == 0 or pairs[rows[by_key]].sum() < _LATTICE_LEAST:
         return None
     return KeyGrid(rows[by_key], acc.first[by_key], child.first[by_key], span[by_key],
@@ -364,7 +369,8 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
     segments go in groups of about _PAIR_CHUNK pairs and slots.
     """
     # Pair-sized arrays in 32 bits: a group holds under 2^31 pairs, slots and points.
-    acc_keys, child_keys = acc_key.astype(np.int32), child_key.astype(np.int32)
+    acc_keys = np.nan_to_num(acc_key).astype(np.int32)
+    child_keys = np.nan_to_num(child_key).astype(np.int32)
     slots = grid.classes * grid.span
     group = np.cumsum(slots + acc_length * child_length) // _PAIR_CHUNK
     for members in np.split(np.arange(acc_offset.size), np.flatnonzero(np.diff(group)) + 1):
