@@ -406,9 +406,9 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         pair = first[filled]
         if shifted:
             pair.sort()              # row-major, for the tie breaks of segment_pareto
-        segment = np.searchsorted(row_start, pair, side='right') - 1
-        acc_point = rows[segment]
-        segment = members[row_segment[segment]]
+        row = np.searchsorted(row_start, pair, side='right') - 1
+        acc_point = rows[row]
+        segment = members[row_segment[row]]
         child_point = child_point[pair].astype(np.int64)
         c = acc_cost[acc_point] + child_cost[child_point]
         g = pair_gain[pair]
