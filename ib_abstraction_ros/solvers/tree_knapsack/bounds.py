@@ -112,6 +112,11 @@ class Objective:
             _ROUNDING * self.gain_scale * float(self.inverse.max())
         self.tolerance = 1e-11 * (self.gain_scale if rate else self.cost_scale) + self.rounding
 
+    @property
+    def merges_by_key(self) -> bool:
+        """Whether the DP merges by key: ``lattice``, and the tree has a cost lattice."""
+        return self.lattice and self.tree.cost_unit is not None
+
     def score(self, c: np.ndarray, g: np.ndarray, outside: np.ndarray, forced_cost: np.ndarray,
               rows: np.ndarray) -> np.ndarray:
         """

@@ -180,7 +180,7 @@ def level_dp(objective: Objective, assignment: TopAssignment
     tree = objective.tree
     cost, gain = tree.cost, tree.gain
     cost_key, cost_shift = tree.cost_key, tree.cost_shift
-    by_key = objective.lattice and tree.cost_unit is not None
+    by_key = objective.merges_by_key
     forced = assignment.forced
     levels = active_levels(tree, assignment.active)
     tightened = (TightenedValues(objective, assignment, levels)

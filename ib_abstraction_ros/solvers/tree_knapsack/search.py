@@ -533,6 +533,6 @@ class TreeKnapsack(Verification):
             solution = finished(tree, reconstruct(tree, traces, point))
             if solution.meets(budget, rate):
                 return solution
-            if rank == 0 and objective.lattice and tree.cost_unit is not None:
+            if rank == 0 and objective.merges_by_key:
                 return False
         return None
