@@ -32,6 +32,7 @@ setup(
     install_requires=[
         'setuptools',
         'numpy',
+        'numba',
         'scipy',
         'highspy>=1.16',
         'pyyaml',
@@ -61,6 +62,7 @@ setup(
             'pydocstyle',
         ],
         'plot': ['matplotlib'],
+        'bench': ['matplotlib', 'pyastar2d'],
         'bag': ['rosbags'],
     },
     zip_safe=True,

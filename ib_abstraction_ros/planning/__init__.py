@@ -57,8 +57,9 @@ of the route's vertices and of their neighbours of no higher weight, so it cross
 cell and no costlier space than the route.
 """
 
-from .geometry import blocked_cells, funnel, grid_graph, route_of, segments_clear, string_pull
-from .graph import LeafGraph, Plan
+from .geometry import blocked_cells, grid_graph, route_of, segments_clear, string_pull
+from .graph import Gates, LeafGraph, Plan
+from .kernels import funnel
 
-__all__ = ['blocked_cells', 'funnel', 'grid_graph', 'LeafGraph', 'Plan', 'route_of',
+__all__ = ['blocked_cells', 'funnel', 'Gates', 'grid_graph', 'LeafGraph', 'Plan', 'route_of',
            'segments_clear', 'string_pull']

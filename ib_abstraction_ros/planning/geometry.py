@@ -20,15 +20,13 @@ from typing import Callable
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
+from .kernels import segments_touch
 from ..errors import InputError
 
-__all__ = ['blocked_cells', 'funnel', 'grid_graph', 'route_of', 'segments_clear',
-           'string_pull']
+__all__ = ['blocked_cells', 'grid_graph', 'route_of', 'segments_clear', 'string_pull']
 
 # String pulling looks this many poses ahead.
 _PULL_WINDOW = 32
-# Slack of the cell tests: a segment within it of a cell's side touches the cell.
-_TOUCH = 1e-9
 
 
 def blocked_cells(occupancy: np.ndarray, lethal: int = 65,
@@ -94,47 +92,9 @@ def segments_clear(blocked: np.ndarray, start: np.ndarray, end: np.ndarray) -> n
         (m,), True where the segment is clear.
 
     """
-    segment, row, col = _touched_cells(start, end)
-    height, width = blocked.shape
-    inside = (row >= 0) & (row < height) & (col >= 0) & (col < width)
-    hit = ~inside
-    hit[inside] = blocked[row[inside], col[inside]]
-    return np.bincount(segment[hit], minlength=np.atleast_2d(start).shape[0]) == 0
-
-
-def _touched_cells(start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Return (segment, row, col) of every closed cell each segment meets."""
-    start, end = np.atleast_2d(start).astype(float), np.atleast_2d(end).astype(float)
-    swap = start[:, 0] > end[:, 0]
-    left = np.where(swap[:, None], end, start)
-    right = np.where(swap[:, None], start, end)
-    count = left.shape[0]
-    first = np.ceil(left[:, 0] - _TOUCH).astype(np.int64) - 1
-    last = np.floor(right[:, 0] + _TOUCH).astype(np.int64)
-    segment = np.repeat(np.arange(count), last - first + 1)
-    column = first[segment] + _ragged_arange(last - first + 1)
-    x_low, x_high = left[segment, 0], right[segment, 0]
-    y_low, y_high = left[segment, 1], right[segment, 1]
-    run = x_high - x_low
-    slope = np.divide(y_high - y_low, run, out=np.zeros_like(run), where=run > 0)
-    x_a, x_b = np.maximum(column, x_low), np.minimum(column + 1, x_high)
-    y_a = np.where(run > 0, y_low + (x_a - x_low) * slope, y_low)
-    y_b = np.where(run > 0, y_low + (x_b - x_low) * slope, y_high)
-    row_first = np.ceil(np.minimum(y_a, y_b) - _TOUCH).astype(np.int64) - 1
-    row_last = np.floor(np.maximum(y_a, y_b) + _TOUCH).astype(np.int64)
-    rows_per = np.maximum(row_last - row_first + 1, 0)
-    cell_segment = np.repeat(segment, rows_per)
-    cell_column = np.repeat(column, rows_per)
-    cell_row = np.repeat(row_first, rows_per) + _ragged_arange(rows_per)
-    return cell_segment, cell_row, cell_column
-
-
-def _ragged_arange(counts: np.ndarray) -> np.ndarray:
-    """Return 0..n_i - 1 for every count n_i, concatenated."""
-    counts = np.asarray(counts, dtype=np.int64)
-    total = int(counts.sum())
-    starts = np.repeat(np.cumsum(counts) - counts, counts)
-    return np.arange(total, dtype=np.int64) - starts
+    start = np.atleast_2d(np.asarray(start, dtype=float))
+    end = np.atleast_2d(np.asarray(end, dtype=float))
+    return ~segments_touch(np.asarray(blocked, dtype=bool), 0, start, end)
 
 
 def grid_graph(free: np.ndarray, scale: float = 1.0) -> tuple[csr_matrix, np.ndarray]:
@@ -231,68 +191,3 @@ def string_pull(clear: Callable[[np.ndarray, np.ndarray], np.ndarray], points: n
         current = int(ahead[np.flatnonzero(seen)[-1]]) if seen.any() else current + 1
         kept.append(current)
     return points[kept]
-
-
-def funnel(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """
-    Return the shortest polyline through a sequence of gates, eq. (funnel).
-
-    Gate i is the segment from left[i] to right[i], its ends named as seen going through
-    it; the first and last gates are points. The polyline is pulled taut like a string: from
-    its last corner, the apex, the gates ahead are seen inside a funnel between a left and a
-    right ray, each narrowed to a gate's end while that end lies inside. A gate end beyond
-    the other ray makes that ray's end the next corner (the simple stupid funnel algorithm).
-    Where the gates bound a convex corridor, no shorter polyline goes through them all.
-
-    Parameters
-    ----------
-    left, right : numpy.ndarray
-        (n, 2) ends (x, y) of the gates, n >= 2.
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        The (k,) gate of each corner, increasing, and the (k, 2) corners, each a gate end:
-        the first gate's point first, the last one's last.
-
-    """
-    left_x, left_y = left[:, 0].tolist(), left[:, 1].tolist()
-    right_x, right_y = right[:, 0].tolist(), right[:, 1].tolist()
-
-    def turn(apex: int, end: tuple, x: float, y: float) -> float:
-        """Return > 0 where (x, y) lies left of the ray from the apex through an end."""
-        return (end[0] - corners[apex][0]) * (y - corners[apex][1]) - \
-            (end[1] - corners[apex][1]) * (x - corners[apex][0])
-
-    last = len(left_x) - 1
-    corners, gates = [(left_x[0], left_y[0])], [0]
-    left_end = right_end = corners[0]
-    left_gate = right_gate = 0
-    gate = 1
-    while gate <= last:
-        apex = len(corners) - 1
-        new_right = (right_x[gate], right_y[gate])
-        new_left = (left_x[gate], left_y[gate])
-        corner = None
-        if turn(apex, right_end, *new_right) >= 0:
-            if right_end == corners[apex] or turn(apex, left_end, *new_right) < 0:
-                right_end, right_gate = new_right, gate
-            else:
-                corner = left_end, left_gate
-        if corner is None and turn(apex, left_end, *new_left) <= 0:
-            if left_end == corners[apex] or turn(apex, right_end, *new_left) > 0:
-                left_end, left_gate = new_left, gate
-            else:
-                corner = right_end, right_gate
-        if corner is None:
-            gate += 1
-            continue
-        corners.append(corner[0])
-        gates.append(corner[1])
-        left_end = right_end = corner[0]
-        left_gate = right_gate = corner[1]
-        gate = corner[1] + 1
-    if gates[-1] != last:
-        corners.append((left_x[last], left_y[last]))
-        gates.append(last)
-    return np.array(gates, dtype=np.int64), np.array(corners, dtype=float)

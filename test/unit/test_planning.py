@@ -150,66 +150,54 @@ def test_funnel_is_the_shortest_polyline_through_the_gates():
         assert length >= best.min() - count * spacing
 
 
-def test_vertices_are_the_free_components_of_the_leaves_and_edges_join_touching_ones():
+def test_vertices_are_free_rectangles_of_the_leaves_and_gates_join_touching_ones():
     occupancy = floorplan(48, seed=2)
     leaves = abstraction_of(occupancy, D=1.5).leaves
     graph = LeafGraph.build(leaves, occupancy)
     blocked = blocked_cells(occupancy)
     assert np.array_equal(graph.vertex_of >= 0, ~blocked)
     leaf_of = leaves.index_grid()
-    count = 0
+    for vertex, (top, left, bottom, right) in enumerate(graph.box):
+        # Each vertex is exactly the cells of its box, all free and of one leaf.
+        assert (graph.vertex_of == vertex).sum() == (bottom - top) * (right - left)
+        assert (graph.vertex_of[top:bottom, left:right] == vertex).all()
+        assert (leaf_of[top:bottom, left:right] == graph.leaf[vertex]).all()
+    # A leaf without blocked cells is one vertex, its box clipped to the map.
     for leaf in range(len(leaves)):
-        label = components(blocked | (leaf_of != leaf))
-        for component in range(label.max() + 1):
-            # Each component of a leaf's free cells is exactly one vertex.
-            cells = label == component
-            (vertex,) = np.unique(graph.vertex_of[cells])
-            assert (graph.vertex_of == vertex).sum() == cells.sum()
-            top, left, bottom, right = graph.box[vertex]
-            assert (leaf_of[top:bottom, left:right] == leaf).all()
-            count += 1
-    assert count == graph.num_vertices < len(leaves)
-    costs = graph.costs.toarray()
-    touching = set()
+        cells = leaf_of == leaf
+        if not (blocked & cells).any():
+            assert np.unique(graph.vertex_of[cells]).size == 1
+    assert len(leaves) < graph.num_vertices
+    assert 1 < graph.num_edges < 4 * graph.num_vertices
+    touching = {}
     height, width = blocked.shape
     for row in range(height):
         for col in range(width):
-            for near in ((row + 1, col), (row, col + 1)):
+            for axis, near in enumerate(((row, col + 1), (row + 1, col))):
                 if near[0] < height and near[1] < width:
                     u, v = graph.vertex_of[row, col], graph.vertex_of[near]
                     if u >= 0 and v >= 0 and u != v:
-                        touching |= {(u, v), (v, u)}
-    assert set(zip(*np.nonzero(costs))) == touching
-    for u, v in touching:
-        # The portal is the middle of a side between a cell of u and a cell of v.
-        (position,) = np.flatnonzero(graph.costs.indices[graph.costs.indptr[u]:
-                                                         graph.costs.indptr[u + 1]] == v)
-        x, y = graph.portal[graph.costs.indptr[u] + position]
-        if x == int(x):
-            sides = {graph.vertex_of[int(y), int(x) - 1], graph.vertex_of[int(y), int(x)]}
-        else:
-            sides = {graph.vertex_of[int(y) - 1, int(x)], graph.vertex_of[int(y), int(x)]}
-        assert sides == {u, v}
-        # The gate: the gapless run of unit pieces between u and v that holds the portal,
-        # from the middle of its first piece to that of its last.
-        ends = graph.gate[graph.costs.indptr[u] + position]
-        axis = 0 if x == int(x) else 1
-        assert np.allclose(ends[:, axis], (x, y)[axis])
-        steps = np.arange(ends[0, 1 - axis] - 1, ends[1, 1 - axis] + 1.5)
-        pieces = []
-        for step in steps:
-            point = np.array([x, y])
-            point[1 - axis] = step
-            cells = [(int(point[1]), int(point[0]) - 1), (int(point[1]), int(point[0]))] \
-                if axis == 0 else [(int(point[1]) - 1, int(point[0])),
-                                   (int(point[1]), int(point[0]))]
-            pieces.append(all(0 <= r < height and 0 <= c < width for r, c in cells)
-                          and {graph.vertex_of[cell] for cell in cells} == {u, v})
-        assert pieces == [False] + [True] * (len(steps) - 2) + [False]
-        assert ends[0, 1 - axis] <= (x, y)[1 - axis] <= ends[1, 1 - axis]
-        expected = np.hypot(*(graph.centre[u] - (x, y))) * graph.weight[u] + \
-            np.hypot(*((x, y) - graph.centre[v])) * graph.weight[v]
-        assert costs[u, v] == pytest.approx(expected)
+                        # A unit piece on x = col + 1 or y = row + 1, its middle along it.
+                        line, along = (col + 1, row + 0.5) if axis == 0 else (row + 1,
+                                                                              col + 0.5)
+                        touching.setdefault((u, v), []).append((axis, line, along))
+    gates = graph.gates
+    assert len(gates) == len(touching)
+    for gate in range(len(gates)):
+        pieces = touching[gates.tail[gate], gates.head[gate]]
+        # The gate spans the middles of the first and last piece of one gapless segment.
+        assert {(axis, line) for axis, line, _ in pieces} == {(gates.axis[gate],
+                                                              gates.line[gate])}
+        along = sorted(middle for _, _, middle in pieces)
+        assert np.array_equal(np.diff(along), np.ones(len(along) - 1))
+        assert (gates.low[gate], gates.high[gate]) == (along[0], along[-1])
+        middle = (along[0] + along[-1]) / 2
+        expected = (gates.line[gate], middle) if gates.axis[gate] == 0 else \
+            (middle, gates.line[gate])
+        assert tuple(gates.portal[gate]) == expected
+        for vertex in (gates.tail[gate], gates.head[gate]):
+            listed = gates.of_vertex[gates.indptr[vertex]:gates.indptr[vertex + 1]]
+            assert gate in listed
 
 
 def test_plans_are_clear_and_found_exactly_where_the_grid_connects():
