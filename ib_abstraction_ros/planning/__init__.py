@@ -58,8 +58,8 @@ cell and no costlier space than the route.
 """
 
 from .geometry import blocked_cells, grid_graph, route_of, segments_clear, string_pull
-from .graph import Gates, LeafGraph, Plan
+from .graph import Gates, LeafGraph, Plan, warm_up
 from .kernels import funnel
 
 __all__ = ['blocked_cells', 'funnel', 'Gates', 'grid_graph', 'LeafGraph', 'Plan', 'route_of',
-           'segments_clear', 'string_pull']
+           'segments_clear', 'string_pull', 'warm_up']

@@ -27,7 +27,7 @@ from .kernels import corridor, funnel, pull_taut, route_astar
 from ..errors import InputError
 from ..quadtree import Leaves
 
-__all__ = ['Gates', 'LeafGraph', 'Plan']
+__all__ = ['Gates', 'LeafGraph', 'Plan', 'warm_up']
 
 # The occupancy an allowed unknown cell counts with in the penalty.
 _UNKNOWN_OCCUPANCY = 50
@@ -416,6 +416,21 @@ class LeafGraph:
             return None
         best = np.argmin(np.where(usable, gap, np.inf))
         return np.array([centre_x.flat[best], centre_y.flat[best]])
+
+
+def warm_up() -> None:
+    """
+    Compile the query kernels, or load them from numba's cache, with one small plan.
+
+    A first query otherwise pays for it: seconds on a fresh install, a fraction of a second
+    once cached.
+    """
+    occupancy = np.zeros((4, 4), dtype=np.int8)
+    occupancy[:3, 2] = 100
+    zero = np.zeros(1, dtype=np.int64)
+    root = Leaves(shape=(4, 4), depth=2, level=zero, row=zero, col=zero, size=zero + 4,
+                  mass=np.ones(1), occupied=np.full(1, 0.1875))
+    LeafGraph.build(root, occupancy).plan((0.5, 0.5), (3.5, 0.5))
 
 
 def _text(point) -> str:

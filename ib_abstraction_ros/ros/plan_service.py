@@ -35,8 +35,9 @@ from rclpy.service import Service
 from std_msgs.msg import Header
 
 from . import conversions
+from .qos import SERVICE_QOS
 from ..errors import AbstractionError
-from ..planning import LeafGraph
+from ..planning import LeafGraph, warm_up
 from ..quadtree import Leaves
 
 __all__ = ['PlanServer']
@@ -90,11 +91,13 @@ class PlanServer:
         self._lock = threading.Lock()
         self._sources: dict[str, _Source] = {}
         self._services: dict[str, Service] = {'': self._create('')}
+        threading.Thread(target=warm_up, name='plan_warm_up', daemon=True).start()
 
     def _create(self, name: str) -> Service:
-        """Create the service of a budget, get_plan for ''."""
+        """Create the service of a budget, get_plan for ''; it keeps every request."""
         return self._node.create_service(GetPlan, f'get_plan/{name}' if name else 'get_plan',
-                                         functools.partial(self._serve, name))
+                                         functools.partial(self._serve, name),
+                                         qos_profile=SERVICE_QOS)
 
     def track(self, names: list[str]) -> None:
         """Have one get_plan/<name> service per budget name, and no others."""

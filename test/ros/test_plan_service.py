@@ -25,6 +25,7 @@ from ib_abstraction_ros.planning import LeafGraph
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.ros import conversions
 from ib_abstraction_ros.ros.qos import MAP_QOS
+from ib_abstraction_ros.ros.qos import SERVICE_QOS
 from ib_abstraction_ros.scenarios import floorplan
 from ib_abstraction_ros.solvers import solve
 from nav_msgs.msg import MapMetaData
@@ -157,6 +158,10 @@ def test_refusals_come_with_an_empty_path_and_a_reason(ros):
                                + 0.5)[0]
     assert not ros.plan(pose(*free[0]), pose(*wall)).poses
     assert any('in a blocked cell' in text for text in ros.plan_warnings())
+    unknown = reference.to_metres(np.argwhere(occupancy == -1)[:1, ::-1] + 0.5)[0]
+    assert not ros.plan(pose(*unknown), pose(*free[1])).poses
+    assert any('the start' in text and 'in an unknown cell' in text
+               and 'plan_allow_unknown' in text for text in ros.plan_warnings())
     near = ros.plan(pose(*free[0]), pose(*wall), tolerance=2.0)
     expected = reference.plan(free[0], wall, tolerance=2.0)
     assert expected.found and not expected.reached_goal
@@ -165,6 +170,27 @@ def test_refusals_come_with_an_empty_path_and_a_reason(ros):
     assert all(r.successful for r in ros.set_parameters(plan_lethal=100, plan_allow_unknown=True))
     assert ros.plan(pose(*free[0]), pose(*free[1])).poses
     assert not ros.set_parameters(plan_lethal=0)[0].successful
+
+
+def test_a_burst_of_200_requests_from_one_client_is_answered_whole(ros):
+    occupancy = floorplan(64, seed=3)
+    ros.map_publisher.publish(map_msg(occupancy, 7))
+    ros.start(D=2.0)
+    assert ros.spin_until(lambda: ros.grids)
+    reference = reference_graph(occupancy, D=2.0)
+    free = np.argwhere(~reference.blocked)
+    rng = np.random.default_rng(2)
+    pairs = [reference.to_metres(free[rng.integers(len(free), size=2)][:, ::-1] + 0.5)
+             for _ in range(200)]
+    client = ros.tester.create_client(GetPlan, 'get_plan', qos_profile=SERVICE_QOS)
+    assert client.wait_for_service(timeout_sec=TIMEOUT)
+    futures = [client.call_async(GetPlan.Request(start=pose(*start), goal=pose(*goal)))
+               for start, goal in pairs]
+    assert ros.spin_until(lambda: all(future.done() for future in futures), 60.0), \
+        f'{sum(future.done() for future in futures)} of 200 requests answered'
+    for (start, goal), future in zip(pairs, futures):
+        np.testing.assert_allclose(poses_of(future.result().plan),
+                                   reference.plan(start, goal).poses, atol=1e-9)
 
 
 def test_get_plan_per_named_leaf_budget(ros):
