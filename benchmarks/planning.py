@@ -13,26 +13,32 @@
 # limitations under the License.
 
 """
-Planning benchmark: the abstraction's leaf graph against uniform downsampling and the grid.
+Planning benchmark: the abstraction's leaf graph against compiled grid A*, the grid and uniform.
 
-``python benchmarks/planning.py [--pairs 100] [--doc docs/planning.md]`` from the checkout.
+``python benchmarks/planning.py [--pairs 100] [--doc docs/planning.md]`` from the checkout,
+with the ``bench`` extra (``pip install '.[bench]'``: pyastar2d and matplotlib).
 
 On each map, seeded random start/goal pairs of free cells are planned, in one run, by
 
+- ``astar``: pyastar2d, a C++ A* on the full grid, 8-connected, the planner a user would run
+  instead (as nav2's Smac 2D); its steps all cost one cell and it cuts corners, so its paths
+  are neither any-angle nor clear of corners;
 - ``grid``: 8-connected Dijkstra on the full grid (scipy.sparse.csgraph), no corner cutting,
-  the reference optimum;
-- ``ib``: :class:`~ib_abstraction_ros.planning.LeafGraph` on the exact abstraction at five
-  relevance floors D_hat = share x I(X;Y), and at ``max_leaves`` equal to each uniform
-  grid's vertex count;
+  single-source to every cell, as nav2's NavFn; its path lengths are the optimum every
+  ratio is against;
+- ``ib``: :class:`~ib_abstraction_ros.planning.LeafGraph` on the exact abstraction at
+  ``max_leaves`` 5,000 and 20,000, at relevance floors D_hat = share x I(X;Y), and at
+  ``max_leaves`` equal to each uniform grid's vertex count;
 - ``uniform``: 8-connected Dijkstra on the grid downsampled 2, 4, 8 and 16 times, a block
   blocked when its worst cell is (as nav2 Smac's ``downsample_costmap``), the path through
-  block centres string-pulled on the fine grid like the leaf graph's.
+  block centres string-pulled on the fine grid.
 
 A cell is blocked at occupancy >= 65 or unknown. Reported per planner: graph vertices, solve
-and graph build seconds, mean query milliseconds, success (a route found where the grid has
-one), the mean and largest path length over the grid optimum, and paths that touch a
-blocked cell. The table goes to a doc page stamped with commit, date and CPU, the figure
-(length ratio and success against vertices) beside it.
+and graph build seconds, the median, mean, 99th percentile and largest query milliseconds,
+the speedup of the median and of the mean over ``astar``, success (a route found where the
+grid has one), the mean and largest path length over the grid optimum, and paths that touch
+a blocked cell. The table goes to a doc page stamped with commit, date and CPU, the figure
+(length ratio, success and query time against vertices) beside it.
 """
 
 import argparse
@@ -45,7 +51,7 @@ import time
 
 from ib_abstraction_ros.maps import load_map, occupancy_to_probability
 from ib_abstraction_ros.planning import blocked_cells, grid_graph, LeafGraph, segments_clear
-from ib_abstraction_ros.planning import route_of, string_pull
+from ib_abstraction_ros.planning import route_of, string_pull, warm_up
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import floorplan, SCENARIO_RESOLUTION
 from ib_abstraction_ros.solvers import solve
@@ -53,33 +59,37 @@ from ib_abstraction_ros.testing.report import command_line
 from ib_abstraction_ros.testing.report import stamp
 from ib_abstraction_ros.testing.report import write_page
 import numpy as np
+import pyastar2d
 from scipy.sparse.csgraph import dijkstra
 
 ROOT = Path(__file__).resolve().parent.parent
 MAPS = ('tb3_sandbox', 'depot', 'warehouse', 'floorplan-2048')
-SHARES = (0.5, 0.9, 0.95, 0.99, 0.999)
+LEAF_BUDGETS = (5000, 20000)
+SHARES = (0.5, 0.9, 0.99, 0.999)
 FACTORS = (2, 4, 8, 16)
 LETHAL = 65
 
 
 METHOD = ' '.join([
-    'Run from the checkout: `python benchmarks/planning.py` (options: `--pairs`, `--maps`,',
-    '`--time-limit`, `--doc`). Every planner plans the same pairs of free cell centres in the',
-    'same run. `grid` is 8-connected Dijkstra on the full grid without corner cutting, the',
-    'optimum the ratios are against. `uniform` downsamples the grid, a block blocked when its',
-    'worst cell is, as nav2 Smac does, and string-pulls the route on the fine grid. `ib` is',
-    '`planning.LeafGraph` on the exact abstraction, at relevance floors D_hat = share x I(X;Y)',
-    '(the floor 0.99 gives the smallest D keeping 99% of I(X;Y)) and at `max_leaves` equal to',
-    'the vertex count of each uniform grid. A cell is blocked at occupancy >= 65 or unknown.',
-    'Vertices are those of the graph: for `ib`, the free parts of the leaves after the leaves',
-    'that hold blocked cells are split, so they may differ from the leaf count. Success is the',
-    'share of the pairs the grid connects that the planner connects; crossings count the paths',
-    'that touch a blocked cell, checked on the fine grid; "vs grid" is the mean query time of',
-    'the full grid over that of the planner. A query is a single-source Dijkstra',
-    '(scipy.sparse.csgraph), the path extraction and the smoothing; on the leaf graph, a leg',
-    'through a leaf that a wall cuts is searched over the cells of that leaf, so coarse',
-    'abstractions answer more slowly. A uniform grid without a free block is left out of the',
-    'figure.',
+    'Run from the checkout with the `bench` extra: `python benchmarks/planning.py` (options:',
+    '`--pairs`, `--maps`, `--time-limit`, `--doc`). Every planner plans the same pairs of free',
+    'cell centres in the same run, one after another on one core. `astar` is pyastar2d, a',
+    'C++ A* over the full grid, 8-connected: the compiled peer, as nav2 Smac 2D; every step',
+    'costs one cell and it cuts corners, so its lengths fall below the optimum and its paths',
+    'touch blocked corners. `grid` is 8-connected Dijkstra on the full grid without corner',
+    'cutting, single-source to every cell like nav2 NavFn, and its lengths are the optimum',
+    'the ratios are against. `uniform` downsamples the grid, a block blocked when its worst',
+    'cell is, as nav2 Smac does, and string-pulls the route on the fine grid. `ib` is',
+    '`planning.LeafGraph` on the exact abstraction, at `max_leaves` 5,000 and 20,000, at',
+    'relevance floors D_hat = share x I(X;Y) and at `max_leaves` equal to the vertex count of',
+    'each uniform grid. A cell is blocked at occupancy >= 65 or unknown. Vertices are those',
+    'of the graph: for `ib`, the free rectangles of the leaves, a leaf that holds blocked',
+    'cells cut into a few. A query is the whole call: for `ib` the A* over the vertices, the',
+    'funnel and string pulling in compiled code; for `grid` and `uniform` scipy\'s Dijkstra,',
+    'the path and its smoothing. Times are per query in milliseconds, "x A*" the A* median',
+    '(mean) over the planner\'s median (mean). Success is the share of the pairs the grid',
+    'connects that the planner connects; crossings count the paths that touch a blocked cell,',
+    'checked on the fine grid. A uniform grid without a free block is left out of the figure.',
 ])
 
 
@@ -96,12 +106,22 @@ class Row:
     share: float | None
     solve_seconds: float | None
     graph_seconds: float
-    query_ms: float
+    query_ms: np.ndarray
     success: float
     ratio_mean: float
     ratio_max: float
     crossings: int
     false_routes: int
+
+    @property
+    def median_ms(self) -> float:
+        """Return the median query time."""
+        return float(np.median(self.query_ms))
+
+    @property
+    def mean_ms(self) -> float:
+        """Return the mean query time."""
+        return float(np.mean(self.query_ms))
 
 
 def load(name: str) -> tuple[np.ndarray, float, tuple]:
@@ -151,6 +171,24 @@ class GridPlanner:
         return points, time.perf_counter() - started
 
 
+class AStarPlanner:
+    """pyastar2d's compiled A* on the full grid: unit weights, blocked cells infinite."""
+
+    def __init__(self, blocked: np.ndarray) -> None:
+        started = time.perf_counter()
+        self.weights = np.where(blocked, np.inf, 1.0).astype(np.float32)
+        self.vertices = int((~blocked).sum())
+        self.seconds = time.perf_counter() - started
+
+    def plan(self, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """Return the path of cell centres (None without a route) and the query seconds."""
+        started = time.perf_counter()
+        path = pyastar2d.astar_path(self.weights, (int(start[1]), int(start[0])),
+                                    (int(goal[1]), int(goal[0])), allow_diagonal=True)
+        seconds = time.perf_counter() - started
+        return (None if path is None else path[:, ::-1] + 0.5), seconds
+
+
 def length(points: np.ndarray, resolution: float) -> float:
     """Return the length of a polyline in fine cells, in metres."""
     return float(np.hypot(*np.diff(points, axis=0).T).sum()) * resolution
@@ -170,7 +208,7 @@ def evaluate(name: str, planner: str, budget: str, plans: list, optimum: np.ndar
                     for points, _ in plans if points is not None and len(points) > 1)
     return Row(name=name, planner=planner, budget=budget, vertices=vertices,
                graph_seconds=graph_seconds,
-               query_ms=1e3 * float(np.mean([seconds for _, seconds in plans])),
+               query_ms=1e3 * np.array([seconds for _, seconds in plans]),
                success=float(both.sum() / max(reachable.sum(), 1)),
                ratio_mean=float(ratio.mean()) if ratio.size else math.nan,
                ratio_max=float(ratio.max()) if ratio.size else math.nan,
@@ -179,8 +217,8 @@ def evaluate(name: str, planner: str, budget: str, plans: list, optimum: np.ndar
                   **extra})
 
 
-def ib_row(name, budget_label, tree, occupancy, resolution, pairs_cells, pairs_metres,
-           optimum, blocked, time_limit, **budget) -> Row:
+def ib_row(name, budget_label, tree, occupancy, resolution, pairs_metres, optimum, blocked,
+           time_limit, **budget) -> Row:
     """Solve one budget, build its leaf graph and plan every pair."""
     started = time.perf_counter()
     result = solve(tree, time_limit=time_limit, **budget)
@@ -196,8 +234,8 @@ def ib_row(name, budget_label, tree, occupancy, resolution, pairs_cells, pairs_m
                     solve_seconds=solve_seconds)
 
 
-def run_map(name: str, count: int, seed: int, time_limit: float, log) -> list[Row]:
-    """Benchmark every planner on one map."""
+def run_map(name: str, count: int, seed: int, time_limit: float, log) -> tuple[list[Row], int]:
+    """Benchmark every planner on one map; return the rows and the map's cells."""
     occupancy, resolution, _ = load(name)
     blocked = blocked_cells(occupancy, LETHAL)
     rng = np.random.default_rng(seed)
@@ -214,6 +252,11 @@ def run_map(name: str, count: int, seed: int, time_limit: float, log) -> list[Ro
     rows.append(evaluate(name, 'grid', '1x', plans, optimum, blocked, resolution,
                          full.vertices, full.seconds))
     log(rows[-1])
+    astar = AStarPlanner(blocked)
+    rows.append(evaluate(name, 'astar', '1x', [astar.plan(start, goal)
+                                               for start, goal in pairs_cells],
+                         optimum, blocked, resolution, astar.vertices, astar.seconds))
+    log(rows[-1])
     uniform_vertices = []
     for factor in FACTORS:
         planner = GridPlanner(blocked, resolution, factor)
@@ -222,21 +265,17 @@ def run_map(name: str, count: int, seed: int, time_limit: float, log) -> list[Ro
                              resolution, planner.vertices, planner.seconds))
         uniform_vertices.append(planner.vertices)
         log(rows[-1])
-    p_occupied, prior = occupancy_to_probability(occupancy)
-    tree = QuadTree.from_grid(p_occupied, prior)
-    for share in SHARES:
-        rows.append(ib_row(name, f'D_hat {share:g} I', tree, occupancy, resolution, pairs_cells,
-                           pairs_metres, optimum, blocked, time_limit,
-                           D_hat=share * tree.I_XY))
+    tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
+    budgets = [(f'max_leaves {leaves}', {'max_leaves': leaves}) for leaves in LEAF_BUDGETS]
+    budgets += [(f'D_hat {share:g} I', {'D_hat': share * tree.I_XY}) for share in SHARES]
+    # A uniform grid without a free block is matched by the root alone.
+    budgets += [(f'max_leaves {max(vertices, 1)} (={factor}x)', {'max_leaves': max(vertices, 1)})
+                for factor, vertices in zip(FACTORS, uniform_vertices)]
+    for label, budget in budgets:
+        rows.append(ib_row(name, label, tree, occupancy, resolution, pairs_metres, optimum,
+                           blocked, time_limit, **budget))
         log(rows[-1])
-    for factor, vertices in zip(FACTORS, uniform_vertices):
-        # A uniform grid without a free block is matched by the root alone.
-        count = max(vertices, 1)
-        rows.append(ib_row(name, f'max_leaves {count} (={factor}x)', tree, occupancy,
-                           resolution, pairs_cells, pairs_metres, optimum, blocked, time_limit,
-                           max_leaves=count))
-        log(rows[-1])
-    return rows
+    return rows, int(occupancy.size)
 
 
 def fmt(value, spec: str) -> str:
@@ -249,63 +288,77 @@ def fmt(value, spec: str) -> str:
 def table(rows: list[Row]) -> list[str]:
     """Return the Markdown table of the rows."""
     lines = ['| map | planner | budget | I(T;Y) share | leaves | vertices | status | '
-             'solve s | graph s | query ms | vs grid | success | length ratio mean / max | '
-             'crossings |',
+             'solve s | graph s | query ms median / mean / p99 / max | x A* median / mean | '
+             'success | length ratio mean / max | crossings |',
              '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
-    grid_ms = {row.name: row.query_ms for row in rows if row.planner == 'grid'}
+    peers = {row.name: row for row in rows if row.planner == 'astar'}
     for row in rows:
+        peer = peers[row.name]
+        times = row.query_ms
         lines.append(
             f'| {row.name} | {row.planner} | {row.budget} | {fmt(row.share, ".4f")} | '
             f'{fmt(row.leaves, ",")} | {row.vertices:,} | {row.status or "-"} | '
             f'{fmt(row.solve_seconds, ".2f")} | {row.graph_seconds:.3f} | '
-            f'{row.query_ms:.2f} | {grid_ms[row.name] / max(row.query_ms, 1e-6):.1f}x | '
-            f'{100 * row.success:.0f}% | {fmt(row.ratio_mean, ".3f")} / '
+            f'{np.median(times):.2f} / {times.mean():.2f} / {np.percentile(times, 99):.2f} / '
+            f'{times.max():.2f} | {speedup(peer, row, "median")} / {speedup(peer, row, "mean")}'
+            f' | {100 * row.success:.0f}% | {fmt(row.ratio_mean, ".3f")} / '
             f'{fmt(row.ratio_max, ".3f")} | {row.crossings} |')
     return lines
 
 
-def targets(rows: list[Row]) -> list[str]:
+def speedup(peer: Row, row: Row, statistic: str) -> str:
+    """Return the peer's median or mean query time over the row's, as '12.3x'."""
+    ours = getattr(row, f'{statistic}_ms')
+    return f'{getattr(peer, f"{statistic}_ms") / max(ours, 1e-9):.1f}x'
+
+
+def targets(rows: list[Row], cells: dict[str, int]) -> list[str]:
     """Check the issue's targets on the rows."""
-    lines = []
-    crossings = sum(row.crossings for row in rows if row.planner == 'ib')
+    ib = [row for row in rows if row.planner == 'ib']
+    peers = {row.name: row for row in rows if row.planner == 'astar'}
+    crossings = sum(row.crossings for row in ib)
     false_routes = sum(row.false_routes for row in rows if row.planner != 'grid')
-    lines.append(f'- Crossings of a blocked (lethal or unknown) cell by any IB path: '
-                 f'**{crossings}** (target 0); routes reported where the grid has none: '
-                 f'{false_routes}.')
-    for name in dict.fromkeys(row.name for row in rows):
-        ib = [row for row in rows if row.name == name and row.planner == 'ib']
-        grid = next(row for row in rows if row.name == name and row.planner == 'grid')
-        kept = [row for row in ib if row.budget == 'D_hat 0.99 I']
-        if kept:
-            row = kept[0]
-            lines.append(f'- {name}, smallest D keeping 99% of I(X;Y) ({row.leaves:,} leaves, '
-                         f'{row.vertices:,} vertices): success {100 * row.success:.0f}% '
-                         f'(target >= 99%), length {row.ratio_mean:.3f}x mean, '
-                         f'{row.ratio_max:.3f}x largest (target <= 1.10x), query '
-                         f'{grid.query_ms / row.query_ms:.1f}x faster than the grid.')
-        uniform = [row for row in rows if row.name == name and row.planner == 'uniform']
-        for other in uniform:
-            same = next((row for row in ib if row.budget.startswith('max_leaves')
-                         and row.budget.endswith(f'(={other.budget})')), None)
-            if same is None:
-                continue
-            better = same.success > other.success or (
-                same.success >= other.success and same.ratio_mean < other.ratio_mean)
-            lines.append(f'  - vs uniform {other.budget} ({other.vertices:,} vertices): IB at '
-                         f'{same.budget.split(" (")[0]} ({same.vertices:,} vertices) success '
-                         f'{100 * same.success:.0f}% vs {100 * other.success:.0f}%, length '
-                         f'{fmt(same.ratio_mean, ".3f")} vs {fmt(other.ratio_mean, ".3f")}: '
-                         f'{"better" if better else "NOT better"}.')
+    missed = sum(round((1 - row.success) * 100) for row in ib)
+    lines = [f'- Crossings of a blocked (lethal or unknown) cell by any IB path: **{crossings}**'
+             f' (target 0); routes reported where the grid has none: {false_routes}; IB '
+             f'success below 100%: {missed} rows (target 0).']
+    for budget, floor in (('max_leaves 5000', 10.0), ('max_leaves 20000', 10.0),
+                          ('D_hat 0.99 I', 5.0)):
+        for row in (row for row in ib if row.budget == budget and cells[row.name] >= 10 ** 6):
+            peer = peers[row.name]
+            median, mean = (getattr(peer, f'{s}_ms') / getattr(row, f'{s}_ms')
+                            for s in ('median', 'mean'))
+            verdict = 'met' if min(median, mean) >= floor else 'NOT met'
+            lines.append(f'- {row.name} ({cells[row.name]:,} cells), {budget} ({row.vertices:,} '
+                         f'vertices): {median:.1f}x the A* median, {mean:.1f}x its mean '
+                         f'(target >= {floor:g}x): {verdict}.')
+    small = [row for row in ib if row.leaves is not None and row.leaves <= 20000]
+    worst = max(small, key=lambda row: row.query_ms.max())
+    lines.append(f'- Worst query at <= 20,000 leaves: {worst.query_ms.max():.2f} ms ({worst.name}, '
+                 f'{worst.budget}; target <= 5 ms).')
+    ratio_mean = max(row.ratio_mean for row in ib)
+    ratio_max = max(row.ratio_max for row in ib)
+    lines.append(f'- Length over the 8-connected optimum, worst row: mean {ratio_mean:.3f} '
+                 f'(target <= 1.02), largest {ratio_max:.3f} (target <= 1.10).')
+    for row in (row for row in ib if row.budget == 'max_leaves 20000'):
+        lines.append(f'- Graph build, {row.name} at 20,000 leaves: {row.graph_seconds:.3f} s '
+                     f'(target <= 0.5 s on warehouse).')
+    for name in (name for name in peers if cells[name] < 10 ** 6):
+        slowest = max((row for row in ib if row.name == name), key=lambda row: row.mean_ms)
+        peer = peers[name]
+        lines.append(f'- {name}: the slowest IB row ({slowest.budget}) runs at '
+                     f'{peer.median_ms / slowest.median_ms:.1f}x the A* median and '
+                     f'{peer.mean_ms / slowest.mean_ms:.1f}x its mean (target: no slower).')
     return lines
 
 
 def figure(rows: list[Row], path: Path) -> None:
-    """Plot length ratio and success against vertices, IB against uniform, per map."""
+    """Plot length ratio, success and query time against vertices, per map."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     names = list(dict.fromkeys(row.name for row in rows))
-    fig, axes = plt.subplots(2, len(names), figsize=(4 * len(names), 6.5), squeeze=False)
+    fig, axes = plt.subplots(3, len(names), figsize=(4 * len(names), 9.5), squeeze=False)
     for column, name in enumerate(names):
         for planner, style in (('ib', 'o-'), ('uniform', 's--')):
             chosen = sorted((row for row in rows if row.name == name and row.planner == planner
@@ -315,19 +368,28 @@ def figure(rows: list[Row], path: Path) -> None:
                                  label=planner)
             axes[1, column].plot(vertices, [100 * row.success for row in chosen], style,
                                  label=planner)
+            axes[2, column].plot(vertices, [row.median_ms for row in chosen], style,
+                                 label=planner)
+        for planner, style in (('astar', 'r-'), ('grid', 'k:')):
+            peer = next(row for row in rows if row.name == name and row.planner == planner)
+            axes[2, column].axhline(peer.median_ms, color=style[0], linestyle=style[1:],
+                                    label=f'{planner} (full grid)')
         axes[0, column].set_title(name)
-        for row_index, label in ((0, 'length / grid optimum'), (1, 'success %')):
+        for row_index, label in ((0, 'length / grid optimum'), (1, 'success %'),
+                                 (2, 'median query ms')):
             axes[row_index, column].set_xscale('log')
             axes[row_index, column].set_xlabel('graph vertices')
             axes[row_index, column].set_ylabel(label)
             axes[row_index, column].grid(True, alpha=0.3)
+        axes[2, column].set_yscale('log')
         axes[0, column].legend()
+        axes[2, column].legend(fontsize='small')
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
 
-def write_doc(rows: list[Row], doc: Path, figure_path: Path, command: str, measured: str,
-              pairs: int, seconds: float) -> None:
+def write_doc(rows: list[Row], cells: dict[str, int], doc: Path, figure_path: Path, command: str,
+              measured: str, pairs: int, seconds: float) -> None:
     """Write the doc page: stamp, table, targets and figure."""
     setting = (f'Python {platform.python_version()}, NumPy {np.__version__}; {pairs} seeded '
                f'start/goal pairs per map, {seconds / 60:.1f} min in all.')
@@ -340,9 +402,9 @@ def write_doc(rows: list[Row], doc: Path, figure_path: Path, command: str, measu
         '',
         '## Targets',
         '',
-        *targets(rows),
+        *targets(rows, cells),
         '',
-        f'![length ratio and success against vertices]({figure_path.name})',
+        f'![length ratio, success and query time against vertices]({figure_path.name})',
     ])
 
 
@@ -361,16 +423,19 @@ def main(argv=None) -> int:
     def log(row: Row) -> None:
         print(f'{row.name:>15} {row.planner:>8} {row.budget:>26} V {row.vertices:>9,} '
               f'solve {fmt(row.solve_seconds, ".2f")} s graph {row.graph_seconds:.2f} s '
-              f'{row.status:>10} query {row.query_ms:8.2f} ms success {100 * row.success:5.1f}% '
+              f'{row.status:>10} query median {row.median_ms:8.3f} mean {row.mean_ms:8.3f} '
+              f'max {row.query_ms.max():8.3f} ms success {100 * row.success:5.1f}% '
               f'ratio {fmt(row.ratio_mean, ".3f")} crossings {row.crossings}', flush=True)
 
-    rows = []
+    warm_up()
+    rows, cells = [], {}
     for name in args.maps:
-        rows += run_map(name, args.pairs, args.seed, args.time_limit, log)
+        map_rows, cells[name] = run_map(name, args.pairs, args.seed, args.time_limit, log)
+        rows += map_rows
     figure_path = args.doc.with_suffix('.png')
     figure_path.parent.mkdir(parents=True, exist_ok=True)
     figure(rows, figure_path)
-    write_doc(rows, args.doc, figure_path, command_line('python benchmarks/planning.py', argv),
+    write_doc(rows, cells, args.doc, figure_path, command_line('python benchmarks/planning.py', argv),
               measured, args.pairs, time.perf_counter() - started)
     print(f'wrote {args.doc} and {figure_path}')
     return 0

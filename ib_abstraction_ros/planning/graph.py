@@ -23,7 +23,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .geometry import blocked_cells, segments_clear
-from .kernels import corridor, funnel, pull_taut, route_astar
+from .kernels import plan_path, segments_touch
 from ..errors import InputError
 from ..quadtree import Leaves
 
@@ -282,19 +282,17 @@ class LeafGraph:
 
     def to_cells(self, points: np.ndarray) -> np.ndarray:
         """Return map-frame points (x, y) in metres as (x, y) in cell units."""
-        x0, y0, yaw = self.origin
-        shifted = np.atleast_2d(points) - (x0, y0)
-        cos, sin = math.cos(yaw), math.sin(yaw)
-        return np.stack([cos * shifted[:, 0] + sin * shifted[:, 1],
-                         -sin * shifted[:, 0] + cos * shifted[:, 1]], axis=1) / self.resolution
+        shifted = np.atleast_2d(points) - self.origin[:2]
+        return shifted @ self._rotation() / self.resolution
 
     def to_metres(self, cells: np.ndarray) -> np.ndarray:
         """Return (x, y) in cell units as map-frame points in metres."""
-        x0, y0, yaw = self.origin
-        scaled = np.atleast_2d(cells) * self.resolution
-        cos, sin = math.cos(yaw), math.sin(yaw)
-        return np.stack([x0 + cos * scaled[:, 0] - sin * scaled[:, 1],
-                         y0 + sin * scaled[:, 0] + cos * scaled[:, 1]], axis=1)
+        return (np.atleast_2d(cells) * self.resolution) @ self._rotation().T + self.origin[:2]
+
+    def _rotation(self) -> np.ndarray:
+        """Return R(yaw): points in metres are origin + R (x, y) in cells times resolution."""
+        cos, sin = math.cos(self.origin[2]), math.sin(self.origin[2])
+        return np.array([[cos, -sin], [sin, cos]])
 
     def plan(self, start, goal, tolerance: float = 0.0) -> Plan:
         """
@@ -334,11 +332,14 @@ class LeafGraph:
         source = self._vertex_at(start_cell)
         if source < 0:
             return failed(f'the start {_text(start)} is {self._where(start_cell)}')
-        if not segments_clear(self.blocked, start_cell, start_cell)[0]:
+        ends = np.stack([start_cell, goal_cell])
+        start_touches, goal_touches = segments_touch(self.blocked, 0, ends, ends)
+        if start_touches:
             return failed(f'the start {_text(start)} lies on the side of a blocked cell')
         target, end = self._vertex_at(goal_cell), goal_cell
-        if target < 0 or self.component[target] != self.component[source] or \
-                not segments_clear(self.blocked, goal_cell, goal_cell)[0]:
+        reached_goal = target >= 0 and self.component[target] == self.component[source] \
+            and not goal_touches
+        if not reached_goal:
             end = self._nearest_reachable(goal_cell, tolerance, self.component[source])
             if end is None:
                 return failed(f'no route: the goal {_text(goal)} is {self._where(goal_cell)} '
@@ -346,22 +347,17 @@ class LeafGraph:
                               f'{tolerance:g} m of it')
             target = self._vertex_at(end)
         gates = self.gates
-        route = route_astar(gates.indptr, gates.of_vertex, gates.tail, gates.head, gates.axis,
-                            gates.line, gates.low, gates.high, self.weight, source, target,
-                            start_cell, end, self.cheapest)[0]
-        left, right, vertices = corridor(route, gates.tail, gates.head, gates.axis, gates.line,
-                                         gates.low, gates.high, self.box, self.blocked, source,
-                                         start_cell, end)
-        limit = float(np.float32(self.weight[vertices].max()))
-        corners = funnel(left, right)[1]
-        for _ in range(2):
-            corners = pull_taut(corners, self.cell_weight, limit, _PULL_WINDOW)
-        if not segments_clear(self.blocked, corners[:-1], corners[1:]).all():
-            raise AssertionError(f'the path from {_text(start)} to {_text(goal)} through the '
-                                 f'gates of its route touches a blocked cell')
+        corners, vertices, clear = plan_path(
+            gates.indptr, gates.of_vertex, gates.tail, gates.head, gates.axis, gates.line,
+            gates.low, gates.high, self.box, self.weight, self.cheapest, self.blocked,
+            self.cell_weight, _PULL_WINDOW, source, target, start_cell, end)
+        if not clear:
+            return failed(f'no route: the path from {_text(start)} through the gates of its '
+                          f'route touches a blocked cell, which is a bug: please report it '
+                          f'with the map')
         poses = self.to_metres(corners)
         length = float(np.hypot(*np.diff(poses, axis=0).T).sum())
-        return Plan(found=True, poses=poses, length=length, reached_goal=end is goal_cell,
+        return Plan(found=True, poses=poses, length=length, reached_goal=reached_goal,
                     reason='', vertices=vertices, seconds=time.perf_counter() - started)
 
     def _checked_point(self, name: str, point) -> np.ndarray:

@@ -23,12 +23,35 @@ user's numba cache where that is not writable).
 import numba
 import numpy as np
 
-__all__ = ['corridor', 'funnel', 'route_astar', 'segments_touch']
+__all__ = ['corridor', 'funnel', 'plan_path', 'pull_taut', 'route_astar', 'segments_touch']
 
 # Slack of the cell tests: a segment within it of a cell's side touches the cell.
 TOUCH = 1e-9
 
 _KERNEL = {'cache': True, 'nogil': True}
+
+
+@numba.njit(**_KERNEL)
+def plan_path(indptr, gates_of, tail, head, axis, line, low, high, box, weight, cheapest,
+              blocked, cell_weight, window, source, target, start, goal):
+    """
+    Return the path of a query between two points of one component, eqs. (route)-(taut).
+
+    The route's gates by :func:`route_astar`, the corridor through them, the funnel's
+    polyline, pulled taut twice among cells of no higher weight than the route's costliest
+    vertex. Returns the corners, the route's vertices and whether the corners' segments
+    touch no blocked cell, as they never should.
+    """
+    route = route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, source,
+                        target, start, goal, cheapest)[0]
+    left, right, vertices = corridor(route, tail, head, axis, line, low, high, box, blocked,
+                                     source, start, goal)
+    limit = np.float32(weight[vertices].max())
+    corners = funnel(left, right)[1]
+    for _ in range(2):
+        corners = pull_taut(corners, cell_weight, limit, window)
+    clear = not segments_touch(blocked, 0, corners[:-1], corners[1:]).any()
+    return corners, vertices, clear
 
 
 @numba.njit(**_KERNEL)
