@@ -43,6 +43,7 @@ a blocked cell. The table goes to a doc page stamped with commit, date and CPU, 
 
 import argparse
 from dataclasses import dataclass
+import gc
 import math
 from pathlib import Path
 import platform
@@ -85,11 +86,13 @@ METHOD = ' '.join([
     'each uniform grid. A cell is blocked at occupancy >= 65 or unknown. Vertices are those',
     'of the graph: for `ib`, the free rectangles of the leaves, a leaf that holds blocked',
     'cells cut into a few. A query is the whole call: for `ib` the A* over the vertices, the',
-    'funnel and string pulling in compiled code; for `grid` and `uniform` scipy\'s Dijkstra,',
+    "funnel and string pulling in compiled code; for `grid` and `uniform` scipy's Dijkstra,",
     'the path and its smoothing. Times are per query in milliseconds, "x A*" the A* median',
-    '(mean) over the planner\'s median (mean). Success is the share of the pairs the grid',
+    "(mean) over the planner's median (mean). Success is the share of the pairs the grid",
     'connects that the planner connects; crossings count the paths that touch a blocked cell,',
-    'checked on the fine grid. A uniform grid without a free block is left out of the figure.',
+    'checked on the fine grid. Each planner runs its pairs with the garbage collector paused',
+    "(after a collection), so that no pause of it lands in one planner's queries. A uniform",
+    'grid without a free block is left out of the figure.',
 ])
 
 
@@ -189,6 +192,16 @@ class AStarPlanner:
         return (None if path is None else path[:, ::-1] + 0.5), seconds
 
 
+def timed(plan, pairs) -> list:
+    """Plan every pair, the garbage collector's pass made before and paused during."""
+    gc.collect()
+    gc.disable()
+    try:
+        return [plan(start, goal) for start, goal in pairs]
+    finally:
+        gc.enable()
+
+
 def length(points: np.ndarray, resolution: float) -> float:
     """Return the length of a polyline in fine cells, in metres."""
     return float(np.hypot(*np.diff(points, axis=0).T).sum()) * resolution
@@ -224,10 +237,8 @@ def ib_row(name, budget_label, tree, occupancy, resolution, pairs_metres, optimu
     result = solve(tree, time_limit=time_limit, **budget)
     solve_seconds = time.perf_counter() - started
     graph = LeafGraph.build(result.leaves, occupancy, resolution=resolution, lethal=LETHAL)
-    plans = []
-    for start, goal in pairs_metres:
-        plan = graph.plan(start, goal)
-        plans.append((graph.to_cells(plan.poses) if plan.found else None, plan.seconds))
+    plans = [(graph.to_cells(plan.poses) if plan.found else None, plan.seconds)
+             for plan in timed(graph.plan, pairs_metres)]
     return evaluate(name, 'ib', budget_label, plans, optimum, blocked, resolution,
                     graph.num_vertices, graph.seconds, leaves=len(result.leaves),
                     status=result.status, share=result.I_Y / tree.I_XY if tree.I_XY else 1.0,
@@ -246,21 +257,20 @@ def run_map(name: str, count: int, seed: int, time_limit: float, log) -> tuple[l
     pairs_metres = pairs_cells * resolution
     rows = []
     full = GridPlanner(blocked, resolution)
-    plans = [full.plan(start, goal) for start, goal in pairs_cells]
+    plans = timed(full.plan, pairs_cells)
     optimum = np.array([length(points, resolution) if points is not None else np.inf
                         for points, _ in plans])
     rows.append(evaluate(name, 'grid', '1x', plans, optimum, blocked, resolution,
                          full.vertices, full.seconds))
     log(rows[-1])
     astar = AStarPlanner(blocked)
-    rows.append(evaluate(name, 'astar', '1x', [astar.plan(start, goal)
-                                               for start, goal in pairs_cells],
-                         optimum, blocked, resolution, astar.vertices, astar.seconds))
+    rows.append(evaluate(name, 'astar', '1x', timed(astar.plan, pairs_cells), optimum,
+                         blocked, resolution, astar.vertices, astar.seconds))
     log(rows[-1])
     uniform_vertices = []
     for factor in FACTORS:
         planner = GridPlanner(blocked, resolution, factor)
-        plans = [planner.plan(start, goal) for start, goal in pairs_cells]
+        plans = timed(planner.plan, pairs_cells)
         rows.append(evaluate(name, 'uniform', f'{factor}x', plans, optimum, blocked,
                              resolution, planner.vertices, planner.seconds))
         uniform_vertices.append(planner.vertices)
@@ -317,11 +327,12 @@ def targets(rows: list[Row], cells: dict[str, int]) -> list[str]:
     ib = [row for row in rows if row.planner == 'ib']
     peers = {row.name: row for row in rows if row.planner == 'astar'}
     crossings = sum(row.crossings for row in ib)
-    false_routes = sum(row.false_routes for row in rows if row.planner != 'grid')
-    missed = sum(round((1 - row.success) * 100) for row in ib)
+    false_routes = sum(row.false_routes for row in ib)
+    missed = sum(row.success < 1 for row in ib)
     lines = [f'- Crossings of a blocked (lethal or unknown) cell by any IB path: **{crossings}**'
-             f' (target 0); routes reported where the grid has none: {false_routes}; IB '
-             f'success below 100%: {missed} rows (target 0).']
+             f' (target 0); IB routes where the grid has none: {false_routes}; IB rows that '
+             f'miss a pair the grid connects: {missed} (targets 0). A* (which cuts corners) '
+             f'crossed in {sum(row.crossings for row in peers.values())} paths.']
     for budget, floor in (('max_leaves 5000', 10.0), ('max_leaves 20000', 10.0),
                           ('D_hat 0.99 I', 5.0)):
         for row in (row for row in ib if row.budget == budget and cells[row.name] >= 10 ** 6):
@@ -334,12 +345,19 @@ def targets(rows: list[Row], cells: dict[str, int]) -> list[str]:
                          f'(target >= {floor:g}x): {verdict}.')
     small = [row for row in ib if row.leaves is not None and row.leaves <= 20000]
     worst = max(small, key=lambda row: row.query_ms.max())
-    lines.append(f'- Worst query at <= 20,000 leaves: {worst.query_ms.max():.2f} ms ({worst.name}, '
-                 f'{worst.budget}; target <= 5 ms).')
-    ratio_mean = max(row.ratio_mean for row in ib)
-    ratio_max = max(row.ratio_max for row in ib)
-    lines.append(f'- Length over the 8-connected optimum, worst row: mean {ratio_mean:.3f} '
-                 f'(target <= 1.02), largest {ratio_max:.3f} (target <= 1.10).')
+    lines.append(f'- Worst query at <= 20,000 leaves: {worst.query_ms.max():.2f} ms '
+                 f'({worst.name}, {worst.budget}; target <= 5 ms).')
+    for label, chosen in (('max_leaves 5000 and 20000 and D_hat 0.99',
+                           [row for row in ib if row.budget in ('max_leaves 5000',
+                                                                'max_leaves 20000',
+                                                                'D_hat 0.99 I')]),
+                          ('every IB row', ib)):
+        worst_mean = max(chosen, key=lambda row: row.ratio_mean)
+        worst_max = max(chosen, key=lambda row: row.ratio_max)
+        lines.append(f'- Length over the 8-connected optimum, {label}: mean at most '
+                     f'{worst_mean.ratio_mean:.3f} ({worst_mean.name}, {worst_mean.budget}; '
+                     f'target <= 1.02), largest {worst_max.ratio_max:.3f} ({worst_max.name}, '
+                     f'{worst_max.budget}; target <= 1.10).')
     for row in (row for row in ib if row.budget == 'max_leaves 20000'):
         lines.append(f'- Graph build, {row.name} at 20,000 leaves: {row.graph_seconds:.3f} s '
                      f'(target <= 0.5 s on warehouse).')
@@ -435,8 +453,9 @@ def main(argv=None) -> int:
     figure_path = args.doc.with_suffix('.png')
     figure_path.parent.mkdir(parents=True, exist_ok=True)
     figure(rows, figure_path)
-    write_doc(rows, cells, args.doc, figure_path, command_line('python benchmarks/planning.py', argv),
-              measured, args.pairs, time.perf_counter() - started)
+    write_doc(rows, cells, args.doc, figure_path,
+              command_line('python benchmarks/planning.py', argv), measured, args.pairs,
+              time.perf_counter() - started)
     print(f'wrote {args.doc} and {figure_path}')
     return 0
 

@@ -45,7 +45,7 @@ import numpy as np
 from .errors import AbstractionError, InputError, MapFileError
 from .maps import load_map, occupancy_to_probability, UNKNOWN_POLICIES
 from .plane import COMPARISONS, dominance_pairs, information_plane, kept_share
-from .planning import LeafGraph
+from .planning import LeafGraph, warm_up
 from .quadtree import QuadTree
 from .render import check_figure_path, plane_figure, render_abstractions
 from .scenarios import make_scenario, SCENARIO_RESOLUTION
@@ -401,6 +401,8 @@ def _plan(args: argparse.Namespace) -> int:
     graph = LeafGraph.build(result.leaves, occupancy, resolution=resolution, origin=origin,
                             lethal=args.lethal, allow_unknown=args.allow_unknown,
                             occupancy_weight=args.occupancy_weight)
+    # Load the compiled query kernels first, so that query_seconds is the query's own time.
+    warm_up()
     plan = graph.plan(args.start, args.goal, args.tolerance)
     if args.json:
         print(json.dumps({

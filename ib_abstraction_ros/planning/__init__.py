@@ -19,42 +19,45 @@ Blocked cells.  A cell x of the map is blocked when occupancy(x) >= ``lethal``, 
 unknown (-1) and unknown space is not allowed; space outside the map is blocked. Cells are
 closed squares: a segment touches every cell it meets, a corner included.
 
-Vertices (eq. components).  The vertices V are the side-connected components of the free
-cells of each leaf: a leaf of free space is one vertex, a leaf that a wall cuts in two is
-two, a leaf of blocked cells none. |V| is about the number of leaves, so the budget sets
-the size of the graph; a leaf of mean occupancy 6 may hold a wall, and its vertex then
-holds only the cells on one side.
+Vertices (eq. pieces).  The vertices V are rectangles of free cells, each inside one leaf:
+a leaf of free space is one vertex, its box clipped to the map; the free cells of a leaf
+that holds blocked cells are cut into a few rectangles, the rows' runs of free cells joined
+down the rows while their columns agree. |V| follows the number of leaves, so the budget
+sets the size of the graph, and every vertex is convex: a straight way between two of its
+points touches only its own cells. This is what the graph precomputes once, at build, that
+a query would otherwise search for on the fine grid (as HPA* does inside its clusters).
 
-Edges (eq. cost).  u ~ v when cells of u and v share a side; their shared boundary lies on
-one side of a leaf, and the portal p_uv is the midpoint of its middle unit piece, between a
-cell of u and a cell of v. The edge costs, in metres,
+Gates (eq. gate).  Two vertices that share a side share one segment of it; their gate runs
+along that segment from the middle of its first unit piece to the middle of its last, so
+that every cell beside a gate belongs to one of the two and a path through a gate's end
+keeps half a cell off the segment's ends. The gates are the edges; the portal of a gate is
+its middle.
 
-    w_uv = r (|c_u - p_uv| (1 + lambda o_u) + |p_uv - c_v| (1 + lambda o_v)),
+Route (eqs. route, crossing, cost).  A* over the vertices: a vertex u is entered at a point
+q (the start in the start's vertex) and left to the point c of one of its gates that
+minimises |q - c| + |c - goal|, at the cost r |q - c| (1 + lambda o_u), with r the
+resolution, o_u the mean occupancy / 100 of u's cells (unknown ones count as 50) and lambda
+the occupancy weight; the goal is reached straight from its vertex's entry. The heuristic,
+the least 1 + lambda o times the straight distance to the goal, is admissible and never
+falls along an arc, so the search is goal-directed and settles a vertex once, in compiled
+code. A route exists exactly where the free cells connect.
 
-with r the resolution, c the centroid of a vertex's cells, o in [0, 1) their mean
-occupancy / 100 (unknown cells count as 50) and lambda the occupancy weight.
+Corridor and funnel (eqs. corridor, funnel).  The route's gates, each seen from the vertex
+it leaves, bound a corridor of convex vertices; the funnel algorithm pulls the path taut
+through them: the shortest polyline inside the corridor, which bends at gate ends, beside
+the corners of walls. Where the route enters and leaves a vertex on one side of its
+rectangle and the way along that side would touch a blocked cell beyond it, a point half
+a cell inside is a gate of its own. Every segment of the funnel's polyline then lies in
+the corridor and touches only its cells.
 
-Route.  Dijkstra from the start's vertex gives the vertices u_0..u_k; the route runs from the
-start through the portals to the goal, and the leg through u_i from its entry to its exit
-is straight where that touches no blocked cell, and otherwise 8-connected Dijkstra over u_i's
-cells (no corner cutting), which connects them as u_i is connected. Every piece then touches
-only free cells. A route exists exactly where the free cells connect.
+Taut (eq. taut).  String pulling then joins each corner to the farthest of the next ones
+that it sees: the straight segment between them touches only free cells of no higher
+weight than the route's costliest vertex, so a shortcut crosses no blocked cell and no
+costlier space than the route. The path is checked against the blocked cells once more
+before it is returned.
 
-Gates (eq. gate).  The route may cross from u_i to u_i+1 anywhere on their gate: the gapless
-run of unit pieces of their shared boundary that holds the portal, from the midpoint of its
-first piece to that of its last. Every cell beside a gate belongs to u_i or u_i+1, so a
-segment along it is clear, and a path through a gate's end keeps off the run's end.
-
-Smoothing (eqs. funnel, taut).  The funnel algorithm pulls the route taut through its gates
-(the start, the goal and a detour's cell centres are gates of one point): the shortest
-polyline through them, which bends at gate ends, beside the corners of walls, rather than at
-portal midpoints. It is exact where the route's vertices are convex, as free leaves are; a
-funnel segment that is not clear, across a vertex that a wall makes non-convex, is replaced
-by the route's poses between its ends. String pulling then joins each pose of the taut
-polyline, which has a pose wherever it crosses a gate's line, to the farthest of the next
-ones that it sees inside the corridor: the straight segment between them touches only cells
-of the route's vertices and of their neighbours of no higher weight, so it crosses no blocked
-cell and no costlier space than the route.
+A query touches no fine cell beyond those its path's segments cross: its cost follows the
+route's vertices, and a coarse budget answers as fast as a fine one.
 """
 
 from .geometry import blocked_cells, grid_graph, route_of, segments_clear, string_pull

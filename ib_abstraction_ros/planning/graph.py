@@ -22,7 +22,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .geometry import blocked_cells, segments_clear
+from .geometry import blocked_cells
 from .kernels import plan_path, segments_touch
 from ..errors import InputError
 from ..quadtree import Leaves
@@ -278,7 +278,8 @@ class LeafGraph:
                    cell_weight=np.where(blocked, np.inf, weight[vertex_of]).astype(np.float32),
                    box=box,
                    leaf=leaf_of[box[:, 0], box[:, 1]].astype(np.int64), weight=weight,
-                   cheapest=float(weight.min()) if count else 1.0, component=component, gates=gates, seconds=time.perf_counter() - started)
+                   cheapest=float(weight.min()) if count else 1.0, component=component,
+                   gates=gates, seconds=time.perf_counter() - started)
 
     def to_cells(self, points: np.ndarray) -> np.ndarray:
         """Return map-frame points (x, y) in metres as (x, y) in cell units."""

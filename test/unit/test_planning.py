@@ -21,7 +21,8 @@ import math
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.planning import blocked_cells, funnel, LeafGraph, segments_clear
-from ib_abstraction_ros.quadtree import QuadTree
+from ib_abstraction_ros.planning.kernels import segments_touch
+from ib_abstraction_ros.quadtree import Leaves, QuadTree
 from ib_abstraction_ros.scenarios import floorplan
 from ib_abstraction_ros.solvers import solve
 import numpy as np
@@ -77,6 +78,16 @@ def abstraction_of(occupancy, **budget):
     """Solve an abstraction of an occupancy grid."""
     p_occupied, prior = occupancy_to_probability(occupancy, 'probability', 0.5)
     return solve(QuadTree.from_grid(p_occupied, prior), **budget)
+
+
+def test_segments_touch_a_weight_above_the_limit_as_a_blocked_cell():
+    rng = np.random.default_rng(4)
+    weight = rng.choice([1.0, 1.5, 2.0, np.inf], size=(10, 12), p=[0.6, 0.2, 0.15, 0.05])
+    start, end = rng.uniform(-0.5, 12.5, (300, 2)), rng.uniform(-0.5, 12.5, (300, 2))
+    for limit in (1.0, 1.5, 2.0):
+        expected = [path_clear(weight > limit, np.array([p, q])) for p, q in zip(start, end)]
+        touches = segments_touch(weight.astype(np.float32), np.float32(limit), start, end)
+        assert (~touches).tolist() == expected
 
 
 def test_segments_clear_matches_clipping():
@@ -242,6 +253,24 @@ def test_a_wall_inside_one_leaf_is_not_crossed():
     occupancy[13, 8] = 100
     closed = LeafGraph.build(abstraction.leaves, occupancy).plan((2.5, 2.5), (13.5, 2.5))
     assert not closed.found and 'not reachable' in closed.reason
+
+
+def test_a_vertex_entered_and_left_on_one_side_keeps_off_the_wall_between():
+    # The right half is one 8 x 8 leaf; a wall along row 4 cuts the left half, so the way
+    # from below the wall to above it enters the right leaf and leaves it on its left side.
+    occupancy = np.zeros((8, 16), dtype=np.int8)
+    occupancy[4, :8] = 100
+    zero = np.zeros(5)
+    leaves = Leaves(shape=(8, 16), depth=4, level=np.array([1, 2, 2, 2, 2]),
+                    row=np.array([0, 0, 0, 4, 4]), col=np.array([8, 0, 4, 0, 4]),
+                    size=np.array([8, 4, 4, 4, 4]), mass=zero + 0.2, occupied=zero)
+    graph = LeafGraph.build(leaves, occupancy)
+    plan = graph.plan((6.5, 2.5), (6.5, 5.5))
+    assert plan.found and path_clear(graph.blocked, plan.poses)
+    # Half a cell inside the right leaf, beside the wall's end at (8, 4)..(8, 5).
+    assert np.allclose(plan.poses[2], (8.5, 4.5))
+    shortest = math.hypot(1.5, 1.5) + 1 + math.hypot(1.5, 0.5)
+    assert shortest < plan.length < shortest + 1.0
 
 
 def test_paths_bend_at_the_corners_of_a_wall_not_at_portal_midpoints():
