@@ -22,9 +22,11 @@ closed squares: a segment touches every cell it meets, a corner included.
 Vertices (eq. pieces).  The vertices V are rectangles of free cells, each inside one leaf:
 a leaf of free space is one vertex, its box clipped to the map; the free cells of a leaf
 that holds blocked cells are cut into a few rectangles, the rows' runs of free cells joined
-down the rows while their columns agree. |V| follows the number of leaves, so the budget
-sets the size of the graph, and every vertex is convex: a straight way between two of its
-points touches only its own cells. This is what the graph precomputes once, at build, that
+down the rows while their columns agree, or the same along the columns, whichever cut has
+the least perimeter (a wall along the rows, cut by rows, would leave strips a cell thick
+whose gates are points). |V| follows the number of leaves, so the budget sets the size of
+the graph, and every vertex is convex: a straight way between two of its points touches
+only its own cells. This is what the graph precomputes once, at build, that
 a query would otherwise search for on the fine grid (as HPA* does inside its clusters).
 
 Gates (eq. gate).  Two vertices that share a side share one segment of it; their gate runs

@@ -440,10 +440,37 @@ def _pieces(free: np.ndarray, leaf_of: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """
     Return the vertex of every cell, eq. (pieces), -1 on blocked cells, and their boxes.
 
-    The free cells of a leaf are cut into rectangles: each row's runs of the leaf's free
-    cells, and a run continues the rectangle of the run above it that has the same columns.
-    A free leaf is one rectangle, its box clipped to the map; a leaf a wall cuts is a few,
-    each convex, so that a straight way between two points of one touches only its cells.
+    The free cells of a leaf are cut into rectangles by rows (:func:`_row_pieces`) or by
+    columns, whichever cut has the least perimeter over the leaf: the fatter pieces, so that
+    a wall along a leaf's rows or along its columns leaves no strips a cell thick. A free
+    leaf is one rectangle, its box clipped to the map; a leaf a wall cuts is a few, each
+    convex, so that a straight way between two points of one touches only its cells.
+    """
+    by_rows, row_boxes = _row_pieces(free, leaf_of)
+    by_cols, col_boxes = _row_pieces(np.ascontiguousarray(free.T),
+                                     np.ascontiguousarray(leaf_of.T))
+    by_cols, col_boxes = by_cols.T, col_boxes[:, [1, 0, 3, 2]]
+    count = int(leaf_of.max()) + 1
+    perimeters = []
+    for boxes in (row_boxes, col_boxes):
+        leaf = leaf_of[boxes[:, 0], boxes[:, 1]]
+        sides = boxes[:, 2] - boxes[:, 0] + boxes[:, 3] - boxes[:, 1]
+        perimeters.append((leaf, np.bincount(leaf, sides, count)))
+    (row_leaf, row_perimeter), (col_leaf, col_perimeter) = perimeters
+    by_columns = col_perimeter < row_perimeter
+    keep_rows, keep_cols = ~by_columns[row_leaf], by_columns[col_leaf]
+    row_id = np.cumsum(keep_rows) - 1
+    col_id = int(keep_rows.sum()) + np.cumsum(keep_cols) - 1
+    vertex_of = np.full(free.shape, -1, dtype=np.int32)
+    vertex_of[free] = np.where(by_columns[leaf_of[free]], col_id[by_cols[free]],
+                               row_id[by_rows[free]])
+    return vertex_of, np.concatenate([row_boxes[keep_rows], col_boxes[keep_cols]])
+
+
+def _row_pieces(free: np.ndarray, leaf_of: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the cut by rows of eq. (pieces): each row's runs of a leaf's free cells, a run
+    continuing the rectangle of the run above it that has the same columns.
     """
     joined = np.zeros(free.shape, dtype=bool)
     joined[:, 1:] = free[:, :-1] & free[:, 1:] & (leaf_of[:, :-1] == leaf_of[:, 1:])
