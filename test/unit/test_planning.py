@@ -211,6 +211,28 @@ def test_vertices_are_free_rectangles_of_the_leaves_and_gates_join_touching_ones
             assert gate in listed
 
 
+@pytest.mark.parametrize('transpose', [False, True])
+def test_a_leaf_a_wall_cuts_is_cut_along_the_wall(transpose):
+    # One 16 x 16 leaf, a wall with a door along its columns (or, transposed, its rows):
+    # cut across the wall it would leave a strip a cell thick over the door.
+    occupancy = np.zeros((16, 16), dtype=np.int8)
+    occupancy[:13, 7] = 100
+    occupancy = occupancy.T.copy() if transpose else occupancy
+    zero = np.zeros(1, dtype=np.int64)
+    root = Leaves(shape=(16, 16), depth=4, level=zero, row=zero, col=zero, size=zero + 16,
+                  mass=np.ones(1), occupied=np.full(1, 13 / 256))
+    graph = LeafGraph.build(root, occupancy)
+    sides = np.sort(graph.box[:, 2:] - graph.box[:, :2], axis=1)
+    assert graph.num_vertices == 3 and sorted(sides.tolist()) == [[1, 3], [7, 16], [8, 16]]
+    start, goal = (np.array([2.5, 2.5]), np.array([13.5, 2.5]))
+    if transpose:
+        start, goal = start[::-1], goal[::-1]
+    plan = graph.plan(start, goal)
+    # Over the door's gate ends, half a cell above the wall's end at y = 13.
+    assert plan.found and path_clear(graph.blocked, plan.poses)
+    assert plan.length == pytest.approx(math.hypot(4.5, 11) + 1 + math.hypot(5.5, 11))
+
+
 def test_plans_are_clear_and_found_exactly_where_the_grid_connects():
     occupancy = floorplan(64, seed=5)
     blocked = blocked_cells(occupancy)
