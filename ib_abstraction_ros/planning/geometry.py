@@ -26,7 +26,7 @@ from ..errors import InputError
 __all__ = ['blocked_cells', 'grid_graph', 'route_of', 'segments_clear', 'string_pull']
 
 # String pulling looks this many poses ahead.
-_PULL_WINDOW = 32
+PULL_WINDOW = 32
 
 
 def blocked_cells(occupancy: np.ndarray, lethal: int = 65,
@@ -163,7 +163,7 @@ def route_of(predecessor: np.ndarray, source: int, target: int) -> np.ndarray:
 
 
 def string_pull(clear: Callable[[np.ndarray, np.ndarray], np.ndarray], points: np.ndarray,
-                window: int = _PULL_WINDOW) -> np.ndarray:
+                window: int = PULL_WINDOW) -> np.ndarray:
     """
     Shorten a clear polyline: join each pose to the farthest of the next ones it sees.
 

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .geometry import blocked_cells
+from .geometry import blocked_cells, PULL_WINDOW
 from .kernels import plan_path, segments_touch
 from ..errors import InputError
 from ..quadtree import Leaves
@@ -31,8 +31,6 @@ __all__ = ['Gates', 'LeafGraph', 'Plan', 'warm_up']
 
 # The occupancy an allowed unknown cell counts with in the penalty.
 _UNKNOWN_OCCUPANCY = 50
-# String pulling looks this many poses ahead.
-_PULL_WINDOW = 32
 
 
 @dataclass(frozen=True, eq=False)
@@ -351,7 +349,7 @@ class LeafGraph:
         corners, vertices, clear = plan_path(
             gates.indptr, gates.of_vertex, gates.tail, gates.head, gates.axis, gates.line,
             gates.low, gates.high, self.box, self.weight, self.cheapest, self.blocked,
-            self.cell_weight, _PULL_WINDOW, source, target, start_cell, end)
+            self.cell_weight, PULL_WINDOW, source, target, start_cell, end)
         if not clear:
             return failed(f'no route: the path from {_text(start)} through the gates of its '
                           f'route touches a blocked cell, which is a bug: please report it '
@@ -469,8 +467,10 @@ def _pieces(free: np.ndarray, leaf_of: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def _row_pieces(free: np.ndarray, leaf_of: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
-    Return the cut by rows of eq. (pieces): each row's runs of a leaf's free cells, a run
-    continuing the rectangle of the run above it that has the same columns.
+    Return the cut by rows of eq. (pieces): the vertex of every cell and the boxes.
+
+    Each row's runs of a leaf's free cells are pieces, and a run continues the rectangle of
+    the run above it that has the same columns.
     """
     joined = np.zeros(free.shape, dtype=bool)
     joined[:, 1:] = free[:, :-1] & free[:, 1:] & (leaf_of[:, :-1] == leaf_of[:, 1:])
