@@ -91,6 +91,13 @@ class Harness(NodeHarness):
         assert future.done()
         return future.result().plan
 
+    def serve(self, occupancy, **budget):
+        """Publish a map, start the node on it; return the core's graph of its abstraction."""
+        self.map_publisher.publish(map_msg(occupancy, 7))
+        self.start(**budget)
+        assert self.spin_until(lambda: self.grids)
+        return reference_graph(occupancy, **budget)
+
     def plan_warnings(self):
         """Return the messages of the plan diagnostics so far."""
         self.spin_for(0.1)
@@ -146,10 +153,7 @@ def test_get_plan_plans_on_the_published_abstraction(ros):
 
 def test_refusals_come_with_an_empty_path_and_a_reason(ros):
     occupancy = floorplan(64, seed=3)
-    ros.map_publisher.publish(map_msg(occupancy, 7))
-    ros.start(D=2.0)
-    assert ros.spin_until(lambda: ros.grids)
-    reference = reference_graph(occupancy, D=2.0)
+    reference = ros.serve(occupancy, D=2.0)
     free = reference.to_metres(np.argwhere(~reference.blocked)[:2, ::-1] + 0.5)
     path = ros.plan(pose(*free[0], frame='odom'), pose(*free[1]))
     assert not path.poses and path.header.frame_id == 'map'
@@ -173,11 +177,7 @@ def test_refusals_come_with_an_empty_path_and_a_reason(ros):
 
 
 def test_a_burst_of_200_requests_from_one_client_is_answered_whole(ros):
-    occupancy = floorplan(64, seed=3)
-    ros.map_publisher.publish(map_msg(occupancy, 7))
-    ros.start(D=2.0)
-    assert ros.spin_until(lambda: ros.grids)
-    reference = reference_graph(occupancy, D=2.0)
+    reference = ros.serve(floorplan(64, seed=3), D=2.0)
     free = np.argwhere(~reference.blocked)
     rng = np.random.default_rng(2)
     pairs = [reference.to_metres(free[rng.integers(len(free), size=2)][:, ::-1] + 0.5)
