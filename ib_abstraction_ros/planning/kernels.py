@@ -203,10 +203,36 @@ def corridor(route, tail, head, axis, line, low, high, box, blocked, source, sta
 
     Returns the (m, 2) left and right ends and the (k + 1,) vertices, start to goal.
     """
+    left, right, vertices, stop_axis, stop_line = _oriented(route, tail, head, axis, line,
+                                                            low, high, source, start, goal)
+    inner, after = _inner_points(left, right, vertices, stop_axis, stop_line, box, blocked)
+    if inner.shape[0] == 0:
+        return left, right, vertices
+    out_left = np.empty((left.shape[0] + inner.shape[0], 2))
+    out_right = np.empty((left.shape[0] + inner.shape[0], 2))
+    position, pending = 0, 0
+    for index in range(left.shape[0]):
+        out_left[position], out_right[position] = left[index], right[index]
+        position += 1
+        if pending < inner.shape[0] and after[pending] == index:
+            out_left[position], out_right[position] = inner[pending], inner[pending]
+            position += 1
+            pending += 1
+    return out_left, out_right, vertices
+
+
+@numba.njit(**_KERNEL)
+def _oriented(route, tail, head, axis, line, low, high, source, start, goal):
+    """
+    Return the route's stops, each as (left, right) ends seen going through it.
+
+    Stop 0 is the start, stop i the route's gate i - 1, the last the goal; also the vertices
+    from the start's to the goal's, and each stop's line (its axis, -1 for a point, and its
+    coordinate).
+    """
     steps = route.shape[0]
     vertices = np.empty(steps + 1, dtype=np.int64)
     vertices[0] = source
-    # Stop i: gate route[i - 1] (its axis and line), or a point (axis -1); its two ends.
     stop_axis = np.full(steps + 2, -1, dtype=np.int64)
     stop_line = np.zeros(steps + 2)
     left = np.empty((steps + 2, 2))
@@ -218,55 +244,54 @@ def corridor(route, tail, head, axis, line, low, high, box, blocked, source, sta
         forward = tail[gate] == vertices[index]
         vertices[index + 1] = head[gate] if forward else tail[gate]
         stop_axis[index + 1], stop_line[index + 1] = axis[gate], line[gate]
-        fixed, across = 1 - axis[gate], axis[gate]
+        normal, along = axis[gate], 1 - axis[gate]
         # Vertical gates (axis 0) have the tail on the left: going right, left is up.
         # Horizontal ones have it below: going up, left is towards -x.
         upper_first = forward == (axis[gate] == 0)
-        left[index + 1, across] = right[index + 1, across] = line[gate]
-        left[index + 1, fixed] = high[gate] if upper_first else low[gate]
-        right[index + 1, fixed] = low[gate] if upper_first else high[gate]
-    inner = np.empty((steps + 1, 2))
-    inner_after = np.full(steps + 1, -1, dtype=np.int64)
-    extra = 0
-    for index in range(steps + 1):
+        left[index + 1, normal] = right[index + 1, normal] = line[gate]
+        left[index + 1, along] = high[gate] if upper_first else low[gate]
+        right[index + 1, along] = low[gate] if upper_first else high[gate]
+    return left, right, vertices, stop_axis, stop_line
+
+
+@numba.njit(**_KERNEL)
+def _inner_points(left, right, vertices, stop_axis, stop_line, box, blocked):
+    """
+    Return the points half a cell inside the vertices entered and left on one side.
+
+    Vertex i lies between stops i and i + 1. Where both are on one side's line of its box and
+    the way along that line between them touches a blocked cell, the point half a cell in,
+    between them, comes after stop i. Returns the points and the stops they come after.
+    """
+    inner = np.empty((vertices.shape[0], 2))
+    after = np.empty(vertices.shape[0], dtype=np.int64)
+    count = 0
+    for index in range(vertices.shape[0]):
         top, first_col, bottom, end_col = box[vertices[index]]
         for side_axis, side, inward in ((0, first_col, 0.5), (0, end_col, -0.5),
                                         (1, top, 0.5), (1, bottom, -0.5)):
-            if _on_side(stop_axis[index], stop_line[index], left[index], side_axis, side) and \
-                    _on_side(stop_axis[index + 1], stop_line[index + 1], left[index + 1],
-                             side_axis, side):
-                along = 1 - side_axis
-                before = (min(left[index, along], right[index, along]),
-                          max(left[index, along], right[index, along]))
-                after = (min(left[index + 1, along], right[index + 1, along]),
-                         max(left[index + 1, along], right[index + 1, along]))
-                gap_low, gap_high = min(before[1], after[1]), max(before[0], after[0])
-                if side_axis == 0:
-                    beyond = _touches(blocked, 0, side, gap_low, side, gap_high)
-                else:
-                    beyond = _touches(blocked, 0, gap_low, side, gap_high, side)
-                if not beyond:
-                    break
-                middle = 0.5 * (gap_low + gap_high)
+            if not (_on_side(stop_axis[index], stop_line[index], left[index], side_axis, side)
+                    and _on_side(stop_axis[index + 1], stop_line[index + 1], left[index + 1],
+                                 side_axis, side)):
+                continue
+            along = 1 - side_axis
+            gap_low = min(max(left[index, along], right[index, along]),
+                          max(left[index + 1, along], right[index + 1, along]))
+            gap_high = max(min(left[index, along], right[index, along]),
+                           min(left[index + 1, along], right[index + 1, along]))
+            if side_axis == 0:
+                beyond = _touches(blocked, 0, side, gap_low, side, gap_high)
+            else:
+                beyond = _touches(blocked, 0, gap_low, side, gap_high, side)
+            if beyond:
                 span = (first_col, end_col) if along == 0 else (top, bottom)
-                inner[extra, side_axis] = side + inward
-                inner[extra, along] = min(max(middle, span[0] + 0.5), span[1] - 0.5)
-                inner_after[extra] = index
-                extra += 1
-                break
-    if extra == 0:
-        return left, right, vertices
-    out_left = np.empty((steps + 2 + extra, 2))
-    out_right = np.empty((steps + 2 + extra, 2))
-    position, pending = 0, 0
-    for index in range(steps + 2):
-        out_left[position], out_right[position] = left[index], right[index]
-        position += 1
-        if pending < extra and inner_after[pending] == index:
-            out_left[position], out_right[position] = inner[pending], inner[pending]
-            position += 1
-            pending += 1
-    return out_left, out_right, vertices
+                inner[count, side_axis] = side + inward
+                inner[count, along] = min(max(0.5 * (gap_low + gap_high), span[0] + 0.5),
+                                          span[1] - 0.5)
+                after[count] = index
+                count += 1
+            break
+    return inner[:count].copy(), after[:count].copy()
 
 
 @numba.njit(**_KERNEL)
