@@ -425,7 +425,12 @@ def _read_image(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarr
                 image = image.convert('RGB')
             mode = image.mode
             pixels = np.asarray(image).astype(np.int64)
-    except (OSError, Image.DecompressionBombError, ValueError) as error:
+    except ValueError as error:
+        # Pillow's parsers say what they choked on, not that the file is malformed.
+        raise MapFileError(f'Map image {image_path} named by map file {yaml_path} cannot be '
+                           f'read: its header or pixel data is malformed ({_reason(error)}).'
+                           ) from error
+    except (OSError, Image.DecompressionBombError) as error:
         raise MapFileError(f'Map image {image_path} named by map file {yaml_path} cannot be '
                            f'read: {_reason(error)}.') from error
     if pixels.size == 0:

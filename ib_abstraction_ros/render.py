@@ -199,11 +199,12 @@ def render_abstractions(tree: QuadTree, p_occupied: np.ndarray,
     linewidth = min(0.5, max(0.1, 0.15 * cell_points))
     for panel_axes, (label, result) in zip(axes[1:], panels):
         leaves = result.leaves
+        noun = 'leaf' if len(leaves) == 1 else 'leaves'
         _draw_grid(panel_axes, leaves.paint(leaves.p_occupied), unknown)
         _draw_outlines(panel_axes, result, linewidth)
         panel_axes.set_title(f'{label}\nI_X = {result.I_X:.3f}, I_Y = {result.I_Y:.4f} nats\n'
                              f'{kept_share(result.I_Y, tree.I_XY):.1%} of I(X;Y), '
-                             f'{len(leaves)} leaves', fontsize=9)
+                             f'{len(leaves)} {noun}', fontsize=9)
     figure.colorbar(image, ax=list(axes), shrink=0.8, label='p(y=1|t)')
     if unknown is not None and unknown.any():
         from matplotlib.patches import Patch

@@ -125,7 +125,8 @@ def solve_report(msg: OccupancyGrid, settings: Settings, name: str, outcome: Out
         'gains_updated': outcome.gains_updated,
         'started_from_last': outcome.started_from_last,
     })
-    summary = (f'{msg.info.width} x {msg.info.height} map: {leaves} leaves, I_X '
+    noun = 'leaf' if leaves == 1 else 'leaves'
+    summary = (f'{msg.info.width} x {msg.info.height} map: {leaves} {noun}, I_X '
                f'{outcome.I_X:.4g} nats, I_Y {outcome.I_Y:.4g} nats = '
                f'{100 * share:.1f} % of I(X;Y) {outcome.I_XY:.4g}, {outcome.status} '
                f'in {seconds:.2f} s')

@@ -409,6 +409,12 @@ def test_load_map_bad_image(tmp_path, content):
     assert str(tmp_path / 'map.pgm') in message and str(path) in message
 
 
+def test_load_map_names_a_broken_pgm_header_as_such(tmp_path):
+    (tmp_path / 'map.pgm').write_bytes(b'P5\nabc 4\n255\n' + bytes(12))
+    with pytest.raises(MapFileError, match='its header or pixel data is malformed'):
+        load_map(write_yaml(tmp_path / 'map.yaml'))
+
+
 # nav2's test map: nav2_map_server/test/testmap.pgm, .png and .bmp of ros-navigation/
 # navigation2 (Apache-2.0), 10 x 10 pixels, black occupied and white free. Its expected
 # content, g_valid_image_content of test/test_constants.cpp, lower-left cell first.

@@ -29,6 +29,7 @@ GENERATED = {
     'docs/solve.md': 'benchmarks/solve.py',
     'docs/sweep.md': 'benchmarks/sweep.py',
     'docs/planning.md': 'benchmarks/planning.py',
+    'docs/plan_burst.md': 'benchmarks/plan_burst.py',
     'docs/soak.md': 'tools/soak.py',
 }
 FRONT_DOOR_LINES = 250
