@@ -411,7 +411,7 @@ def write_doc(rows: list[Row], cells: dict[str, int], doc: Path, figure_path: Pa
     """Write the doc page: stamp, table, targets and figure."""
     setting = (f'Python {platform.python_version()}, NumPy {np.__version__}; {pairs} seeded '
                f'start/goal pairs per map, {seconds / 60:.1f} min in all.')
-    write_page(doc, 'Planning on the abstraction', command, measured, [
+    write_page(doc, 'Planning benchmark: the leaf graph against grid A*', command, measured, [
         setting,
         '',
         METHOD,

@@ -27,6 +27,8 @@ ib_abstraction:
     max_cells: 16777216
     # true or false
     publish_borders: false
+    # >= 1
+    markers_max_leaves: 200000
     # each finite, >= 0
     budgets: []
     # empty, or one distinct ROS name token per budget

@@ -110,6 +110,7 @@ class Settings:
     mip_rel_gap: float = 1e-6
     max_cells: int = 16_777_216
     publish_borders: bool = False
+    markers_max_leaves: int = 200_000
     budgets: tuple[float, ...] = ()
     budget_names: tuple[str, ...] = ()
     prior: str = 'uniform'

@@ -583,6 +583,13 @@ class AbstractionNode(Node):
                 self.get_logger().warning(f'Abstracted the {report.summary}')
             published.append((index, name, settings, outcome))
         for index, name, settings, outcome in published:
+            if len(outcome.leaves) > settings.markers_max_leaves:
+                self._report_error(f'no markers published: the abstraction has '
+                                   f'{len(outcome.leaves)} leaves, more than markers_max_leaves '
+                                   f'= {settings.markers_max_leaves}; the grid is published',
+                                   msg, settings, name, DiagnosticStatus.WARN,
+                                   leaves=len(outcome.leaves))
+                continue
             markers = conversions.leaves_to_markers(outcome.leaves, msg,
                                                     settings.publish_borders, outcome.values)
             budgets = [name] + ([''] if name and index == 0 else [])
@@ -593,14 +600,20 @@ class AbstractionNode(Node):
                          conversions.tradeoff_to_multiarray(solve_.plane))])
 
     def _report_error(self, reason: str, msg: OccupancyGrid | None,
-                      settings: Settings | None = None, budget: str = '') -> None:
-        """Log an error and publish it as an ERROR status."""
+                      settings: Settings | None = None, budget: str = '',
+                      level: bytes = DiagnosticStatus.ERROR, **values: object) -> None:
+        """Log an error (or a warning) and publish it as an ERROR (WARN) status."""
         with self._condition:
             settings = settings or self._settings
-        values = map_values(msg, settings, budget) if msg is not None else {}
+        values = dict(map_values(msg, settings, budget), **values) if msg is not None else {}
         if self._emit([(self._diagnostic_publisher,
-                        self._diagnostics(DiagnosticStatus.ERROR, reason, values, budget))]):
-            self.get_logger().error(f'{reason} (budget {budget})' if budget else reason)
+                        self._diagnostics(level, reason, values, budget))]):
+            text = f'{reason} (budget {budget})' if budget else reason
+            # rclpy's logger wants one severity per call site.
+            if level == DiagnosticStatus.ERROR:
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     def _report_plan(self, level: bytes, reason: str, values: dict[str, object],
                      budget: str) -> None:

@@ -208,6 +208,12 @@ PARAMETERS = {
                       _at_least_one),
     'publish_borders': Spec(_SOLVE.publish_borders, 'Add the leaf outlines (namespace borders) to '
                             'abstract_map_markers.', ''),
+    'markers_max_leaves': Spec(_SOLVE.markers_max_leaves,
+                               'Most leaves of an abstraction that abstract_map_markers are built '
+                               'for: above it no markers are published (a WARN diagnostic says so '
+                               'for each such abstraction) and the grid still is. Markers take '
+                               'about 40 B a leaf, the grid 1 B a map cell.', '>= 1',
+                               _at_least_one),
     'budgets': Spec(_SOLVE.budgets,
                     'Budgets in nats, one abstraction each on abstract_map/<name> and '
                     'abstract_map_markers/<name>, all solved on the one tree of the map: rate '

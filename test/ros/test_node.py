@@ -357,6 +357,30 @@ def test_leaves_mode(ros):
     assert not all(result.successful for result in ros.set_parameters(max_leaves=0))
 
 
+def test_markers_max_leaves_leaves_out_the_markers_and_says_so(ros):
+    occupancy = small_map(1)
+    ros.publish(occupancy, sec=5)
+    ros.start(budget_mode='leaves', max_leaves=40, markers_max_leaves=39)
+    _, abstraction = core(occupancy, max_leaves=40)
+    assert len(abstraction.leaves) == 40
+
+    def warned():
+        return [status_of(d) for d in ros.diagnostics
+                if status_of(d)[0].level == DiagnosticStatus.WARN]
+    assert ros.spin_until(lambda: ros.grids and warned())
+    status, values = warned()[0]
+    assert 'no markers published' in status.message and 'markers_max_leaves = 39' in \
+        status.message and values['leaves'] == '40', status.message
+    np.testing.assert_array_equal(conversions.occupancy_grid_to_array(ros.grids[0]),
+                                  abstraction.leaves.paint(expected_values(abstraction,
+                                                                           occupancy)))
+    ros.spin_for(0.3)
+    assert not ros.markers and len(warned()) == 1
+    assert all(result.successful for result in ros.set_parameters(markers_max_leaves=40))
+    assert ros.spin_until(lambda: ros.markers)
+    assert len(ros.markers[0].markers) > 1
+
+
 def test_relevance_floor_above_the_information_is_reported(ros):
     occupancy = small_map(2)
     ros.publish(occupancy, sec=1)
