@@ -246,7 +246,7 @@ def _bad_parameters(client: SoakClient, node: NodeProcess, report: SoakReport) -
 
 def _solver_failures(client: SoakClient, node: NodeProcess, report: SoakReport, sec: int,
                      long_map: OccupancyGrid) -> int:
-    """Set a floor above I(X;Y), then crash a solver process; return the last stamp."""
+    """Set a floor above I(X;Y), then crash solver processes; return the last stamp."""
     grids = len(client.grids)
     start = time.monotonic()
     result, _ = client.set_atomically(budget_mode='relevance', D_hat=1e3)
@@ -261,19 +261,25 @@ def _solver_failures(client: SoakClient, node: NodeProcess, report: SoakReport, 
     client.spin_until(lambda: len(client.grids) > grids, TIMEOUT)
     sec += 1
     _restamp(long_map, sec)
-    grids, start = len(client.grids), time.monotonic()
     client.publisher.publish(long_map)
-    client.spin_until(lambda: node.solver_processes(), 10.0)
-    client.spin_for(0.5)
-    victims = node.solver_processes()
-    for pid in victims:
-        os.kill(pid, signal.SIGSEGV)
+    once = _kill_solvers(client, node, ())
+    retried = client.spin_until(lambda: client.grid_for(sec), 60.0)
+    report.check('a solver process that dies is retried and its map abstracted',
+                 bool(once) and retried and not client.status_for(sec, error=True)
+                 and node.alive(), f'{len(once)} killed, then abstracted: {retried}')
+    sec += 1
+    _restamp(long_map, sec)
+    grids = len(client.grids)
+    client.publisher.publish(long_map)
+    first = _kill_solvers(client, node, ())
+    second = _kill_solvers(client, node, first)
     crashed = client.spin_until(lambda: client.status_for(sec, error=True), 10.0)
     message = client.status_for(sec, error=True)[1].message if crashed else ''
     client.spin_for(0.3)
-    report.check('a crashed solver process is reported and the node goes on',
-                 bool(victims) and 'ended without a result' in message and node.alive()
-                 and len(client.grids) == grids, f'{len(victims)} killed: {message}')
+    report.check('a solver process that dies twice is reported and the node goes on',
+                 bool(first) and bool(second) and 'ended without a result twice' in message
+                 and node.alive() and len(client.grids) == grids,
+                 f'{len(first) + len(second)} killed: {message}')
     sec += 1
     msg = good_map(np.random.default_rng(sec), sec)
     client.publisher.publish(msg)
@@ -281,6 +287,16 @@ def _solver_failures(client: SoakClient, node: NodeProcess, report: SoakReport, 
                  client.spin_until(lambda: client.grid_for(sec), TIMEOUT)
                  and same_grid(client.grid_for(sec)[1], expected_grid(msg)))
     return sec
+
+
+def _kill_solvers(client: SoakClient, node: NodeProcess, spared) -> list[int]:
+    """Kill the node's solver processes but the spared ones, once they run; return them."""
+    client.spin_until(lambda: set(node.solver_processes()) - set(spared), 10.0)
+    client.spin_for(0.5)
+    victims = [pid for pid in node.solver_processes() if pid not in spared]
+    for pid in victims:
+        os.kill(pid, signal.SIGSEGV)
+    return victims
 
 
 def _restamp(msg: OccupancyGrid, sec: int) -> None:

@@ -525,7 +525,8 @@ class AbstractionNode(Node):
             solves.pop().stop()
         worker, self._idle_process = self._idle_process, None
         try:
-            solves.append(SolveJob(msg, occupancy, settings, worker))
+            solves.append(SolveJob(msg, occupancy, settings, worker,
+                                   self.get_logger().warning))
         except OSError as error:
             self._report_error(f'map not abstracted: could not start a solver process: '
                                f'{error}', msg, settings)

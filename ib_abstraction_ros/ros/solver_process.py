@@ -19,9 +19,10 @@ A :class:`SolverProcess` solves the maps it is sent one after another
 (:func:`~ib_abstraction_ros.pipeline.solve_map`), keeping the last map's tree, so that a map
 that changes only locally has its gains recomputed only above the changed cells. A
 :class:`SolveJob` is one map's solve in such a process: it takes the outcomes as they come and
-settles for the greedy fallback trees when the solve overruns its time limit. The node keeps
-serving parameter calls while a process solves, a solver crash cannot take the node down, and
-a solve can be stopped at once.
+settles for the greedy fallback trees when the solve overruns its time limit; when its
+process dies without a result (killed for memory, a crash), it solves the map once more in a
+fresh process. The node keeps serving parameter calls while a process solves, a solver crash
+cannot take the node down, and a solve can be stopped at once.
 """
 
 import math
@@ -44,6 +45,7 @@ from ..pipeline import Outcome
 from ..pipeline import preferred
 from ..pipeline import Settings
 from ..pipeline import solve_map
+from ..quadtree import padded_depth
 
 __all__ = ['SolveJob', 'SolverProcess', 'start_fork_server']
 
@@ -166,11 +168,15 @@ class SolveJob:
     """One map's solve, of one budget or several, in a :class:`SolverProcess`."""
 
     def __init__(self, msg: OccupancyGrid, occupancy: np.ndarray, settings: Settings,
-                 process: SolverProcess | None = None) -> None:
+                 process: SolverProcess | None = None,
+                 on_retry: Callable[[str], None] = lambda reason: None) -> None:
         """Solve the map in the idle process given, or in a new one."""
         self.msg, self.settings = msg, settings
         self.budgets = budget_settings(settings)
         self.started = time.monotonic()
+        # The map is kept for one retry; the time limit runs from the attempt's start.
+        self._occupancy, self._on_retry = occupancy, on_retry
+        self._attempt_started, self._exit_codes = self.started, []
         self.seconds = math.nan
         self.outcomes: list[Outcome | None] = [None] * len(self.budgets)
         self.plane: np.ndarray | None = None
@@ -196,9 +202,10 @@ class SolveJob:
                 final, outcome = self.process.connection.recv()
             except (EOFError, OSError):
                 self.process.reap()
-                self._settle(now, lambda index: Outcome(
-                    error='the solver process ended without a result (exit code '
-                          f'{self.process.exitcode})'))
+                self._exit_codes.append(self.process.exitcode)
+                reason = self._retry() if len(self._exit_codes) == 1 else self._died()
+                if reason:
+                    self._settle(now, lambda index: Outcome(error=reason))
                 return
             if self.plane is None:
                 self.plane = outcome.plane
@@ -213,7 +220,7 @@ class SolveJob:
             self._idle = True
             self.seconds = now - self.started
             return
-        overrun = now - self.started - self.settings.time_limit
+        overrun = now - self._attempt_started - self.settings.time_limit
         if overrun > _DEADLINE_SLACK:
             for index, fallback in enumerate(self._fallbacks):
                 if self.outcomes[index] is None and fallback is not None:
@@ -224,6 +231,30 @@ class SolveJob:
                 self._settle(now, lambda index: Outcome(
                     error=f'the solve found no tree within time_limit = '
                           f'{self.settings.time_limit} s and was stopped'))
+
+    def _retry(self) -> str:
+        """Solve the map again in a fresh process, the one before having died; '' or why not."""
+        self.process.stop()
+        self._on_retry(f'the solver process of {self.describe()} ended without a result '
+                       f'(exit code {self._exit_codes[0]}): solving it again in a new process')
+        self._attempt_started = time.monotonic()
+        try:
+            self.process = SolverProcess(self._occupancy, self.settings, self._attempt_started)
+        except OSError as error:
+            return f'could not start a solver process to solve the map again: {error}'
+        return ''
+
+    def _died(self) -> str:
+        """Say that both attempts' processes died, and what most often kills them."""
+        height, width = self._occupancy.shape
+        side = 1 << padded_depth((height, width))
+        codes = ' and '.join(str(code) for code in self._exit_codes)
+        # The kernel's out-of-memory killer sends SIGKILL.
+        cause = ('killed, most likely for memory' if -signal.SIGKILL in self._exit_codes
+                 else 'it crashed, or was killed')
+        return (f'the solver process ended without a result twice (exit codes {codes}: '
+                f'{cause}); the map is {width} x {height} cells, its quadtree {side} x {side} '
+                f'= {side * side} cells, with max_cells = {self.settings.max_cells}')
 
     def _settle(self, now: float, missing: Callable[[int], Outcome] | None) -> None:
         """Give the budgets without an outcome ``missing(index)`` and stop the process."""

@@ -207,18 +207,41 @@ def test_a_floor_above_the_information_is_reported_and_the_last_tree_stays(ros):
         late.close()
 
 
-def test_a_crashed_solver_process_is_reported_and_the_node_goes_on(ros):
+def kill_solvers(client, sig, spared=()):
+    """Wait for solver processes other than ``spared``, kill them; return their ids."""
+    def victims():
+        return [pid for pid in processes.solver_processes(os.getpid()) if pid not in spared]
+    assert client.spin_until(victims, TIMEOUT)
+    client.spin_for(0.1)
+    killed = victims()
+    for pid in killed:
+        os.kill(pid, sig)
+    return killed
+
+
+def test_a_solver_process_that_dies_is_retried_and_the_map_abstracted(ros):
+    # A latched map, published once: a death must not leave it without an abstraction.
+    client = ros.start(time_limit=30.0)
+    serve(client, small(1))
+    client.publisher.publish(long_map(2))
+    kill_solvers(client, signal.SIGKILL)
+    assert client.spin_until(lambda: client.grid_for(2), 60.0), client.statuses[-1:]
+    assert not client.errors_since(0.0)
+    msg = small(3)
+    assert corpus.same_grid(serve(client, msg), corpus.expected_grid(msg))
+
+
+def test_a_solver_process_that_dies_twice_is_reported_with_the_likely_cause(ros):
     client = ros.start(time_limit=30.0)
     serve(client, small(1))
     client.publisher.publish(long_map(2, 2048))
-    assert client.spin_until(lambda: processes.solver_processes(os.getpid()), TIMEOUT)
-    client.spin_for(0.1)
-    assert solving(client, 2)
-    for pid in processes.solver_processes(os.getpid()):
-        os.kill(pid, signal.SIGSEGV)
+    first = kill_solvers(client, signal.SIGSEGV)
+    kill_solvers(client, signal.SIGKILL, spared=first)
     assert client.spin_until(lambda: client.status_for(2, error=True), TIMEOUT)
     message = client.status_for(2, error=True)[1].message
-    assert 'ended without a result' in message and '-11' in message, message
+    assert 'ended without a result twice (exit codes -11 and -9: killed, most likely for ' \
+        'memory)' in message and 'the map is 2048 x 2048 cells' in message \
+        and 'max_cells = 16777216' in message, message
     assert len(client.grids) == 1
     msg = small(3)
     assert corpus.same_grid(serve(client, msg), corpus.expected_grid(msg))
