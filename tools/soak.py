@@ -29,6 +29,7 @@ page of its figures and checks, stamped with commit, date and CPU, is written to
 minute.
 """
 import argparse
+import copy
 from dataclasses import asdict
 from dataclasses import dataclass
 from dataclasses import field
@@ -260,10 +261,13 @@ def _solver_failures(client: SoakClient, node: NodeProcess, report: SoakReport, 
     client.set_atomically(budget_mode='rate', time_limit=30.0)
     client.spin_until(lambda: len(client.grids) > grids, TIMEOUT)
     sec += 1
-    _restamp(long_map, sec)
-    client.publisher.publish(long_map)
+    # Turned half round, so that no solver process keeps the long map's own tree for later.
+    turned = OccupancyGrid(header=copy.deepcopy(long_map.header),
+                           info=copy.deepcopy(long_map.info), data=long_map.data[::-1])
+    _restamp(turned, sec)
+    client.publisher.publish(turned)
     once = _kill_solvers(client, node, ())
-    retried = client.spin_until(lambda: client.grid_for(sec), 60.0)
+    retried = bool(client.spin_until(lambda: client.grid_for(sec), 60.0))
     report.check('a solver process that dies is retried and its map abstracted',
                  bool(once) and retried and not client.status_for(sec, error=True)
                  and node.alive(), f'{len(once)} killed, then abstracted: {retried}')
