@@ -336,14 +336,15 @@ class LeafGraph:
         if start_touches:
             return failed(f'the start {_text(start)} lies on the side of a blocked cell')
         target, end = self._vertex_at(goal_cell), goal_cell
-        reached_goal = target >= 0 and self.component[target] == self.component[source] \
-            and not goal_touches
+        reachable = target >= 0 and self.component[target] == self.component[source]
+        reached_goal = reachable and not goal_touches
         if not reached_goal:
             end = self._nearest_reachable(goal_cell, tolerance, self.component[source])
             if end is None:
-                return failed(f'no route: the goal {_text(goal)} is {self._where(goal_cell)} '
-                              f'and no reachable free cell has its centre within '
-                              f'{tolerance:g} m of it')
+                where = 'lies on the side of a blocked cell' if reachable else \
+                    f'is {self._where(goal_cell)}'
+                return failed(f'no route: the goal {_text(goal)} {where} and no reachable free '
+                              f'cell has its centre within {tolerance:g} m of it')
             target = self._vertex_at(end)
         gates = self.gates
         corners, vertices, clear = plan_path(

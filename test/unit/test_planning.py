@@ -348,6 +348,10 @@ def test_goal_tolerance_ends_at_the_nearest_reachable_cell():
     assert np.hypot(*(plan.poses[-1] - goal)) == pytest.approx(gaps.min())
     assert not graph.plan((1.5, 1.5), goal, tolerance=2.3).found
     assert 'outside the map' in graph.plan((-1.0, 1.5), goal).reason
+    # On the side of the block: its free cell is reachable, the point itself touches the wall.
+    assert 'the goal (14, 9.2) lies on the side of a blocked cell' in \
+        graph.plan((1.5, 1.5), (14.0, 9.2)).reason
+    assert graph.plan((1.5, 1.5), (14.0, 9.2), tolerance=0.6).found
 
 
 def test_unknown_space_is_crossed_only_when_allowed():
