@@ -179,12 +179,14 @@ def test_solves_in_workers_find_the_optimum_of_one_process(forked_steps, seed):
 
 
 def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(forked_steps):
-    core = noise_core(0, 256)        # the sweep's noise-256: unproven at 1 s
-    bound = 0.45 * core.cost.sum()
+    core = noise_core(0, 256)
+    # The sweep's noise-256 at 48% of the core's cost: proven in 2.2 s, 7x the deadline (at
+    # 45%, proven in 0.45 s, a 0.5 s deadline let the proof through now and then).
+    bound = 0.48 * core.cost.sum()
     before = children()
     solver = TreeKnapsack(core.cost, core.gain, core.parent)
     started = time.monotonic()
-    result = solver.solve('rate', bound, deadline=started + 0.5, workers=2)
+    result = solver.solve('rate', bound, deadline=started + 0.3, workers=2)
     assert forked_steps and children() == before
     assert not result.optimal
     chosen = result.chosen
