@@ -37,6 +37,6 @@ need:
     ``get_plan`` on the abstraction.
 ``player``, ``sequences``
     ``publish_test_grids`` and the map sequences it plays.
-``runner``, ``startup``
-    The executables' main loop and their stop-signal handling.
+``runner``, ``startup``, ``stop_signals``
+    The executables' main loop, their entry points and their stop-signal handling.
 """

@@ -30,7 +30,6 @@ transitions, as nav2's ``nav2_lifecycle_manager`` does with its servers:
 Nothing is published while the node is unconfigured or inactive.
 """
 
-import sys
 
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.exceptions import InvalidParameterValueException
@@ -133,11 +132,3 @@ def main(args: list[str] | None = None) -> int:
 
     """
     return run(AbstractionLifecycleNode, 'abstraction_lifecycle_node', args)
-
-
-if __name__ == '__main__':
-    # As for the node module: solver processes must not run this file as their main module.
-    sys.modules[__name__].__spec__ = None
-    del sys.modules[__name__].__file__
-    from ib_abstraction_ros.ros.startup import abstraction_lifecycle_node
-    sys.exit(abstraction_lifecycle_node())

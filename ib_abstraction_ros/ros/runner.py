@@ -25,9 +25,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from .solver_process import start_fork_server
-from .startup import defer_stop_signals
-from .startup import ignore_stop_signals
-from .startup import stop_requested
+from .stop_signals import defer_stop_signals
+from .stop_signals import ignore_stop_signals
+from .stop_signals import stop_requested
 
 __all__ = ['run']
 
@@ -57,7 +57,7 @@ def run(node_class: type[Node], program: str, args: list[str] | None = None) -> 
     Run a node of ``node_class`` until a stop signal (SIGINT, SIGTERM) or an external shutdown.
 
     A stop signal, whenever it comes, only notes a stop request
-    (:func:`~ib_abstraction_ros.ros.startup.defer_stop_signals`): what is being built is
+    (:func:`~ib_abstraction_ros.ros.stop_signals.defer_stop_signals`): what is being built is
     finished, then destroyed, and the exit status is 0.
 
     Parameters

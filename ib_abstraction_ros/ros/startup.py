@@ -13,68 +13,21 @@
 # limitations under the License.
 
 """
-Stop signals: Ctrl-C (SIGINT) or SIGTERM, whenever it comes, ends a node cleanly with status 0.
+The node executables' entry points, in a module that imports nothing heavy.
 
-The node executables start here, in a module that imports nothing heavy: SIGINT and SIGTERM
-are first made to note a stop request (:func:`defer_stop_signals`), and only then are the
+SIGINT and SIGTERM are first made to note a stop request
+(:func:`~ib_abstraction_ros.ros.stop_signals.defer_stop_signals`), and only then are the
 node's modules imported (numpy, rclpy and the rest take a second or more), rclpy initialised
 and the node built. Nothing of that is interrupted half-way; the node's main loop looks at
-:func:`stop_requested` and ends, however early the signal came.
+:func:`~ib_abstraction_ros.ros.stop_signals.stop_requested` and ends, however early the
+signal came.
 """
 
 import importlib
-import signal
-import threading
 
-__all__ = [
-    'STOP_SIGNALS',
-    'abstraction_lifecycle_node',
-    'abstraction_node',
-    'defer_stop_signals',
-    'ignore_stop_signals',
-    'stop_requested',
-]
+from .stop_signals import defer_stop_signals
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-# The stop signals received, appended by the handler (an append is atomic).
-_received: list[int] = []
-
-
-def _note(number: int, frame: object) -> None:
-    """Note a stop signal; the main loop ends at its next look."""
-    _received.append(number)
-
-
-def defer_stop_signals() -> None:
-    """
-    Make SIGINT and SIGTERM note a stop request instead of raising or killing.
-
-    Only the main thread can set signal handlers; elsewhere this does nothing.
-    """
-    _handle_stop_signals(_note)
-
-
-def ignore_stop_signals() -> None:
-    """
-    Ignore SIGINT and SIGTERM from now on, for a process that has stopped its node.
-
-    Python puts the default handlers back as it exits, and a second Ctrl-C would then kill
-    the process on its way out; ignored signals stay ignored.
-    """
-    _handle_stop_signals(signal.SIG_IGN)
-
-
-def _handle_stop_signals(handler: object) -> None:
-    """Set the handler of both stop signals, from the main thread."""
-    if threading.current_thread() is threading.main_thread():
-        for number in STOP_SIGNALS:
-            signal.signal(number, handler)
-
-
-def stop_requested() -> bool:
-    """Tell whether a stop signal has come since :func:`defer_stop_signals`."""
-    return bool(_received)
+__all__ = ['abstraction_lifecycle_node', 'abstraction_node']
 
 
 def abstraction_node() -> int:
