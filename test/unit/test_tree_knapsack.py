@@ -795,6 +795,7 @@ def test_deadline_during_solve(monkeypatch, checks):
     # A clock that passes the deadline after a given number of deadline checks.
     core = grid_core(11)
     solver = TreeKnapsack(core.cost, core.gain, core.parent)
+    timed_out = []
     for form, bound in (('rate', 0.3 * core.cost.sum()),
                         ('relevance', 0.5 * math.fsum(core.gain))):
         exact = solver.solve(form, bound)
@@ -802,10 +803,16 @@ def test_deadline_during_solve(monkeypatch, checks):
         monkeypatch.setattr(time, 'monotonic', lambda: 0.0 if next(calls) < checks else 2.0)
         result = solver.solve(form, bound, deadline=1.0)
         monkeypatch.undo()
+        timed_out.append(not result.optimal)
         if result.optimal:
             assert result.value == exact.value and result.bound == result.value
         else:
             check_timed_out(result, exact, core, form, bound)
+    # Past the deadline from the second check on, both forms stop; 80 checks let both finish.
+    if checks == 1:
+        assert all(timed_out)
+    if checks == 80:
+        assert not any(timed_out)
 
 
 def test_generous_deadline_is_optimal():
