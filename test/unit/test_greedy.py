@@ -25,9 +25,9 @@ from ib_abstraction_ros.solvers import greedy_tree, informative_core, METHODS, s
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import fractional_bound, greedy_order
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import ratio_greedy
 from ib_abstraction_ros.solvers.tree_knapsack.levels import Tree
+from knapsack_oracle import brute_force, closed_sets, random_instance
 import numpy as np
 import pytest
-from test_tree_knapsack import brute_force, closed_sets, random_instance
 
 
 def best_first(cost, gain, parent, form, bound, start=None):
