@@ -17,12 +17,13 @@ The brute-force oracle of the tree-knapsack tests: every ancestor-closed set, en
 
 :func:`closed_sets` lists them for a small tree, :func:`brute_force` finds the best under a
 budget with exactly rounded sums, and :func:`check` solves an instance and holds the result
-against it; :func:`random_instance` makes the instances.
+against it; :func:`random_instance` makes the instances, and :func:`merge_by_key_whenever`
+makes the DP merge on the cost lattice wherever it can.
 """
 
 import math
 
-from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, pareto, TreeKnapsack
 import numpy as np
 
 REL = 1e-12
@@ -141,3 +142,9 @@ def random_instance(rng, trial):
         cost = np.round(cost * 4) / 4
         gain = np.round(gain * 4) / 4
     return cost, gain, parent
+
+
+def merge_by_key_whenever(monkeypatch):
+    """Merge every segment on the cost lattice by key, however few its pairs."""
+    monkeypatch.setattr(pareto, '_LATTICE_PAIRS', (1, 1 << 18))
+    monkeypatch.setattr(pareto, '_LATTICE_LEAST', 0)
