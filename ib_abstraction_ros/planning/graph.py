@@ -87,8 +87,6 @@ class Gates:
         (m,) 0 for a gate on a vertical line, 1 on a horizontal one.
     line, low, high : numpy.ndarray
         (m,) the line's coordinate and the gate's ends along it, in cell units.
-    portal : numpy.ndarray
-        (m, 2) the middle (x, y) of every gate, where eq. (route) enters a vertex.
     indptr, of_vertex : numpy.ndarray of int64
         The gates of vertex v are ``of_vertex[indptr[v]:indptr[v + 1]]``.
 
@@ -100,13 +98,19 @@ class Gates:
     line: np.ndarray
     low: np.ndarray
     high: np.ndarray
-    portal: np.ndarray
     indptr: np.ndarray
     of_vertex: np.ndarray
 
     def __len__(self) -> int:
         """Return the number of gates."""
         return int(self.tail.size)
+
+    @property
+    def portal(self) -> np.ndarray:
+        """Return the (m, 2) middle (x, y) of every gate."""
+        middle = 0.5 * (self.low + self.high)
+        return np.where((self.axis == 0)[:, None], np.stack([self.line, middle], axis=1),
+                        np.stack([middle, self.line], axis=1))
 
     @classmethod
     def between(cls, vertex_of: np.ndarray, count: int) -> 'Gates':
@@ -128,15 +132,11 @@ class Gates:
         first = np.flatnonzero(np.diff(key, prepend=-1))
         last = np.r_[first, key.size][1:] - 1
         tail, head, axis, line = (part[order][first] for part in (tail, head, axis, line))
-        low, high = along[first], along[last]
-        middle = 0.5 * (low + high)
-        portal = np.where((axis == 0)[:, None], np.stack([line, middle], axis=1),
-                          np.stack([middle, line], axis=1))
         ends = np.concatenate([tail, head])
         indptr = np.r_[0, np.cumsum(np.bincount(ends, minlength=count))]
         of_vertex = np.argsort(ends, kind='stable') % tail.size
-        return cls(tail=tail, head=head, axis=axis, line=line, low=low, high=high,
-                   portal=portal, indptr=indptr, of_vertex=of_vertex)
+        return cls(tail=tail, head=head, axis=axis, line=line, low=along[first],
+                   high=along[last], indptr=indptr, of_vertex=of_vertex)
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,8 +158,6 @@ class LeafGraph:
         (H, W), the cells a path may not touch.
     unknown : numpy.ndarray of bool
         (H, W), the unknown cells of the map.
-    allow_unknown : bool
-        Whether unknown cells are free.
     vertex_of : numpy.ndarray of int32
         (H, W), the vertex of every free cell, -1 on blocked cells.
     cell_weight : numpy.ndarray of float32
@@ -186,7 +184,6 @@ class LeafGraph:
     origin: tuple[float, float, float]
     blocked: np.ndarray
     unknown: np.ndarray
-    allow_unknown: bool
     vertex_of: np.ndarray
     cell_weight: np.ndarray
     box: np.ndarray
@@ -271,8 +268,7 @@ class LeafGraph:
                            shape=(count, count))
         component = connected_components(links, directed=False)[1].astype(np.int64)
         return cls(shape=blocked.shape, resolution=resolution, origin=origin, blocked=blocked,
-                   unknown=occupancy < 0, allow_unknown=bool(allow_unknown),
-                   vertex_of=vertex_of,
+                   unknown=occupancy < 0, vertex_of=vertex_of,
                    cell_weight=np.where(blocked, np.inf, weight[vertex_of]).astype(np.float32),
                    box=box,
                    leaf=leaf_of[box[:, 0], box[:, 1]].astype(np.int64), weight=weight,

@@ -43,7 +43,7 @@ def plan_path(indptr, gates_of, tail, head, axis, line, low, high, box, weight, 
     touch no blocked cell, as they never should.
     """
     route = route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, source,
-                        target, start, goal, cheapest)[0]
+                        target, start, goal, cheapest)
     left, right, vertices = corridor(route, tail, head, axis, line, low, high, box, blocked,
                                      source, start, goal)
     limit = np.float32(weight[vertices].max())
@@ -69,8 +69,8 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
     left and never falls along an arc: in open space the search runs along the straight
     line to the goal, and it widens only where walls make it bend.
 
-    Returns the gates crossed, in order (empty without a route, or where it stays in the
-    start's vertex), and the number of vertices settled.
+    Returns the gates crossed, in order: empty without a route, or where it stays in the
+    start's vertex.
     """
     count = weight.shape[0]
     goal_node = count
@@ -84,13 +84,11 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
     items = np.empty(keys.shape[0], dtype=np.int64)
     cost[source], entry[source] = 0.0, start
     size = _push(keys, items, 0, 0.0, source)
-    settles = 0
     while size > 0:
         node, size = _pop(keys, items, size)
         if settled[node]:
             continue
         settled[node] = True
-        settles += 1
         if node == goal_node:
             break
         here_x, here_y = entry[node, 0], entry[node, 1]
@@ -113,7 +111,7 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
                 guess = cheapest * _norm(cross_x - goal[0], cross_y - goal[1])
                 size = _push(keys, items, size, step + guess, other)
     if not settled[goal_node]:
-        return np.zeros(0, dtype=np.int64), settles
+        return np.zeros(0, dtype=np.int64)
     steps = 0
     node = parent[goal_node]
     while node != source:
@@ -124,7 +122,7 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
     for index in range(steps - 1, -1, -1):
         route[index] = through[node]
         node = parent[node]
-    return route, settles
+    return route
 
 
 @numba.njit(inline='always', **_KERNEL)
