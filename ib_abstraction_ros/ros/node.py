@@ -344,14 +344,14 @@ class AbstractionNode(Node):
         try:
             self._offer(msg)
         except Exception as error:  # a subscription callback must not end the node
-            self._report_error(f'unexpected {type(error).__name__} on a map: {error}', msg)
+            self._report(f'unexpected {type(error).__name__} on a map: {error}', msg)
 
     def _offer(self, msg: OccupancyGrid) -> None:
         """Hand a map to the worker unless it is malformed or unchanged."""
         try:
             occupancy = conversions.occupancy_grid_to_array(msg)
         except InputError as error:
-            self._report_error(f'map rejected: {error}', msg)
+            self._report(f'map rejected: {error}', msg)
             return
         digest = conversions.map_digest(msg)
         if digest == self._latest_digest:
@@ -378,8 +378,8 @@ class AbstractionNode(Node):
         try:
             self._take_pose(msg)
         except Exception as error:  # a subscription callback must not end the node
-            self._report_error(f'unexpected {type(error).__name__} on a focus pose: {error}',
-                               None)
+            self._report(f'unexpected {type(error).__name__} on a focus pose: {error}',
+                         None)
 
     def _take_pose(self, msg: PoseStamped) -> None:
         """Check a focus pose and keep it; ask for a solve if the focus moved far enough."""
@@ -458,7 +458,7 @@ class AbstractionNode(Node):
             try:
                 start_fork_server()
             except OSError as error:
-                self._report_error(f'could not start the solver fork server: {error}', None)
+                self._report(f'could not start the solver fork server: {error}', None)
             while True:
                 with self._condition:
                     self._condition.wait_for(
@@ -480,8 +480,8 @@ class AbstractionNode(Node):
                         self._start(solves, *current, settings, focus)
                     self._collect(solves)
                 except Exception as error:  # the worker must outlive a bug, too
-                    self._report_error(f'unexpected {type(error).__name__}: {error}',
-                                       current[0] if current else None, settings)
+                    self._report(f'unexpected {type(error).__name__}: {error}',
+                                 current[0] if current else None, settings)
         finally:
             running = [solve_.describe() for solve_ in solves if not solve_.done]
             self._stop_all(solves)
@@ -503,9 +503,9 @@ class AbstractionNode(Node):
         height, width = occupancy.shape
         side = 1 << padded_depth((height, width))
         if side * side > settings.max_cells:
-            self._report_error(f'map not abstracted: the {width} x {height} map pads to a '
-                               f'{side} x {side} quadtree of {side * side} cells, over '
-                               f'max_cells = {settings.max_cells}', msg, settings)
+            self._report(f'map not abstracted: the {width} x {height} map pads to a '
+                         f'{side} x {side} quadtree of {side * side} cells, over '
+                         f'max_cells = {settings.max_cells}', msg, settings)
             return
         if settings.prior == 'focus' and focus is not None \
                 and focus[0] == msg.header.frame_id:
@@ -528,8 +528,8 @@ class AbstractionNode(Node):
             solves.append(SolveJob(msg, occupancy, settings, worker,
                                    self.get_logger().warning))
         except OSError as error:
-            self._report_error(f'map not abstracted: could not start a solver process: '
-                               f'{error}', msg, settings)
+            self._report(f'map not abstracted: could not start a solver process: '
+                         f'{error}', msg, settings)
 
     def _collect(self, solves: list[SolveJob]) -> None:
         """Take finished outcomes and publish them in the order the solves were started."""
@@ -562,7 +562,7 @@ class AbstractionNode(Node):
                 zip(budget_names(solve_.settings), solve_.budgets, solve_.outcomes)):
             reason = outcome.error or infeasibility(outcome, settings)
             if reason:
-                self._report_error(f'map not abstracted: {reason}', msg, settings, name)
+                self._report(f'map not abstracted: {reason}', msg, settings, name)
                 continue
             grid = conversions.array_to_occupancy_grid(outcome.painted, msg.header, msg.info)
             report = solve_report(msg, settings, name, outcome, solve_.seconds)
@@ -585,11 +585,11 @@ class AbstractionNode(Node):
             published.append((index, name, settings, outcome))
         for index, name, settings, outcome in published:
             if len(outcome.leaves) > settings.markers_max_leaves:
-                self._report_error(f'no markers published: the abstraction has '
-                                   f'{len(outcome.leaves)} leaves, more than markers_max_leaves '
-                                   f'= {settings.markers_max_leaves}; the grid is published',
-                                   msg, settings, name, DiagnosticStatus.WARN,
-                                   leaves=len(outcome.leaves))
+                self._report(f'no markers published: the abstraction has '
+                             f'{len(outcome.leaves)} leaves, more than markers_max_leaves '
+                             f'= {settings.markers_max_leaves}; the grid is published',
+                             msg, settings, name, DiagnosticStatus.WARN,
+                             leaves=len(outcome.leaves))
                 continue
             markers = conversions.leaves_to_markers(outcome.leaves, msg,
                                                     settings.publish_borders, outcome.values)
@@ -600,9 +600,9 @@ class AbstractionNode(Node):
             self._emit([(self._plane_publisher,
                          conversions.tradeoff_to_multiarray(solve_.plane))])
 
-    def _report_error(self, reason: str, msg: OccupancyGrid | None,
-                      settings: Settings | None = None, budget: str = '',
-                      level: bytes = DiagnosticStatus.ERROR, **values: object) -> None:
+    def _report(self, reason: str, msg: OccupancyGrid | None,
+                settings: Settings | None = None, budget: str = '',
+                level: bytes = DiagnosticStatus.ERROR, **values: object) -> None:
         """Log an error (or a warning) and publish it as an ERROR (WARN) status."""
         with self._condition:
             settings = settings or self._settings
