@@ -138,10 +138,11 @@ def main(argv=None) -> int:
         node.close()
         rclpy.try_shutdown(context=context)
     latency = result['latency']
-    row = [f'{result["answered"]} of {args.requests}', str(result['paths']),
-           *(f'{1e3 * value:.0f}' if latency.size else '-'
-             for value in ((np.percentile(latency, 50), np.percentile(latency, 99),
-                            latency.max()) if latency.size else (0, 0, 0))),
+    # Latency p50, p99 and largest, in ms; '-' when nothing was answered.
+    latencies = [f'{1e3 * value:.0f}' for value in (np.percentile(latency, 50),
+                                                    np.percentile(latency, 99),
+                                                    latency.max())] if latency.size else ['-'] * 3
+    row = [f'{result["answered"]} of {args.requests}', str(result['paths']), *latencies,
            f'{result["maps"]} of {result["published"]}']
     print(row)
     write_page(args.doc, 'A burst of get_plan requests', command_line(
