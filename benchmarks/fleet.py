@@ -244,8 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--repeat', type=int, default=3, help='runs per row, median taken')
     parser.add_argument('--time-limit', type=float, default=10.0,
                         help="the node's time_limit, seconds")
-    parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'fleet_benchmark.md',
-                        help='the Markdown page (default docs/fleet_benchmark.md)')
+    parser.add_argument('--out', type=Path,
+                        default=ROOT / 'docs' / 'results' / 'fleet_benchmark.md',
+                        help='the Markdown page (default docs/results/fleet_benchmark.md)')
     args = parser.parse_args(argv)
     if any(not 1 <= count <= len(BUDGET_LADDER) for count in args.counts):
         parser.error(f'--counts must lie in 1..{len(BUDGET_LADDER)}')

@@ -15,7 +15,7 @@
 """
 Burst benchmark: a burst of get_plan requests to the node while it abstracts new maps.
 
-``python benchmarks/plan_burst.py [--requests 200] [--doc docs/plan_burst.md]`` from the
+``python benchmarks/plan_burst.py [--requests 200] [--doc docs/results/plan_burst.md]`` from the
 checkout. ``abstraction_node`` runs in a process of its own (``budget_mode leaves``,
 ``max_leaves`` 20,000) on warehouse; once its first abstraction is out, the client sends a
 new map every second for ``--window`` seconds (10), each with a 20 x 20 patch of the last
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--window', type=float, default=10.0,
                         help='seconds of new maps, from the burst on; its answers count within')
-    parser.add_argument('--doc', type=Path, default=ROOT / 'docs' / 'plan_burst.md')
+    parser.add_argument('--doc', type=Path, default=ROOT / 'docs' / 'results' / 'plan_burst.md')
     args = parser.parse_args(argv)
     measured = stamp(ROOT)
     domain_id = 50 + os.getpid() % 50

@@ -15,7 +15,7 @@
 """
 Planning benchmark: the abstraction's leaf graph against compiled grid A*, the grid and uniform.
 
-``python benchmarks/planning.py [--pairs 100] [--doc docs/planning.md]`` from the checkout,
+``python benchmarks/planning.py [--pairs 100] [--doc docs/results/planning.md]`` from the checkout,
 with the ``bench`` extra (``pip install '.[bench]'``: pyastar2d and matplotlib).
 
 On each map, seeded random start/goal pairs of free cells are planned, in one run, by
@@ -434,7 +434,7 @@ def main(argv=None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--time-limit', type=float, default=60.0,
                         help='seconds each exact solve may take')
-    parser.add_argument('--doc', type=Path, default=ROOT / 'docs' / 'planning.md')
+    parser.add_argument('--doc', type=Path, default=ROOT / 'docs' / 'results' / 'planning.md')
     args = parser.parse_args(argv)
     started, measured = time.perf_counter(), stamp(ROOT)
 

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Benchmark of the exact solves at map scale: ``python benchmarks/solve.py [--out docs/solve.md]``.
+Benchmark of the exact solves: ``python benchmarks/solve.py [--out docs/results/solve.md]``.
 
 Each row is one instance and budget, solved end to end from the int8 grid to the leaves, and
 the same model given whole to HiGHS (``milp-full``) in a child process capped in time, so
@@ -266,8 +266,8 @@ def _parser() -> argparse.ArgumentParser:
                         help='instances also timed after a local change, as the node solves '
                              'it: gains updated above the changed cells, MILP started from '
                              'the last tree')
-    parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'solve.md',
-                        help='the Markdown page (default docs/solve.md)')
+    parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'results' / 'solve.md',
+                        help='the Markdown page (default docs/results/solve.md)')
     parser.add_argument('--child', help=argparse.SUPPRESS)
     parser.add_argument('--form', help=argparse.SUPPRESS)
     parser.add_argument('--fraction', type=float, help=argparse.SUPPRESS)

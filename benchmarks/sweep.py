@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Budget sweep of the exact solver: ``python benchmarks/sweep.py [--out docs/sweep.md]``.
+Budget sweep of the exact solver: ``python benchmarks/sweep.py [--out docs/results/sweep.md]``.
 
 A user picks any budget, so each instance is solved through :func:`solvers.solve` at 20
 budgets: D at 2, 5, 10, 20, 30, 45, 60, 75, 90 and 97 % of H(X), and D_hat at the same shares

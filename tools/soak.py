@@ -25,8 +25,8 @@ killed by SIGSEGV); maps on short time limits; 1024 x 1024 maps at 10 Hz for 60 
 calls during a long solve; and at last SIGINT during a solve. It samples the node's VmRSS
 from ``/proc`` throughout, prints a table of figures and exits 1 if any check failed. The
 page of its figures and checks, stamped with commit, date and CPU, is written to ``--out``
-(``docs/soak.md`` by default). ``--quick`` runs a small version of every phase in about a
-minute.
+(``docs/results/soak.md`` by default). ``--quick`` runs a small version of every phase in
+about a minute.
 """
 import argparse
 import copy
@@ -593,9 +593,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--load-time-limit', type=float, default=10.0,
                         help="the node's time_limit during the load, in seconds (default 10)")
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
-    parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'soak.md',
+    parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'results' / 'soak.md',
                         help='the Markdown page of the figures and checks (default '
-                        'docs/soak.md)')
+                        'docs/results/soak.md)')
     parser.add_argument('--command', nargs='+',
                         help='start the node with this command instead of python -m '
                         'ib_abstraction_ros.node, e.g. abstraction_node')

@@ -23,14 +23,15 @@ import pytest
 
 ROOT = next(path for path in Path(__file__).resolve().parents if (path / 'setup.py').exists())
 README = ROOT / 'README.md'
-PAGES = [README, *sorted((ROOT / 'docs').glob('*.md'))]
+PAGES = [README, *sorted((ROOT / 'docs').rglob('*.md'))]
 # The pages of measured figures and the tool that writes each.
 GENERATED = {
-    'docs/solve.md': 'benchmarks/solve.py',
-    'docs/sweep.md': 'benchmarks/sweep.py',
-    'docs/planning.md': 'benchmarks/planning.py',
-    'docs/plan_burst.md': 'benchmarks/plan_burst.py',
-    'docs/soak.md': 'tools/soak.py',
+    'docs/results/solve.md': 'benchmarks/solve.py',
+    'docs/results/sweep.md': 'benchmarks/sweep.py',
+    'docs/results/fleet_benchmark.md': 'benchmarks/fleet.py',
+    'docs/results/planning.md': 'benchmarks/planning.py',
+    'docs/results/plan_burst.md': 'benchmarks/plan_burst.py',
+    'docs/results/soak.md': 'tools/soak.py',
 }
 FRONT_DOOR_LINES = 250
 FENCE = re.compile(r'^```(\w*)\n(.*?)^```$', re.MULTILINE | re.DOTALL)
@@ -103,12 +104,12 @@ def test_figures_are_stamped_by_their_tool(name):
 
 
 def test_readme_sweep_table_is_the_one_of_docs_sweep():
-    # benchmarks/sweep.py --readme writes it from the same run as docs/sweep.md.
+    # benchmarks/sweep.py --readme writes it from the same run as docs/results/sweep.md.
     readme = README.read_text()
     begin = '<!-- sweep: begin (written by benchmarks/sweep.py --readme; do not edit) -->'
     block = readme[readme.index(begin) + len(begin):readme.index('<!-- sweep: end -->')]
     block_lines = block.strip('\n').splitlines()
-    sweep = (ROOT / 'docs' / 'sweep.md').read_text().splitlines()
+    sweep = (ROOT / 'docs' / 'results' / 'sweep.md').read_text().splitlines()
     stamp = sweep[2]
     table = sweep[4:sweep.index('', 4)]
     assert block_lines[0].split(': ', 1)[1] == stamp.split(': ', 1)[1]

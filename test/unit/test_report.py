@@ -54,8 +54,8 @@ def test_stamp_names_commit_date_cpu_cores_and_load(checkout):
 
 def test_stamp_marks_changes_to_the_measured_code_only(checkout):
     commit = git(checkout, 'rev-parse', '--short', 'HEAD')
-    (checkout / 'docs').mkdir()
-    (checkout / 'docs' / 'solve.md').write_text('a page being rewritten\n')
+    (checkout / 'docs' / 'results').mkdir(parents=True)
+    (checkout / 'docs' / 'results' / 'solve.md').write_text('a page being rewritten\n')
     assert report.stamp(checkout).startswith(f'commit {commit} (')
     (checkout / 'ib_abstraction_ros' / 'core.py').write_text('x = 2\n')
     assert report.stamp(checkout).startswith(f'commit {commit} with uncommitted changes (')
@@ -66,7 +66,7 @@ def test_stamp_outside_a_checkout_says_unknown(tmp_path):
 
 
 def test_page_has_title_measured_by_line_and_body(tmp_path):
-    path = tmp_path / 'docs' / 'solve.md'
+    path = tmp_path / 'docs' / 'results' / 'solve.md'
     report.write_page(path, 'The five benchmark budgets', 'python benchmarks/solve.py',
                       'commit abc1234, 2026-12-17 16:00 UTC, AMD EPYC, 2 cores, load average 1.00',
                       ['text', '', ''])
