@@ -137,92 +137,104 @@ def _parser() -> argparse.ArgumentParser:
         prog='ib-abstraction',
         description='Information-bottleneck quadtree abstractions of occupancy maps.')
     commands = parser.add_subparsers(dest='command', required=True)
-    solve_command = commands.add_parser(
+    _solve_arguments(commands.add_parser(
         'solve', help='solve one budget and print the abstraction',
         description='Solve the rate form (--D), the relevance form (--D-hat) or the leaf form '
-                    '(--max-leaves).')
-    _map_arguments(solve_command)
-    budget = solve_command.add_mutually_exclusive_group()
+                    '(--max-leaves).'))
+    _render_arguments(commands.add_parser(
+        'render', help='draw the map beside its abstractions',
+        description='Draw the map beside its abstractions at one or more budgets: leaves '
+                    'outlined and shaded by p(y=1|t), unknown cells tinted. Needs the plot '
+                    'extra (matplotlib).'))
+    _plane_arguments(commands.add_parser(
+        'plane', help='compare the methods in the information plane',
+        description='Sweep the MILP densely over D and solve it at the rate of every point '
+                    'of Q-tree search (swept over beta), the convex relaxation (truncated at '
+                    '0.5) and uniform coarsening to 2^k x 2^k blocks; plot the normalised '
+                    'information plane (-o, needs the plot extra) and write the points '
+                    '(--json).'))
+    _plan_arguments(commands.add_parser(
+        'plan', help='plan a path on the abstraction',
+        description='Solve one budget, build the leaf graph and plan from --start to --goal '
+                    '(metres in the map frame); the path touches no cell of occupancy >= '
+                    '--lethal, nor an unknown cell unless --allow-unknown.'))
+    return parser
+
+
+def _solve_arguments(command: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``solve``: the map, one budget, the method and the output."""
+    _map_arguments(command)
+    budget = command.add_mutually_exclusive_group()
     budget.add_argument('--D', type=float, metavar='NATS', dest='D',
                         help='rate budget: maximise I_Y s.t. I_X <= D')
     budget.add_argument('--D-hat', type=float, metavar='NATS', dest='D_hat',
                         help='relevance floor: minimise I_X s.t. I_Y >= D_hat')
     budget.add_argument('--max-leaves', type=int, metavar='K', dest='max_leaves',
                         help='leaf budget: maximise I_Y with at most K leaves over the map')
-    solve_command.add_argument('--method', choices=METHODS, default='milp')
-    solve_command.add_argument('--beta', type=float,
-                               help='Q-tree search trade-off I_Y - I_X / beta (--method qtree; '
-                                    'without it, qtree takes the budget instead)')
-    solve_command.add_argument('--mip-rel-gap', type=float, default=1e-6)
-    solve_command.add_argument('--json', action='store_true',
-                               help='print one JSON object instead of a summary')
+    command.add_argument('--method', choices=METHODS, default='milp')
+    command.add_argument('--beta', type=float,
+                         help='Q-tree search trade-off I_Y - I_X / beta (--method qtree; '
+                              'without it, qtree takes the budget instead)')
+    command.add_argument('--mip-rel-gap', type=float, default=1e-6)
+    command.add_argument('--json', action='store_true',
+                         help='print one JSON object instead of a summary')
 
-    render_command = commands.add_parser(
-        'render', help='draw the map beside its abstractions',
-        description='Draw the map beside its abstractions at one or more budgets: leaves '
-                    'outlined and shaded by p(y=1|t), unknown cells tinted. Needs the plot '
-                    'extra (matplotlib).')
-    _map_arguments(render_command)
-    budgets = render_command.add_mutually_exclusive_group(required=True)
+
+def _render_arguments(command: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``render``: the map, the budgets and the figure."""
+    _map_arguments(command)
+    budgets = command.add_mutually_exclusive_group(required=True)
     budgets.add_argument('--D', type=float, nargs='+', metavar='NATS', dest='D',
                          help='rate budgets: maximise I_Y s.t. I_X <= D, one panel each')
     budgets.add_argument('--D-hat', type=float, nargs='+', metavar='NATS', dest='D_hat',
                          help='relevance floors: minimise I_X s.t. I_Y >= D_hat')
-    render_command.add_argument('-o', '--output', required=True, metavar='FIGURE',
-                                help='image to write; .png, .pdf, .svg, ...')
-    render_command.add_argument('--method', choices=METHODS, default='milp')
-    render_command.add_argument('--mip-rel-gap', type=float, default=1e-6, metavar='G')
-    render_command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
-                                help='resolution of raster images')
+    command.add_argument('-o', '--output', required=True, metavar='FIGURE',
+                         help='image to write; .png, .pdf, .svg, ...')
+    command.add_argument('--method', choices=METHODS, default='milp')
+    command.add_argument('--mip-rel-gap', type=float, default=1e-6, metavar='G')
+    command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
+                         help='resolution of raster images')
 
-    plane_command = commands.add_parser(
-        'plane', help='compare the methods in the information plane',
-        description='Sweep the MILP densely over D and solve it at the rate of every point '
-                    'of Q-tree search (swept over beta), the convex relaxation (truncated at '
-                    '0.5) and uniform coarsening to 2^k x 2^k blocks; plot the normalised '
-                    'information plane (-o, needs the plot extra) and write the points '
-                    '(--json).')
-    _map_arguments(plane_command)
-    plane_command.add_argument('-o', '--output', metavar='FIGURE',
-                               help='image to write; .png, .pdf, .svg, ...')
-    plane_command.add_argument('--json', metavar='POINTS', dest='json_path',
-                               help='write the points as a JSON list')
-    plane_command.add_argument('--points', type=int, default=41, metavar='N',
-                               help='evenly spaced budgets of the dense MILP sweep')
-    plane_command.add_argument('--betas', type=int, default=40, metavar='N',
-                               help='beta values of the Q-tree search sweep')
-    plane_command.add_argument('--relaxations', type=int, default=12, metavar='N',
-                               help='budgets of the convex relaxation sweep')
-    plane_command.add_argument('--methods', nargs='+', choices=COMPARISONS,
-                               default=list(COMPARISONS),
-                               help='the methods to compare with the MILP')
-    plane_command.add_argument('--mip-rel-gap', type=float, default=0.0, metavar='G',
-                               help='relative gap of the MILP solves; 0 asks for proven optima')
-    plane_command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
-                               help='resolution of raster images')
 
-    plan_command = commands.add_parser(
-        'plan', help='plan a path on the abstraction',
-        description='Solve one budget, build the leaf graph and plan from --start to --goal '
-                    '(metres in the map frame); the path touches no cell of occupancy >= '
-                    '--lethal, nor an unknown cell unless --allow-unknown.')
-    _map_arguments(plan_command)
-    budget = plan_command.add_mutually_exclusive_group(required=True)
+def _plane_arguments(command: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``plane``: the map, the outputs and the sweeps."""
+    _map_arguments(command)
+    command.add_argument('-o', '--output', metavar='FIGURE',
+                         help='image to write; .png, .pdf, .svg, ...')
+    command.add_argument('--json', metavar='POINTS', dest='json_path',
+                         help='write the points as a JSON list')
+    command.add_argument('--points', type=int, default=41, metavar='N',
+                         help='evenly spaced budgets of the dense MILP sweep')
+    command.add_argument('--betas', type=int, default=40, metavar='N',
+                         help='beta values of the Q-tree search sweep')
+    command.add_argument('--relaxations', type=int, default=12, metavar='N',
+                         help='budgets of the convex relaxation sweep')
+    command.add_argument('--methods', nargs='+', choices=COMPARISONS, default=list(COMPARISONS),
+                         help='the methods to compare with the MILP')
+    command.add_argument('--mip-rel-gap', type=float, default=0.0, metavar='G',
+                         help='relative gap of the MILP solves; 0 asks for proven optima')
+    command.add_argument('--dpi', type=float, default=110.0, metavar='DPI',
+                         help='resolution of raster images')
+
+
+def _plan_arguments(command: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``plan``: the map, one budget, the ends and the planner's options."""
+    _map_arguments(command)
+    budget = command.add_mutually_exclusive_group(required=True)
     budget.add_argument('--D', type=float, metavar='NATS', dest='D')
     budget.add_argument('--D-hat', type=float, metavar='NATS', dest='D_hat')
     budget.add_argument('--max-leaves', type=int, metavar='K', dest='max_leaves')
-    plan_command.add_argument('--start', type=float, nargs=2, required=True, metavar=('X', 'Y'))
-    plan_command.add_argument('--goal', type=float, nargs=2, required=True, metavar=('X', 'Y'))
-    plan_command.add_argument('--tolerance', type=float, default=0.0, metavar='M',
-                              help='goal tolerance in metres')
-    plan_command.add_argument('--lethal', type=int, default=65, metavar='OCC',
-                              help='occupancy from which a cell is blocked')
-    plan_command.add_argument('--allow-unknown', action='store_true')
-    plan_command.add_argument('--occupancy-weight', type=float, default=1.0, metavar='W')
-    plan_command.add_argument('--mip-rel-gap', type=float, default=1e-6, metavar='G')
-    plan_command.add_argument('--json', action='store_true',
-                              help='print one JSON object instead of a summary')
-    return parser
+    command.add_argument('--start', type=float, nargs=2, required=True, metavar=('X', 'Y'))
+    command.add_argument('--goal', type=float, nargs=2, required=True, metavar=('X', 'Y'))
+    command.add_argument('--tolerance', type=float, default=0.0, metavar='M',
+                         help='goal tolerance in metres')
+    command.add_argument('--lethal', type=int, default=65, metavar='OCC',
+                         help='occupancy from which a cell is blocked')
+    command.add_argument('--allow-unknown', action='store_true')
+    command.add_argument('--occupancy-weight', type=float, default=1.0, metavar='W')
+    command.add_argument('--mip-rel-gap', type=float, default=1e-6, metavar='G')
+    command.add_argument('--json', action='store_true',
+                         help='print one JSON object instead of a summary')
 
 
 def _report(result: Abstraction, seconds: float) -> dict:
