@@ -18,12 +18,13 @@ The brute-force oracle of the tree-knapsack tests: every ancestor-closed set, en
 :func:`closed_sets` lists them for a small tree, :func:`brute_force` finds the best under a
 budget with exactly rounded sums, and :func:`check` solves an instance and holds the result
 against it; :func:`random_instance` makes the instances, and :func:`merge_by_key_whenever`
-makes the DP merge on the cost lattice wherever it can.
+tunes the DP to merge on the cost lattice wherever it can.
 """
 
+from dataclasses import replace
 import math
 
-from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, pareto, TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack import KnapsackResult, TreeKnapsack, Tuning
 import numpy as np
 
 REL = 1e-12
@@ -100,11 +101,11 @@ def brute_force(cost, gain, sets, form, bound):
     return best if best is not None else exact_best(cost, gain, sets, candidates, form, bound)
 
 
-def check(cost, gain, parent, sets, form, bound, workers=1):
-    """Solve one instance and compare it with brute force."""
+def check(cost, gain, parent, sets, form, bound, workers=1, tuning=Tuning()):
+    """Solve one instance, tuned as given, and compare it with brute force."""
     expected = brute_force(cost, gain, sets, form, bound)
     assert expected is not None
-    result = TreeKnapsack(cost, gain, parent).solve(form, bound, workers=workers)
+    result = TreeKnapsack(cost, gain, parent, tuning).solve(form, bound, workers=workers)
     assert isinstance(result, KnapsackResult)
     chosen = result.chosen
     assert chosen.dtype == bool and chosen.shape == (len(parent),)
@@ -144,7 +145,6 @@ def random_instance(rng, trial):
     return cost, gain, parent
 
 
-def merge_by_key_whenever(monkeypatch):
-    """Merge every segment on the cost lattice by key, however few its pairs."""
-    monkeypatch.setattr(pareto, '_LATTICE_PAIRS', (1, 1 << 18))
-    monkeypatch.setattr(pareto, '_LATTICE_LEAST', 0)
+def merge_by_key_whenever(tuning=Tuning()):
+    """Return tuning that merges every segment on the cost lattice by key, however few pairs."""
+    return replace(tuning, lattice_pairs=(1, 1 << 18), lattice_least=0)

@@ -26,7 +26,7 @@ from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core, solve
-from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack, verification
+from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack, Tuning
 from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers
 import numpy as np
 import pytest
@@ -148,46 +148,44 @@ def noise_core(seed, size):
     return informative_core(QuadTree.from_grid(*occupancy_to_probability(occupancy)))
 
 
+# Every step of the ladder in two workers, whatever the tree (and the cores: see forked).
+FORKED = Tuning(small_tree=0, near_gap=0.0, fork_seconds=0.0)
+
+
 @pytest.fixture
-def forked_steps(monkeypatch):
-    """Climb the ladder with every step in two workers, whatever the tree and the cores."""
-    monkeypatch.setattr(verification, '_SMALL_TREE', 0)
-    monkeypatch.setattr(verification, '_NEAR_GAP', 0.0)
-    monkeypatch.setattr(verification, '_FORK_SECONDS', 0.0)
+def forked(monkeypatch):
+    """Let the solver fork two workers, whatever the cores."""
     monkeypatch.setattr(search, 'available_cores', lambda: 2)
-    steps = []
-    start = Workers.start
-    monkeypatch.setattr(Workers, 'start',
-                        lambda self, step: steps.append(step) or start(self, step))
-    return steps
 
 
 @pytest.mark.parametrize('seed', range(2))
-def test_solves_in_workers_find_the_optimum_of_one_process(forked_steps, seed):
+def test_solves_in_workers_find_the_optimum_of_one_process(forked, seed):
     core = noise_core(seed, 32)
     before = children()
+    forked_steps = 0
     for form in ('rate', 'relevance'):
         total = core.cost.sum() if form == 'rate' else math.fsum(core.gain)
         for share in (0.2, 0.45, 0.75, 0.9):
             alone = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, share * total)
-            solver = TreeKnapsack(core.cost, core.gain, core.parent)
+            solver = TreeKnapsack(core.cost, core.gain, core.parent, FORKED)
             paired = solver.solve(form, share * total, workers=2)
             assert alone.optimal and paired.optimal
             assert paired.value == alone.value == paired.bound
-    assert len(forked_steps) >= 8
+            forked_steps += solver.stats.forked_steps
+    assert forked_steps >= 8
     assert children() == before
 
 
-def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(forked_steps):
+def test_a_deadline_stops_the_workers_and_keeps_the_incumbent(forked):
     core = noise_core(0, 256)
     # The sweep's noise-256 at 48% of the core's cost: proven in 2.2 s, 7x the deadline (at
     # 45%, proven in 0.45 s, a 0.5 s deadline let the proof through now and then).
     bound = 0.48 * core.cost.sum()
     before = children()
-    solver = TreeKnapsack(core.cost, core.gain, core.parent)
+    solver = TreeKnapsack(core.cost, core.gain, core.parent, FORKED)
     started = time.monotonic()
     result = solver.solve('rate', bound, deadline=started + 0.3, workers=2)
-    assert forked_steps and children() == before
+    assert solver.stats.forked_steps and children() == before
     assert not result.optimal
     chosen = result.chosen
     assert all(not chosen[i] or chosen[core.parent[i]] for i in range(1, chosen.size))

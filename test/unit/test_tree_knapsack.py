@@ -14,15 +14,15 @@
 
 """The exact tree-knapsack solver against brute-force enumeration of ancestor-closed sets."""
 
+from dataclasses import replace
 import math
 import time
 
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
-from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, ladder, levels, pareto, search
-from ib_abstraction_ros.solvers.tree_knapsack import top, verification
-from ib_abstraction_ros.solvers.tree_knapsack import TreeKnapsack
+from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, levels, pareto, search, top
+from ib_abstraction_ros.solvers.tree_knapsack import TreeKnapsack, Tuning
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily
 from knapsack_oracle import brute_force, check, closed_sets, merge_by_key_whenever
 from knapsack_oracle import random_instance, random_tree
@@ -31,21 +31,16 @@ import pytest
 
 
 @pytest.mark.parametrize('chunk', range(6))
-def test_random_trees_match_brute_force(monkeypatch, chunk):
+def test_random_trees_match_brute_force(chunk):
     # Every other chunk with every level tightened by its frontiers, however few their points;
     # the first three with the top tree as deep as it goes (a tiny tree's is the root alone);
     # two with the coarse run (in bins that drop points) and the ladder of a large tree; the
     # others merging on the cost lattice wherever it holds (ties in quarters).
-    if chunk % 2:
-        monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
-    else:
-        merge_by_key_whenever(monkeypatch)
+    tuning = Tuning(tighten_points=0) if chunk % 2 else merge_by_key_whenever()
     if chunk % 3 == 1:
-        monkeypatch.setattr(verification, '_SMALL_TREE', 0)
-        monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
-        monkeypatch.setattr(search, '_COST_BIN', 0.05)
+        tuning = replace(tuning, small_tree=0, coarse_gap=0.0, cost_bin=0.05)
     if chunk < 3:
-        monkeypatch.setattr(search, '_TINY_PER_TOP', 1)
+        tuning = replace(tuning, tiny_per_top=1)
     rng = np.random.default_rng(1000 + chunk)
     for trial in range(50):
         cost, gain, parent = random_instance(rng, trial)
@@ -54,15 +49,13 @@ def test_random_trees_match_brute_force(monkeypatch, chunk):
             total = cost.sum() if form == 'rate' else math.fsum(gain)
             fractions = [0.0, 0.2, 0.5, 0.8, 1.0] + ([1.1] if form == 'rate' else [])
             bound = total * fractions[rng.integers(len(fractions))]
-            check(cost, gain, parent, sets, form, bound)
+            check(cost, gain, parent, sets, form, bound, tuning=tuning)
 
 
-def deepen_on_every_rung(monkeypatch):
-    """Make every failed rung deepen the top tree, as deep as it goes, and every run list it."""
-    monkeypatch.setattr(verification, '_BRANCHES_PER_SECOND', 1e15)
-    monkeypatch.setattr(verification, '_LEAST_BRANCHES', 0)
-    monkeypatch.setattr(verification, '_CORE_PER_DEEP_TOP', 1)
-    monkeypatch.setattr(verification, '_RUN_ASSIGNMENTS', 10 ** 6)
+def deepen_on_every_rung(tuning=Tuning()):
+    """Return tuning whose failed rungs deepen the top tree to the end, and every run lists it."""
+    return replace(tuning, branches_per_second=1e15, least_branches=0, core_per_deep_top=1,
+                   run_assignments=10 ** 6)
 
 
 @pytest.mark.parametrize('small_tree, near_gap, workers, deep', [
@@ -76,17 +69,13 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     # every step of the ladder in two workers (whatever the cores); and with a top tree
     # deepened on the ladder. A large tree makes a coarse run first, whatever its gap, in bins
     # that drop points on odd seeds. Frontiers merge by key on the even seeds' lattice.
-    if deep:
-        deepen_on_every_rung(monkeypatch)
-    merge_by_key_whenever(monkeypatch)
-    monkeypatch.setattr(verification, '_SMALL_TREE', small_tree)
-    monkeypatch.setattr(search, '_COARSE_GAP', 0.0)
-    monkeypatch.setattr(search, '_COST_BIN', 0.05 if seed % 2 else 1e-4)
-    monkeypatch.setattr(verification, '_NEAR_GAP', near_gap)
-    monkeypatch.setattr(verification, '_FORK_SECONDS', 0.0)
-    monkeypatch.setattr(search, 'available_cores', lambda: 2)
+    tuning = replace(merge_by_key_whenever(), small_tree=small_tree, coarse_gap=0.0,
+                     cost_bin=0.05 if seed % 2 else 1e-4, near_gap=near_gap, fork_seconds=0.0)
     if seed % 2:
-        monkeypatch.setattr(search, '_TINY_PER_TOP', 1)     # a top tree of up to 40 nodes
+        tuning = replace(tuning, tiny_per_top=1)     # a top tree of up to 40 nodes
+    if deep:
+        tuning = deepen_on_every_rung(tuning)
+    monkeypatch.setattr(search, 'available_cores', lambda: 2)
     rng = np.random.default_rng(seed)
     p = rng.random((8, 8))
     p[rng.random((8, 8)) < 0.3] = 0.5
@@ -97,7 +86,7 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     for form in ('rate', 'relevance'):
         for fraction in (0.05, 0.3, 0.6, 0.95):
             bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
-            check(core.cost, core.gain, core.parent, sets, form, bound, workers)
+            check(core.cost, core.gain, core.parent, sets, form, bound, workers, tuning)
 
 
 @pytest.mark.parametrize('shifted', [True, False])
@@ -106,9 +95,7 @@ def test_padded_quadtree_cores_match_brute_force(monkeypatch, seed, shifted):
     # Under the uniform prior the nodes that touch the padding are off the lattice by a few
     # offsets: their frontiers merge by key on shifted lattices, against brute force; with too
     # many of them for their shifts, they have no key, and their frontiers go by blocks.
-    merge_by_key_whenever(monkeypatch)
-    if not shifted:
-        monkeypatch.setattr(levels, '_SHIFTED_NODES', 0)
+    tuning = merge_by_key_whenever(Tuning() if shifted else Tuning(shifted_nodes=0))
     classes = []
 
     def recorded(objective, screen, grid, *frontiers):
@@ -128,15 +115,14 @@ def test_padded_quadtree_cores_match_brute_force(monkeypatch, seed, shifted):
             for fraction in (0.05, 0.3, 0.6, 0.95):
                 bound = fraction * (core.cost.sum() if form == 'rate'
                                     else math.fsum(core.gain))
-                check(core.cost, core.gain, core.parent, sets, form, bound)
+                check(core.cost, core.gain, core.parent, sets, form, bound, tuning=tuning)
     assert max(classes) > 1 if shifted else max(classes) == 1
 
 
-def test_near_twin_costs_off_the_lattice_match_brute_force(monkeypatch):
+def test_near_twin_costs_off_the_lattice_match_brute_force():
     # Two pairs of nodes off the lattice whose offsets differ by under 1e-12 of the total cost:
     # told apart by their shifts, the set at the budget, which takes the cheaper twins, is
     # found; kept in one slot with the dearer twins, it was lost.
-    merge_by_key_whenever(monkeypatch)
     parent = np.array([-1, 0, 1, 2, 2, 1, 5, 5])
     gain = np.array([0, 0, 10, 1, 1.01, 0.1, 5, 5.01])
     total = 6.2
@@ -148,60 +134,46 @@ def test_near_twin_costs_off_the_lattice_match_brute_force(monkeypatch):
                          1 - high + 0.95 * step])
         total = cost.sum()
     sets = closed_sets(parent)
-    check(cost, gain, parent, sets, 'rate', math.fsum(cost[[0, 1, 2, 3, 5, 6]]))
+    check(cost, gain, parent, sets, 'rate', math.fsum(cost[[0, 1, 2, 3, 5, 6]]),
+          tuning=merge_by_key_whenever())
 
 
 @pytest.mark.parametrize('seed', range(3))
-def test_screened_chunked_merges_match_brute_force(monkeypatch, seed):
+def test_screened_chunked_merges_match_brute_force(seed):
     # Every merge's grid taken a few pairs at a time and cut down to single pairs, and the
     # Lagrangian tables and the bounds done a few nodes at a time.
-    monkeypatch.setattr(pareto, '_LEAF_PAIRS', 1)
-    monkeypatch.setattr(pareto, '_PAIR_CHUNK', 3)
-    monkeypatch.setattr(levels, '_TABLE_ROWS', 2)
-    monkeypatch.setattr(bounds, '_BOUND_ROWS', 2)
+    tuning = Tuning(leaf_pairs=1, pair_chunk=3, table_rows=2, bound_rows=2)
     rng = np.random.default_rng(2000 + seed)
     for trial in range(40):
         cost, gain, parent = random_instance(rng, trial)
         sets = closed_sets(parent)
         for form in ('rate', 'relevance'):
             total = cost.sum() if form == 'rate' else math.fsum(gain)
-            check(cost, gain, parent, sets, form, total * rng.choice([0.2, 0.5, 0.8]))
+            check(cost, gain, parent, sets, form, total * rng.choice([0.2, 0.5, 0.8]),
+                  tuning=tuning)
 
 
 @pytest.mark.parametrize('lattice', [False, True])
 @pytest.mark.parametrize('form, fraction', [('rate', 0.2), ('rate', 0.5), ('relevance', 0.5),
                                             ('relevance', 0.9)])
-def test_screened_chunked_merges_keep_the_optimum(monkeypatch, form, fraction, lattice):
+def test_screened_chunked_merges_keep_the_optimum(form, fraction, lattice):
     # Merged block by block, or by key where the segments are small, in small groups.
     core = grid_core(5, size=32)
     bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
     plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-    if lattice:
-        merge_by_key_whenever(monkeypatch)
-    else:
-        monkeypatch.setattr(pareto, '_LATTICE_SPREAD', 0)
-    monkeypatch.setattr(pareto, '_LEAF_PAIRS', 2)
-    monkeypatch.setattr(pareto, '_PAIR_CHUNK', 64)
-    monkeypatch.setattr(levels, '_TABLE_ROWS', 5)
-    monkeypatch.setattr(bounds, '_BOUND_ROWS', 5)
-    screened = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+    tuning = merge_by_key_whenever() if lattice else Tuning(lattice_spread=0)
+    tuning = replace(tuning, leaf_pairs=2, pair_chunk=64, table_rows=5, bound_rows=5)
+    screened = TreeKnapsack(core.cost, core.gain, core.parent, tuning).solve(form, bound)
     assert plain.optimal and screened.optimal
     assert screened.value == plain.value
     assert np.array_equal(screened.chosen, plain.chosen)
 
 
-def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force(monkeypatch):
+def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force():
     # Costs in tenths: sets of one cost key differ by rounding, and at a budget that is the
     # exact cost of a set, only the cheaper may fit; the DP then runs again off the lattice.
-    reruns = []
-
-    def counted(objective, assignment):
-        reruns.append(not objective.lattice)
-        return level_dp(objective, assignment)
-
-    level_dp = search.level_dp
-    monkeypatch.setattr(search, 'level_dp', counted)
-    merge_by_key_whenever(monkeypatch)
+    tuning = merge_by_key_whenever()
+    reruns = 0
     rng = np.random.default_rng(7)
     for trial in range(300):
         n = int(rng.integers(3, 13))
@@ -210,18 +182,21 @@ def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force(monke
         gain = rng.random(n)
         sets = closed_sets(parent)
         for chosen in sets[rng.integers(len(sets), size=3)]:
-            check(cost, gain, parent, sets, 'rate', math.fsum(cost[chosen]))
-    assert any(reruns)
+            budget = math.fsum(cost[chosen])
+            check(cost, gain, parent, sets, 'rate', budget, tuning=tuning)
+            solver = TreeKnapsack(cost, gain, parent, tuning)
+            solver.solve('rate', budget)
+            reruns += solver.stats.off_lattice_runs
+    assert reruns
 
 
 @pytest.mark.parametrize('seed', range(4))
-def test_bounds_are_the_best_line_of_every_multiplier(monkeypatch, seed):
+def test_bounds_are_the_best_line_of_every_multiplier(seed):
     # The windows of multipliers against every multiplier, on nodes of one to 40 points.
-    monkeypatch.setattr(bounds, '_WINDOW_CALL', 0)
     rng = np.random.default_rng(500 + seed)
     count = 30
     tree = levels.Tree(rng.random(count), rng.random(count),
-                       np.r_[-1, np.zeros(count - 1, np.int64)])
+                       np.r_[-1, np.zeros(count - 1, np.int64)], Tuning(window_call=0))
     lams = bounds.fine_grid(tree, float(rng.uniform(0.2, 5.0)))
     # Outside values as the tables make them (sums of Q+ of items, convex in lam), and random
     # ones for a third of the nodes; points spread over narrow and wide ranges.
@@ -233,10 +208,10 @@ def test_bounds_are_the_best_line_of_every_multiplier(monkeypatch, seed):
     c = rng.random(count)[rows] + rng.random(rows.size) * spread
     g = rng.random(count)[rows] + rng.random(rows.size) * spread
     forced_cost = rng.random(count) * 0.2
-    for form in ('rate', 'rel'):
-        objective = bounds.Objective(tree, form, 1.0, lams, None, outside, None)
+    for rate in (True, False):
+        objective = bounds.Objective(tree, rate, 1.0, lams, None, outside)
         got = objective.score(c, g, outside, forced_cost, rows)
-        if form == 'rate':
+        if rate:
             want = g + (lams * (1.0 - c[:, None]) + outside[rows]).min(1)
             want[c + forced_cost[rows] > objective.cost_cap] = -np.inf
         else:
@@ -250,25 +225,23 @@ def test_bounds_are_the_best_line_of_every_multiplier(monkeypatch, seed):
 
 
 @pytest.mark.parametrize('seed', range(6))
-def test_tightened_runs_keep_exactly_the_best_set_that_reaches(monkeypatch, seed):
+def test_tightened_runs_keep_exactly_the_best_set_that_reaches(seed):
     # A run at a threshold, every level tightened by its frontiers, against every closed set
     # of each top assignment: it finds the best set if it reaches the threshold and nothing
     # otherwise, and its tightened outside values are never looser than Out.
-    monkeypatch.setattr(dp, '_TIGHTEN_POINTS', 0)
     rng = np.random.default_rng(700 + seed)
     for trial in range(25):
         cost, gain, parent = random_instance(rng, trial)
-        tree = levels.Tree(cost, gain, parent)
+        tree = levels.Tree(cost, gain, parent, Tuning(tighten_points=0))
         sets = closed_sets(parent)
         lams = bounds.fine_grid(tree, float(gain.sum() / max(cost.sum(), 1e-300)))
         q_plus, outside = tree.lagrangian(lams)
         top_level = min(int(trial % 2), tree.level_count - 1)
         top_nodes = np.flatnonzero(tree.level <= top_level)
-        for form in ('rate', 'rel'):
-            rate = form == 'rate'
+        for rate in (True, False):
             total = cost.sum() if rate else gain.sum()
             budget = total * float(rng.choice([0.2, 0.5, 0.8]))
-            objective = bounds.Objective(tree, form, budget, lams, q_plus, outside, None)
+            objective = bounds.Objective(tree, rate, budget, lams, q_plus, outside)
             set_cost, set_gain = sets @ cost, sets @ gain
             feasible = set_cost <= budget if rate else set_gain >= budget
             for mask in {tuple(row) for row in sets[:, top_nodes]}:
@@ -280,9 +253,9 @@ def test_tightened_runs_keep_exactly_the_best_set_that_reaches(monkeypatch, seed
                 step = 1e-6 * (gain.sum() if rate else cost.sum()) + 2 * objective.tolerance
                 for threshold in (best, best + step if rate else best - step,
                                   float(np.median(values))):
-                    objective.threshold = threshold
-                    assignment = top.TopAssignment(objective, top_level, np.array(mask))
-                    frontier = dp.level_dp(objective, assignment)
+                    run = replace(objective, threshold=threshold)
+                    assignment = top.TopAssignment(run, top_level, np.array(mask))
+                    frontier = dp.level_dp(run, assignment)
                     reaches = best >= threshold if rate else best <= threshold
                     fits = (np.zeros(0, bool) if frontier is None else
                             frontier[0] <= objective.cost_cap if rate
@@ -296,7 +269,7 @@ def test_tightened_runs_keep_exactly_the_best_set_that_reaches(monkeypatch, seed
                     deepest = max(depth for depth, level in enumerate(active)
                                   if level.nodes.size)
                     nodes = active[deepest].nodes
-                    tightened = dp.TightenedValues(objective, assignment, active)
+                    tightened = dp.TightenedValues(run, assignment, active)
                     below, _ = tightened.outside(deepest, assignment.values(nodes))
                     assert np.all(below <= assignment.outside(nodes) + 1e-12)
 
@@ -319,39 +292,41 @@ def test_top_assignments_are_every_closed_top_set_that_reaches(seed):
         slot[top_nodes] = np.arange(top_nodes.size)
         masks = closed_sets(np.r_[-1, slot[parent[top_nodes[1:]]]])
         row_of = {tuple(mask): row for row, mask in enumerate(masks)}
-        for form in ('rate', 'relevance'):
-            budget = rng.random() * (tree.cost.sum() if form == 'rate' else tree.gain.sum())
-            objective = bounds.Objective(tree, form, budget, lams, q_plus, outside, None)
+        for rate in (True, False):
+            budget = rng.random() * (tree.cost.sum() if rate else tree.gain.sum())
+            objective = bounds.Objective(tree, rate, budget, lams, q_plus, outside)
             whole = np.array([bounds.top_bound(objective, *bounds.top_value(
                 tree, q_plus, top_level, mask)) for mask in masks]) - objective.rounding
-            rate = form == 'rate'
             finite = whole[np.isfinite(whole)]
             thresholds = [None] + ([float(np.quantile(finite, 0.5))] if finite.size else [])
             for threshold in thresholds:
                 reaches = (np.isfinite(whole) if threshold is None else
                            whole >= threshold - objective.tolerance if rate else
                            whole <= threshold + objective.tolerance)
-                listed = top.enumerate_top_assignments(objective, top_level, threshold,
-                                                       limit=10 ** 6)
+                listing = top.enumerate_top_assignments(objective, top_level, threshold,
+                                                        limit=10 ** 6)
+                assert not listing.overflowed
+                listed = listing.ranked
                 rows = [row_of[tuple(ranked.mask)] for ranked in listed]
                 assert sorted(rows) == list(np.flatnonzero(reaches))
                 got = np.array([ranked.bound for ranked in listed])
                 assert np.array_equal(got, np.sort(got)[::-1] if rate else np.sort(got))
                 assert np.allclose(got, whole[rows], rtol=1e-12, atol=1e-12)
-                best_bound, best_mask = top.enumerate_top_assignments(
-                    objective, top_level, threshold, limit=10 ** 6, best_only=True)
+                best = top.enumerate_top_assignments(
+                    objective, top_level, threshold, limit=10 ** 6, best_only=True).best
                 if not listed:
-                    assert best_bound is None and best_mask is None
+                    assert best is None
                     continue
+                best_bound, best_mask = best
                 assert best_bound == pytest.approx(listed[0].bound, rel=1e-12, abs=1e-12)
                 assert whole[row_of[tuple(best_mask)]] == pytest.approx(best_bound, rel=1e-12,
                                                                         abs=1e-12)
 
 
 @pytest.mark.parametrize('rel_gap', [1e-6, 1e-3, 0.05])
-def test_rel_gap_stops_within_the_gap_of_the_optimum(monkeypatch, rel_gap):
+def test_rel_gap_stops_within_the_gap_of_the_optimum(rel_gap):
     # Top trees as deep as they go, whose bounds settle within a wide gap before any DP.
-    monkeypatch.setattr(search, '_TINY_PER_TOP', 1)
+    tuning = Tuning(tiny_per_top=1)
     rng = np.random.default_rng(41)
     stopped_early = 0
     for trial in range(60):
@@ -362,7 +337,7 @@ def test_rel_gap_stops_within_the_gap_of_the_optimum(monkeypatch, rel_gap):
             bound = total * rng.choice([0.2, 0.5, 0.8])
             optimum = brute_force(cost, gain, sets, form, bound)[0]
             optimum = optimum if form == 'rate' else -optimum
-            result = TreeKnapsack(cost, gain, parent).solve(form, bound, rel_gap=rel_gap)
+            result = TreeKnapsack(cost, gain, parent, tuning).solve(form, bound, rel_gap=rel_gap)
             chosen = result.chosen
             assert result.optimal
             assert all(not chosen[i] or chosen[parent[i]] for i in range(1, len(parent)))
@@ -402,7 +377,7 @@ def test_any_start_leaves_the_optimum():
 
 
 @pytest.mark.parametrize('seed', range(4))
-def test_top_trees_deepened_on_the_ladder_keep_the_optimum(monkeypatch, seed):
+def test_top_trees_deepened_on_the_ladder_keep_the_optimum(seed):
     # Each failed rung deepens the top tree from its threshold, and each run lists the deepest
     # level it can: the optima are those of the plain solve (checked by brute force above),
     # and the ladder does start again from deeper top trees.
@@ -411,54 +386,36 @@ def test_top_trees_deepened_on_the_ladder_keep_the_optimum(monkeypatch, seed):
     budgets += [('relevance', fraction * math.fsum(core.gain)) for fraction in (0.5, 0.9)]
     plain = [TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
              for form, bound in budgets]
-    deepen_on_every_rung(monkeypatch)
-    monkeypatch.setattr(verification, '_SMALL_TREE', 0)
-    monkeypatch.setattr(verification, '_NEAR_GAP', 0.0)
-    monkeypatch.setattr(search, '_TOP_NODES', (1, 1))
-    monkeypatch.setattr(search, '_DEEPEN_LIMIT', 1)
-    restarts = []
-    climb = TreeKnapsack._climb
-
-    def counted(self, *args):
-        outcome = climb(self, *args)
-        restarts.append(isinstance(outcome, verification.Deepening))
-        return outcome
-
-    monkeypatch.setattr(TreeKnapsack, '_climb', counted)
+    tuning = deepen_on_every_rung(Tuning(small_tree=0, near_gap=0.0, top_nodes=(1, 1),
+                                         deepen_limit=1))
+    restarts = 0
     for (form, bound), expected in zip(budgets, plain):
-        result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
+        solver = TreeKnapsack(core.cost, core.gain, core.parent, tuning)
+        result = solver.solve(form, bound)
         assert result.optimal and expected.optimal
         assert result.value == expected.value == result.bound == expected.bound
-    assert any(restarts)
+        restarts += solver.stats.restarts
+    assert restarts
 
 
-def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum(monkeypatch):
+def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum():
     # Every verification climbs the ladder and tries the incumbent early (its run predicted to
-    # take as long as the last one inside, with no cap on the share); the first try runs out
-    # of its budget.
-    monkeypatch.setattr(verification, '_SMALL_TREE', 0)
-    monkeypatch.setattr(verification, '_NEAR_GAP', 0.0)
-    monkeypatch.setattr(ladder, '_WINDOW_POWER', (0.0, 0.0))
-    monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', math.inf)
-    attempt = TreeKnapsack._attempt
-    budgets = []
-
-    def first_runs_out(self, ctx, budget, *args):
-        budgets.append(budget)
-        return attempt(self, ctx, -1.0 if len(budgets) == 1 else budget, *args)
-
-    monkeypatch.setattr(TreeKnapsack, '_attempt', first_runs_out)
+    # take as long as the last one inside, with no cap on the share), given no time: the first
+    # try runs out of it, and the ladder's last try, with all the time there is, ends it.
+    early = Tuning(small_tree=0, near_gap=0.0, window_power=(0.0, 0.0),
+                   incumbent_share=math.inf, prediction_slack=0.0)
     core = grid_core(7, size=32)
+    ran_out = 0
     for form, fraction in (('rate', 0.3), ('relevance', 0.5), ('relevance', 0.9)):
         bound = fraction * (core.cost.sum() if form == 'rate' else math.fsum(core.gain))
-        budgets.clear()
-        result = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', 0.0)
-        plain = TreeKnapsack(core.cost, core.gain, core.parent).solve(form, bound)
-        monkeypatch.setattr(ladder, '_INCUMBENT_SHARE', math.inf)
+        solver = TreeKnapsack(core.cost, core.gain, core.parent, early)
+        result = solver.solve(form, bound)
+        ran_out += solver.stats.tries_run_out
+        plain = TreeKnapsack(core.cost, core.gain, core.parent,
+                             replace(early, incumbent_share=0.0)).solve(form, bound)
         assert result.optimal and plain.optimal
         assert result.value == plain.value == result.bound
-    assert budgets
+    assert ran_out
 
 
 @pytest.mark.parametrize('form', ['rate', 'relevance'])

@@ -152,5 +152,7 @@ checks of the input arrays).
 """
 
 from .search import KnapsackResult, TreeKnapsack
+from .solutions import SolveStats
+from .tuning import Tuning
 
-__all__ = ['KnapsackResult', 'TreeKnapsack']
+__all__ = ['KnapsackResult', 'SolveStats', 'TreeKnapsack', 'Tuning']

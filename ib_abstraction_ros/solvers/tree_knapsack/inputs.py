@@ -18,6 +18,7 @@
 import numpy as np
 
 from .levels import Tree
+from .tuning import Tuning
 from ...errors import InputError
 
 # Negative costs or gains of at most this relative size are rounding noise, read as 0.
@@ -72,11 +73,12 @@ def _as_parent(parent: np.ndarray) -> np.ndarray:
     return checked
 
 
-def checked_tree(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> Tree:
+def checked_tree(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray,
+                 tuning: Tuning) -> Tree:
     """Return the level structure of checked arrays, or raise InputError naming the fault."""
     checked = _as_parent(parent)
     tree = Tree(_as_vector(cost, 'cost', checked.size), _as_vector(gain, 'gain', checked.size),
-                checked)
+                checked, tuning)
     for nodes in tree.levels:
         # The level DP needs the children of a node contiguous in the next level.
         descent = np.flatnonzero(np.diff(checked[nodes]) < 0)

@@ -18,13 +18,14 @@ The verification ladder: the thresholds of the exact runs that prove or find the
 
 A run at a threshold t finds the optimum if it reaches t, and proves that it does not
 otherwise. Runs near the bound prune far more, so the rungs' windows (from the bound to the
-threshold) grow from _FIRST_SHARE of the gap out towards the incumbent, each by the factor
-that should make its run take _RUN_GROWTH times as long, the time taken as a power of the
-window measured on the last two rungs. A try at the incumbent (less the gap allowed) ends the
-solve whichever way it goes, as it finds the optimum if the incumbent is not: its time is
-predicted the same way, and it is tried between the rungs once that is no more than the time
-they took, given _PREDICTION_SLACK times the prediction and at most _INCUMBENT_SHARE of the
-time of the rungs in all; once such a try runs out of its time, the next is the ladder's last.
+threshold) grow from a share of the gap (``Tuning.first_share``) out towards the incumbent,
+each by the factor that should make its run take ``Tuning.run_growth`` times as long, the time
+taken as a power of the window measured on the last two rungs. A try at the incumbent (less the
+gap allowed) ends the solve whichever way it goes, as it finds the optimum if the incumbent is
+not: its time is predicted the same way, and it is tried between the rungs once that is no more
+than the time they took, given ``Tuning.prediction_slack`` times the prediction and at most
+``Tuning.incumbent_share`` of the time of the rungs in all; once such a try runs out of its
+time, the next is the ladder's last.
 The ladder may also be a try alone, with all the time there is.
 
 The ladder hands out its steps one at a time, and also while others are still running (in
@@ -36,19 +37,7 @@ import math
 from typing import NamedTuple, Sequence
 
 from .bounds import bound_gap
-
-# The first window's share of the gap from the bound to the incumbent, the factor by which a
-# rung's run should take longer than the last one's, and the steps of a window: at most a
-# doubling, as runs that find nothing stop early and understate the last run's time.
-_FIRST_SHARE = 2.0 ** -6
-_RUN_GROWTH = 2.0
-_WINDOW_STEPS = (2.0 ** 0.25, 2.0)
-# The limits of the power of the window that predicts the run at the incumbent.
-_WINDOW_POWER = (1.0, 3.0)
-# Tries at the incumbent may take at most this share of the time of the rungs, and are given
-# this multiple of their predicted time.
-_INCUMBENT_SHARE = 0.5
-_PREDICTION_SLACK = 2.0
+from .tuning import Tuning
 
 
 def at_incumbent(value: float, rate: bool, rel_gap: float) -> float:
@@ -95,15 +84,18 @@ class Ladder:
         The relative gap allowed.
     try_only : bool
         Whether the ladder is a try at the incumbent alone, with no rung before it.
+    tuning : Tuning
+        The solver's tuning: the ladder's steps and predictions.
 
     """
 
     def __init__(self, bound: float, value: float, rate: bool, rel_gap: float,
-                 try_only: bool) -> None:
+                 try_only: bool, tuning: Tuning) -> None:
         self._bound, self._value, self._rate, self._rel_gap = bound, value, rate, rel_gap
+        self._tuning = tuning
         self._at_incumbent = at_incumbent(value, rate, rel_gap)
         self._incumbent_window = abs(self._at_incumbent - bound)
-        self._first_window = _FIRST_SHARE * bound_gap(bound, value, rate)
+        self._first_window = tuning.first_share * bound_gap(bound, value, rate)
         # The rungs that found nothing: (window, seconds), by window.
         self._rungs: list[tuple[float, float]] = []
         self._spent = 0.0
@@ -116,16 +108,16 @@ class Ladder:
         if self._last_given:
             return None
         power, predicted = self._prediction()
-        window = self._window(_growth(power),
+        window = self._window(self._growth(power),
                               [step.window for step in running if not step.at_incumbent])
         if self._try_only or window >= self._incumbent_window:
             self._last_given = True
             return self._try(math.inf)
         if not any(step.at_incumbent for step in running):
-            seconds = _PREDICTION_SLACK * predicted
+            seconds = self._tuning.prediction_slack * predicted
             total = sum(seconds for _, seconds in self._rungs)
             if (not self._mispredicted and predicted <= total
-                    and self._spent + seconds <= _INCUMBENT_SHARE * total):
+                    and self._spent + seconds <= self._tuning.incumbent_share * total):
                 return self._try(seconds)
         threshold = self._bound - window if self._rate else self._bound + window
         return Step(threshold, window, False, math.inf)
@@ -135,7 +127,7 @@ class Ladder:
         if step.at_incumbent or not self._rungs:
             return False
         power, _ = self._prediction()
-        return step.window > self._rungs[-1][0] * _growth(power) ** 2
+        return step.window > self._rungs[-1][0] * self._growth(power) ** 2
 
     def tried(self, seconds: float, ran_out: bool) -> None:
         """Count a try's time; after a try that ran out of it, only the last is made."""
@@ -162,7 +154,7 @@ class Ladder:
         """
         if self._rungs:
             window = self._rungs[-1][0] * growth
-            least = _WINDOW_STEPS[0]
+            least = self._tuning.window_steps[0]
             if not any(window / least <= other <= window * least for other in running):
                 return window
         elif not running:
@@ -179,14 +171,14 @@ class Ladder:
         (inner, inner_seconds), (outer, outer_seconds) = self._rungs[-2:]
         power = (math.log(max(outer_seconds, 1e-9) / max(inner_seconds, 1e-9))
                  / math.log(outer / inner))
-        least, most = _WINDOW_POWER
+        least, most = self._tuning.window_power
         return power, (outer_seconds * (self._incumbent_window / outer)
                        ** min(max(power, least), most))
 
-
-def _growth(power: float) -> float:
-    """Return the window's factor that should make a run take _RUN_GROWTH times as long."""
-    least, most = _WINDOW_STEPS
-    if power <= math.log(_RUN_GROWTH) / math.log(most):
-        return most
-    return max(_RUN_GROWTH ** (1.0 / power), least)
+    def _growth(self, power: float) -> float:
+        """Return the window's factor that should make a run take run_growth times as long."""
+        least, most = self._tuning.window_steps
+        growth = self._tuning.run_growth
+        if power <= math.log(growth) / math.log(most):
+            return most
+        return max(growth ** (1.0 / power), least)

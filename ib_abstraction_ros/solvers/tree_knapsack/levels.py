@@ -16,24 +16,22 @@
 
 import numpy as np
 
-# Rows of a Lagrangian table computed at once.
-_TABLE_ROWS = 1 << 16
-# Pairs of Lagrangian tables a tree keeps: they are n x K each.
-_TABLES_KEPT = 1
+from .tuning import Tuning
+
 # The lattice's keys stay below _LATTICE_KEYS in all, so that every sum of them is a 32-bit
 # integer (and an exact double). A cost more than _LATTICE_SLACK units from a multiple of the
 # unit is off the lattice, by an offset it keeps as a shift: an integer number of
 # 2^-_SHIFT_BITS of the total cost (above the rounding of a node's cost), so that shifts sum
-# exactly. Summed over at most _SHIFTED_NODES nodes off the lattice, the shifts' rounding stays
-# within 512 * 2^-49 < 1e-12 of the total cost, the slack of the budget (bounds._SUM_SLACK);
-# with more of them (434 on the nav2 warehouse), the nodes off the lattice get no key (NaN).
+# exactly. Summed over at most ``Tuning.shifted_nodes`` (at most 512) nodes off the lattice, the
+# shifts' rounding stays within 512 * 2^-49 < 1e-12 of the total cost, the slack of the budget
+# (bounds._SUM_SLACK); with more of them, the nodes off the lattice get no key (NaN).
 _LATTICE_KEYS = 2.0 ** 31
 _LATTICE_SLACK = 1e-9
 _SHIFT_BITS = 48
-_SHIFTED_NODES = 512
 
 
-def cost_lattice(cost: np.ndarray) -> tuple[float | None, np.ndarray, np.ndarray]:
+def cost_lattice(cost: np.ndarray,
+                 shifted_nodes: int) -> tuple[float | None, np.ndarray, np.ndarray]:
     """
     Return the unit of the cost lattice, the most common positive cost, and each cost's key.
 
@@ -42,8 +40,9 @@ def cost_lattice(cost: np.ndarray) -> tuple[float | None, np.ndarray, np.ndarray
     units, rounded to the nearest integer, and its shift its offset from the key in
     2^-_SHIFT_BITS of the total cost: 0 on the lattice. The nodes that touch the padding are
     off it, by one of a few offsets (17 on the nav2 warehouse), so their sums fall on few
-    lattices shifted by the offsets. Returns unit, keys and shifts; the unit is None, and keys
-    and shifts 0, when there is no positive cost or the keys would not stay 32-bit.
+    lattices shifted by the offsets; with more than shifted_nodes nodes off it, those have no
+    key (NaN). Returns unit, keys and shifts; the unit is None, and keys and shifts 0, when
+    there is no positive cost or the keys would not stay 32-bit.
     """
     keys, shifts = np.zeros(cost.size), np.zeros(cost.size, np.int64)
     positive = cost[cost > 0]
@@ -56,7 +55,7 @@ def cost_lattice(cost: np.ndarray) -> tuple[float | None, np.ndarray, np.ndarray
     if rounded.sum() >= _LATTICE_KEYS:
         return None, keys, shifts
     off = np.abs(scaled - rounded) > _LATTICE_SLACK
-    if np.count_nonzero(off) > _SHIFTED_NODES:
+    if np.count_nonzero(off) > shifted_nodes:
         rounded[off] = np.nan
         return unit, rounded, shifts
     step = 2.0 ** -_SHIFT_BITS * float(positive.sum())
@@ -91,10 +90,13 @@ class Tree:
         Each node's cost in that unit, rounded to an integer (NaN for a node off the lattice if
         there are too many of them), and its offset from it in 2^-_SHIFT_BITS of the total
         cost (int64).
+    tuning : Tuning
+        The solver's tuning (:class:`.tuning.Tuning`).
 
     """
 
-    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> None:
+    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray,
+                 tuning: Tuning = Tuning()) -> None:
         self.cost = cost
         self.gain = gain
         self.parent = parent
@@ -116,7 +118,9 @@ class Tree:
             parents = parent[nodes]
             ancestor_cost[nodes] = ancestor_cost[parents] + self.cost[parents]
         self.ancestor_cost = ancestor_cost
-        self.cost_unit, self.cost_key, self.cost_shift = cost_lattice(self.cost)
+        self.tuning = tuning
+        self.cost_unit, self.cost_key, self.cost_shift = cost_lattice(self.cost,
+                                                                      tuning.shifted_nodes)
         self._cache = {}
         self._tables = {}
 
@@ -142,12 +146,12 @@ class Tree:
         """
         Return the Q+ = max(Q, 0) and Out tables, shape (n, K), for the multipliers lams.
 
-        The last :data:`_TABLES_KEPT` pairs of tables are kept: they are n x K each.
+        The last ``tuning.tables_kept`` pairs of tables are kept: they are n x K each.
         """
         lams = np.asarray(lams, np.float64)
         key = lams.tobytes()
         if key not in self._tables:
-            if len(self._tables) >= _TABLES_KEPT:
+            if len(self._tables) >= self.tuning.tables_kept:
                 del self._tables[next(iter(self._tables))]
             self._tables[key] = self._lagrangian(lams)
         return self._tables[key]
@@ -185,17 +189,19 @@ class Tree:
 
     def _level_chunks(self, depth: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """
-        Return the nodes of a level in chunks of about _TABLE_ROWS that split no sibling group.
+        Return the nodes of a level in chunks of whole sibling groups.
+
+        A chunk holds about ``tuning.table_rows`` nodes.
 
         Each chunk comes with where its sibling groups start.
         """
-        key = ('chunks', depth, _TABLE_ROWS)
+        key = ('chunks', depth)
+        rows = self.tuning.table_rows
         if key not in self._cache:
             nodes = self.levels[depth]
             parents = self.parent[nodes]
             starts = np.flatnonzero(np.r_[True, parents[1:] != parents[:-1]])
-            cuts = starts[np.minimum(np.searchsorted(starts, np.arange(_TABLE_ROWS, nodes.size,
-                                                                       _TABLE_ROWS)),
+            cuts = starts[np.minimum(np.searchsorted(starts, np.arange(rows, nodes.size, rows)),
                                      starts.size - 1)]
             bounds = np.unique(np.r_[0, cuts, nodes.size])
             self._cache[key] = [

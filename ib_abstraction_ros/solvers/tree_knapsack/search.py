@@ -13,53 +13,25 @@
 # limitations under the License.
 
 
-"""The solve schedule of TreeKnapsack: incumbents, the coarse run and the threshold runs."""
+"""The solve schedule of TreeKnapsack: the incumbents, the bounds of the top trees, the proof."""
 
 from dataclasses import dataclass
 import math
 
 import numpy as np
 
-from .bounds import bound_gap, check_deadline, coarse_grid, fine_grid, Objective
-from .bounds import refine_multiplier, Timeout, top_bound
-from .dp import level_dp, reconstruct
-from .greedy import improve_greedily
-from .greedy import ratio_greedy
+from .bounds import bound_gap, coarse_grid, fine_grid, Objective, refine_multiplier, settled
+from .bounds import Timeout, top_bound
+from .greedy import improve_greedily, ratio_greedy
 from .inputs import as_mask, checked_tree, checked_workers
-from .levels import ancestor_closed, lagrangian_sets
-from .solutions import finished, Solution
-from .top import enumerate_top_assignments, RankedTop, TopAssignment
+from .levels import ancestor_closed, lagrangian_sets, Tree
+from .runs import best_first, ThresholdRuns
+from .solutions import finished, Progress, Proof, Solution, SolveStats
+from .top import enumerate_top_assignments, RankedTop, TopTreeTooLarge
+from .tuning import Tuning
 from .verification import Deepening, Verification
 from .workers import available_cores
 from ...errors import InputError
-
-# The least and most nodes of the enumerated top tree, and the tree nodes per top node.
-_TOP_NODES = (40, 100)
-_CORE_PER_TOP = 100
-# A tiny tree has at most one top node per _TINY_PER_TOP of its nodes: with the least top tree
-# most of it is top, and its many top assignments are as many DPs (141 on a 57-node tree).
-_TINY_PER_TOP = 16
-# The limit of the enumerations before the ladder that try one more level of the top tree
-# (one per so many nodes of the tree, as the enumeration can cost more than a small tree's DP,
-# but at least the least).
-_DEEPEN_LIMIT = 1000
-_NODES_PER_ASSIGNMENT = 8
-_DEEPEN_LEAST = 500
-# The best top assignments whose Lagrangian sets are walked on greedily, the most the
-# enumeration lists for them, and the sets walked on per assignment and side of the budget.
-_LAGRANGIAN_ASSIGNMENTS = 2
-_LAGRANGIAN_LIMIT = 300
-_LAGRANGIAN_STARTS = 1
-# On a tree that is not small (verification._SMALL_TREE) whose incumbent is more than
-# _COARSE_GAP from the bound (relative; the gap the anytime tree should be within), a coarse
-# run at the incumbent on the best _COARSE_ASSIGNMENTS top assignments keeps, per node, the
-# best point of each cost bin of _COST_BIN times the budget (rate) or the incumbent's cost
-# (relevance): on quantised noise it takes a gap of 1.1% at D = 0.45 H(X) to 0.7% in 0.1 s.
-_COARSE_GAP = 1e-2
-_COARSE_ASSIGNMENTS = 2
-_COST_BIN = 1e-4
-# The root points, best first, of which the first that meets the budget exactly is the set.
-_ROOT_CANDIDATES = 8
 
 
 @dataclass(frozen=True)
@@ -93,35 +65,18 @@ class KnapsackResult:
     optimal: bool
 
 
-def _best_first(objective: Objective, costs: np.ndarray, gains: np.ndarray) -> np.ndarray:
-    """
-    Return the sets within the budget's screen, best first, by their plain sums.
-
-    Rate: cost within the cap, most gain first, then least cost; relevance: gain above the
-    floor, least cost first, then most gain.
-    """
-    if objective.form == 'rate':
-        fitting = np.flatnonzero(costs <= objective.cost_cap)
-        return fitting[np.lexsort((costs[fitting], -gains[fitting]))]
-    fitting = np.flatnonzero(gains >= objective.gain_floor)
-    return fitting[np.lexsort((-gains[fitting], costs[fitting]))]
-
-
 def _inside(rel_gap: float) -> float:
     """Return rel_gap less a margin, so that rounding keeps the gap reported within it."""
     return float(rel_gap) * (1.0 - 1e-9)
 
 
-class TreeKnapsack(Verification):
+class TreeKnapsack:
     """
     The exact tree-knapsack solver of one tree.
 
     The object keeps the level structure and caches the Lagrangian tables, so solving several
-    budgets on the same tree costs less. After a solve, ``stats`` holds ``'k0'`` (the deepest
-    level of the top tree whose assignments were enumerated), ``'dp_runs'`` (the level DPs
-    run, one per top assignment and threshold) and, when it was computed, ``'ub'`` (the
-    tightest bound the top assignments proved on the fine multiplier grid, before the
-    verification's last start).
+    budgets on the same tree costs less. After a solve, ``stats`` (:class:`.SolveStats`) says
+    what it did: the deepest top level enumerated, the DPs run, the bound of the top trees.
 
     Parameters
     ----------
@@ -134,6 +89,8 @@ class TreeKnapsack(Verification):
         Parent per node in preorder: ``parent[0] = -1``, ``0 <= parent[i] < i``, and the
         nodes of each level, in index order, have non-decreasing parents (as in depth-first
         or breadth-first order).
+    tuning : Tuning, optional
+        The solver's knobs (:class:`.Tuning`): they trade time and memory, never the result.
 
     Raises
     ------
@@ -142,12 +99,10 @@ class TreeKnapsack(Verification):
 
     """
 
-    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray) -> None:
-        self._tree = checked_tree(cost, gain, parent)
-        self.stats = {}
-        self._best = None
-        self._proven = None
-        self._workers = 1
+    def __init__(self, cost: np.ndarray, gain: np.ndarray, parent: np.ndarray,
+                 tuning: Tuning = Tuning()) -> None:
+        self._tree = checked_tree(cost, gain, parent, tuning)
+        self.stats = SolveStats()
 
     def solve(self, form: str, bound: float, deadline: float | None = None,
               rel_gap: float = 0.0, start: np.ndarray | None = None,
@@ -190,20 +145,10 @@ class TreeKnapsack(Verification):
             total gain.
 
         """
-        if form not in ('rate', 'relevance'):
-            raise InputError(f"form must be 'rate' or 'relevance', not {form!r}")
-        try:
-            budget = float(bound)
-        except (TypeError, ValueError):
-            raise InputError(f'bound must be a number, not {bound!r}') from None
-        if not math.isfinite(budget) or budget < 0:
-            raise InputError(f'bound must be finite and non-negative, not {bound!r}')
-        if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
-            raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
-        workers = checked_workers(workers)
+        rate, budget = _checked_form(form, bound, rel_gap)
+        workers = min(checked_workers(workers), available_cores())
         if start is not None:
             start = ancestor_closed(self._tree, as_mask(start, self._tree.n))
-        rate = form == 'rate'
         # The total cost (rate) or gain (relevance) of the whole tree.
         total = math.fsum((self._tree.cost if rate else self._tree.gain).tolist())
         if not rate and budget > total:
@@ -212,31 +157,24 @@ class TreeKnapsack(Verification):
         ends = self._at_an_end(budget, rate, total)
         if ends is not None:
             return ends
-        self._best = None
-        self._proven = None
-        self._workers = min(workers, available_cores())
         top_level = self._choose_top_level()
+        progress = Progress(rate, top_level)
         try:
             while True:
+                progress.stats = self.stats = SolveStats(k0=top_level)
                 try:
-                    chosen, value, proven = self._solve('rate' if rate else 'rel', budget,
-                                                        top_level, deadline, _inside(rel_gap),
-                                                        start)
-                    proven = max(proven, value) if rate else min(proven, value)
-                    return KnapsackResult(chosen=chosen, value=value, bound=float(proven),
-                                          optimal=True)
-                except OverflowError:      # too many top assignments: enumerate fewer levels
+                    proof = _Solve(self._tree, progress, workers, deadline).run(
+                        rate, budget, top_level, _inside(rel_gap), start)
+                    proven = max(proof.bound, proof.value) if rate else min(proof.bound,
+                                                                            proof.value)
+                    return KnapsackResult(chosen=proof.chosen, value=proof.value,
+                                          bound=float(proven), optimal=True)
+                except TopTreeTooLarge:      # enumerate fewer levels
                     if top_level <= 0:
                         raise
                     top_level -= 1
         except Timeout:
-            value = self._best.value(rate)
-            proven = self._proven
-            if proven is None or not math.isfinite(proven):
-                proven = math.inf if rate else value
-            bound_value = float(max(proven, value) if rate else min(proven, value))
-            return KnapsackResult(chosen=self._best.chosen, value=value, bound=bound_value,
-                                  optimal=False)
+            return _timed_out(progress)
 
     def _at_an_end(self, budget: float, rate: bool, total: float) -> KnapsackResult | None:
         """
@@ -276,62 +214,113 @@ class TreeKnapsack(Verification):
         q_plus = self._tree.q_plus(np.asarray(prices, np.float64).reshape(-1))
         return lagrangian_sets(self._tree, q_plus)
 
-    def _objective(self, form: str, budget: float, lams: np.ndarray,
-                   deadline: float | None) -> Objective:
-        """Return the objective of the multipliers lams, with their Q+ and Out tables."""
-        q_plus, outside = self._tree.lagrangian(lams)
-        return Objective(self._tree, form, budget, lams, q_plus, outside, deadline)
-
-    def _coarse_objective(self, form: str, budget: float, deadline: float | None) -> Objective:
-        """Return the objective of the coarse multipliers: no Out table, as it runs no DP."""
-        lams = coarse_grid(self._tree)
-        return Objective(self._tree, form, budget, lams, self._tree.q_plus(lams), None,
-                         deadline)
-
-    def _note(self, solution: Solution, rate: bool) -> None:
-        """Keep solution as the timeout incumbent if it beats the current one."""
-        if self._best is None or solution.beats(self._best, rate):
-            self._best = solution
-
-    def _note_bound(self, bound: float | None, rate: bool) -> None:
-        """Keep the tightest proven bound on the optimum."""
-        if bound is not None and (self._proven is None
-                                  or (bound < self._proven if rate else bound > self._proven)):
-            self._proven = bound
-
     def _choose_top_level(self) -> int:
         """
         Return the deepest level with at most so many nodes at levels up to it.
 
         Enumerating a larger top tree costs more and tightens the bounds of a larger DP: the
-        top may have one node per _CORE_PER_TOP nodes of the tree, within _TOP_NODES, and at
-        most one per _TINY_PER_TOP.
+        top may have one node per ``tuning.core_per_top`` nodes of the tree, within
+        ``tuning.top_nodes``, and at most one per ``tuning.tiny_per_top``.
         """
-        least, most = _TOP_NODES
-        top = min(max(self._tree.n // _CORE_PER_TOP, least), most,
-                  max(self._tree.n // _TINY_PER_TOP, 1))
-        counts = np.cumsum([nodes.size for nodes in self._tree.levels])
+        tree, tuning = self._tree, self._tree.tuning
+        least, most = tuning.top_nodes
+        top = min(max(tree.n // tuning.core_per_top, least), most,
+                  max(tree.n // tuning.tiny_per_top, 1))
+        counts = np.cumsum([nodes.size for nodes in tree.levels])
         top_level = int(np.searchsorted(counts, top, side='right')) - 1
-        return max(0, min(top_level, self._tree.level_count - 2))
+        return max(0, min(top_level, tree.level_count - 2))
 
-    def _solve(self, form: str, budget: float, top_level: int, deadline: float | None,
-               rel_gap: float, start: np.ndarray | None) -> tuple[np.ndarray, float, float]:
+
+def _checked_form(form: str, bound: float, rel_gap: float) -> tuple[bool, float]:
+    """Return whether the form is the rate form and the budget, or raise InputError."""
+    if form not in ('rate', 'relevance'):
+        raise InputError(f"form must be 'rate' or 'relevance', not {form!r}")
+    try:
+        budget = float(bound)
+    except (TypeError, ValueError):
+        raise InputError(f'bound must be a number, not {bound!r}') from None
+    if not math.isfinite(budget) or budget < 0:
+        raise InputError(f'bound must be finite and non-negative, not {bound!r}')
+    if not (isinstance(rel_gap, (int, float)) and 0.0 <= rel_gap < math.inf):
+        raise InputError(f'rel_gap must be finite and non-negative, not {rel_gap!r}')
+    return form == 'rate', budget
+
+
+def _timed_out(progress: Progress) -> KnapsackResult:
+    """Return the incumbent of a solve stopped by its deadline, with the bound proven."""
+    rate = progress.rate
+    value = progress.best.value(rate)
+    proven = progress.proven
+    if proven is None or not math.isfinite(proven):
+        proven = math.inf if rate else value
+    return KnapsackResult(chosen=progress.best.chosen, value=value,
+                          bound=float(max(proven, value) if rate else min(proven, value)),
+                          optimal=False)
+
+
+def _certified(objective: Objective, chosen: np.ndarray, value: float, bound: float) -> Proof:
+    """Return the proof of a set, its bound the value itself if rounding is the gap."""
+    return Proof(chosen, value, value if abs(bound - value) <= objective.value_tolerance
+                 else bound)
+
+
+class _Solve:
+    """
+    The schedule of one solve: the incumbents, the bounds of the top trees, then the proof.
+
+    The coarse multiplier grid gives a first incumbent, the best top assignment and the
+    multiplier its dual refines to; the fine grid around it gives the tables of the DPs, the
+    greedy walks and a coarse run that improve the incumbent, the deeper top trees and the
+    verification (:class:`.verification.Verification`).
+    """
+
+    def __init__(self, tree: Tree, progress: Progress, workers: int,
+                 deadline: float | None) -> None:
+        self._tree = tree
+        self._progress = progress
+        self._deadline = deadline
+        self._runs = ThresholdRuns(tree, progress)
+        self._verification = Verification(tree, self._runs, progress, workers)
+
+    def run(self, rate: bool, budget: float, top_level: int, rel_gap: float,
+            start: np.ndarray | None) -> Proof:
         """Return the optimal set within rel_gap, its value and the proven bound."""
-        tree = self._tree
-        rate = form == 'rate'
-        stats = self.stats = {'dp_runs': 0, 'k0': top_level}
-        objective = self._coarse_objective(form, budget, deadline)
-        # Feasible Lagrangian incumbent.
+        tree, progress = self._tree, self._progress
+        lams = coarse_grid(tree)
+        coarse = Objective(tree, rate, budget, lams, tree.q_plus(lams), None, self._deadline)
+        incumbent = self._first_incumbent(coarse, start)
+        progress.note(incumbent)
+        progress.note_bound(top_bound(coarse, 0.0, 0.0, coarse.q_plus[0]) - coarse.rounding)
+        value = incumbent.value(rate)
+        top_level, best = self._best_top(coarse, top_level, value)
+        if best is None or settled(coarse, best.bound, value, rel_gap):
+            return _certified(coarse, incumbent.chosen, value,
+                              value if best is None else best.bound)
+        progress.note_bound(best.bound)
+        centre = refine_multiplier(coarse, top_level, best.mask)
+        coarse = None        # the coarse tables go before the fine ones are made
+        lams = fine_grid(tree, centre)
+        fine = Objective(tree, rate, budget, lams, *tree.lagrangian(lams), self._deadline,
+                         centre=centre)
+        return self._prove(fine, top_level, incumbent, rel_gap)
+
+    def _first_incumbent(self, objective: Objective, start: np.ndarray | None) -> Solution:
+        """
+        Return the first incumbent: the best of the feasible Lagrangian sets and greedy trees.
+
+        The Lagrangian sets of the coarse multipliers, best first, the first of
+        ``tuning.lagrangian_candidates`` that meets the budget exactly; the greedy ratio tree;
+        and either filled (rate) or trimmed (relevance) greedily, as is start.
+        """
+        tree, rate, budget = self._tree, objective.rate, objective.budget
         take = lagrangian_sets(tree, objective.q_plus)
-        incumbent = None
-        fitting = _best_first(objective, tree.cost @ take, tree.gain @ take)
-        for column in fitting[:16]:              # exact (fsum) feasibility check
+        fitting = best_first(objective, tree.cost @ take, tree.gain @ take)
+        incumbent = finished(tree, np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
+        for column in fitting[:tree.tuning.lagrangian_candidates]:   # exactly summed
             solution = finished(tree, take[:, column])
             if solution.meets(budget, rate):
                 incumbent = solution
                 break
-        if incumbent is None:
-            incumbent = finished(tree, np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
         ratio_tree = finished(tree, ratio_greedy(tree, 'rate' if rate else 'relevance', budget))
         if ratio_tree.meets(budget, rate) and ratio_tree.beats(incumbent, rate):
             incumbent = ratio_tree
@@ -339,200 +328,66 @@ class TreeKnapsack(Verification):
             filled = finished(tree, improve_greedily(tree, chosen, budget, rate))
             if filled.meets(budget, rate) and filled.beats(incumbent, rate):
                 incumbent = filled
-        self._note(incumbent, rate)
-        self._note_bound(top_bound(objective, 0.0, 0.0, objective.q_plus[0])
-                         - objective.rounding, rate)
-        incumbent_value = incumbent.value(rate)
-        value_tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
+        return incumbent
 
-        def certified(chosen: np.ndarray, value: float,
-                      bound: float) -> tuple[np.ndarray, float, float]:
-            """Return the solution with its bound, the value itself if rounding is the gap."""
-            return chosen, value, value if abs(bound - value) <= value_tolerance else bound
+    @staticmethod
+    def _best_top(objective: Objective, top_level: int,
+                  threshold: float) -> tuple[int, RankedTop | None]:
+        """Return the top level and the best top assignment, the level lowered until it fits."""
+        while True:
+            listing = enumerate_top_assignments(objective, top_level, threshold, best_only=True)
+            if not listing.overflowed:
+                return top_level, listing.best
+            if top_level == 0:
+                raise TopTreeTooLarge
+            top_level -= 1
 
-        def best_top(objective: Objective, top_level: int
-                     ) -> tuple[int, float | None, np.ndarray | None]:
-            """
-            Return the top level, bound and mask of the best top assignment.
-
-            The top level is lowered until the enumeration fits its limit.
-            """
-            while True:
-                try:
-                    return (top_level, *enumerate_top_assignments(
-                        objective, top_level, incumbent_value, best_only=True))
-                except OverflowError:
-                    if top_level == 0:
-                        raise
-                    top_level -= 1
-
-        # Best top assignment on the coarse grid, then refine lambda and use the fine grid.
-        top_level, best_bound, best_mask = best_top(objective, top_level)
-        if best_bound is None or self._settled(objective, best_bound, incumbent_value,
-                                               rel_gap):
-            return certified(incumbent.chosen, incumbent_value,
-                             incumbent_value if best_bound is None else best_bound)
-        self._note_bound(best_bound, rate)
-        centre = refine_multiplier(tree, form, budget, top_level, best_mask, objective.lams,
-                                   objective.q_plus)
-        objective = take = None        # the coarse tables go before the fine ones are made
-        objective = self._objective(form, budget, fine_grid(tree, centre), deadline)
-        if objective.positive.size:
-            objective.screen = int(objective.positive[
-                np.argmin(np.abs(objective.lams[objective.positive] - centre))])
-        top_level, best_bound, best_mask = best_top(objective, top_level)
-        stats['k0'] = top_level
-        if best_bound is None:
-            return incumbent.chosen, incumbent_value, incumbent_value
-        stats['ub'] = float(best_bound)
-        self._note_bound(best_bound, rate)
-        if self._settled(objective, best_bound, incumbent_value, rel_gap):
-            return certified(incumbent.chosen, incumbent_value, best_bound)
-        # 1) Greedy walks on the Lagrangian sets of the best top assignments, and a coarse run
-        # on them if the incumbent is still far from the bound.
-        best, best_tops = self._top_lagrangian(objective, top_level,
-                                               RankedTop(best_bound, best_mask), budget, rate,
-                                               incumbent)
-        value = best.value(rate)
-        far = bound_gap(best_bound, value, rate) > _COARSE_GAP * abs(value)
-        if not self._small_tree() and far:
-            best = self._coarse_run(objective, top_level, budget, rate, best, best_tops)
-        # 2) Deeper top trees, as long as they tighten the bound, their assignments enumerated
-        # against that incumbent (which prunes them hard), on a large tree from inside it.
-        deepening = self._deepen_first(
-            objective, Deepening([top_level], best_bound, best_bound, best), budget, rate,
-            rel_gap, min(_DEEPEN_LIMIT, max(tree.n // _NODES_PER_ASSIGNMENT, _DEEPEN_LEAST)))
-        best, value = deepening.best, deepening.best.value(rate)
-        if deepening.optimal or self._settled(objective, deepening.proven, value, rel_gap):
-            return certified(best.chosen, value, value if deepening.optimal
-                             else deepening.proven)
-        # 3) Verification, each run on the deepest top tree whose assignments reaching its
-        # threshold are few; the fallback is the deepest level whose assignments reaching the
-        # incumbent can all be listed.
-        top_trees = self._top_trees(objective, deepening, rel_gap)
-        return certified(*self._verify(objective, top_trees, deepening, budget, rate, rel_gap))
-
-    def _top_lagrangian(self, objective: Objective, top_level: int, best_top: RankedTop,
-                        budget: float, rate: bool,
-                        best: Solution) -> tuple[Solution, list[RankedTop]]:
+    def _prove(self, objective: Objective, top_level: int, incumbent: Solution,
+               rel_gap: float) -> Proof:
         """
-        Return the best of best and the greedy walks, and the best top assignments.
+        Prove on the fine grid: the best top assignment, better incumbents, then the ladder.
 
-        A top assignment fixes the top tree; below it, each multiplier's Lagrangian set is the
-        closure of Q > 0 under the chosen top nodes. Those sets lie far closer to the budget
-        than the Lagrangian sets of the whole tree, whose big, low-ratio top nodes make them
-        jump over it. The sets within the budget that gain most (rate), or below the floor
-        that gain most (relevance), are walked on by the greedy ratio tree; in the relevance
-        form the cheapest sets above the floor are also trimmed greedily. The top assignments
-        are those the incumbent's enumeration lists first, or best_top alone (the best) if it
-        lists too many.
+        Deeper top trees are enumerated against the improved incumbent (which prunes them
+        hard), on a large tree from inside it, as long as they tighten the bound; the
+        verification then runs each threshold on the deepest top tree whose assignments that
+        reach it are few.
         """
-        tree = self._tree
-        value = best.value(rate)
-        try:
-            tops = enumerate_top_assignments(objective, top_level, value,
-                                             limit=_LAGRANGIAN_LIMIT)
-            tops = tops[:max(_LAGRANGIAN_ASSIGNMENTS, _COARSE_ASSIGNMENTS)] or [best_top]
-        except OverflowError:
-            tops = [best_top]
-        masks = [ranked.mask for ranked in tops[:_LAGRANGIAN_ASSIGNMENTS]]
-        top = np.flatnonzero(tree.level <= top_level)
-        below = (objective.q_plus > 0) & (tree.level > top_level)[:, None]
-        form_name = 'rate' if rate else 'relevance'
-        for mask in masks:
-            candidates = below.copy()
-            candidates[top[mask]] = True
-            sets = ancestor_closed(tree, candidates)
-            set_costs, set_gains = tree.cost @ sets, tree.gain @ sets
-            if rate:
-                walked = np.flatnonzero(set_costs <= budget)
-                walked = walked[np.argsort(-set_gains[walked])][:_LAGRANGIAN_STARTS]
-                trimmed = walked[:0]
-            else:
-                walked = np.flatnonzero(set_gains < budget)
-                walked = walked[np.argsort(-set_gains[walked])][:_LAGRANGIAN_STARTS]
-                trimmed = np.flatnonzero(set_gains >= budget)
-                trimmed = trimmed[np.argsort(set_costs[trimmed])][:_LAGRANGIAN_STARTS]
-            improved = [ratio_greedy(tree, form_name, budget, start=sets[:, column])
-                        for column in walked]
-            improved += [sets[:, column] for column in trimmed]
-            for chosen in improved:
-                solution = finished(tree, improve_greedily(tree, chosen, budget, rate))
-                if solution.meets(budget, rate) and solution.beats(best, rate):
-                    best = solution
-        self._note(best, rate)
-        return best, tops
+        rate, stats, tuning = objective.rate, self._progress.stats, objective.tuning
+        value = incumbent.value(rate)
+        top_level, best_top = self._best_top(objective, top_level, value)
+        stats.k0 = top_level
+        if best_top is None:
+            return Proof(incumbent.chosen, value, value)
+        stats.ub = float(best_top.bound)
+        self._progress.note_bound(best_top.bound)
+        if settled(objective, best_top.bound, value, rel_gap):
+            return _certified(objective, incumbent.chosen, value, best_top.bound)
+        best = self._improved(objective, top_level, best_top, incumbent)
+        limit = min(tuning.deepen_limit, max(self._tree.n // tuning.nodes_per_assignment,
+                                             tuning.deepen_least))
+        deepening = self._verification.deepen_first(
+            objective, Deepening([top_level], best_top.bound, best_top.bound, best), rel_gap,
+            limit)
+        value = deepening.best.value(rate)
+        if deepening.optimal or settled(objective, deepening.proven, value, rel_gap):
+            return _certified(objective, deepening.best.chosen, value,
+                              value if deepening.optimal else deepening.proven)
+        top_trees = self._verification.top_trees(objective, deepening, rel_gap)
+        return _certified(objective,
+                          *self._verification.verify(objective, top_trees, deepening, rel_gap))
 
-    def _coarse_run(self, objective: Objective, top_level: int, budget: float, rate: bool,
-                    best: Solution, tops: list[RankedTop]) -> Solution:
-        """Return the better of best and the set of a coarse run at it, on tops."""
-        value = best.value(rate)
-        objective.cost_bin = _COST_BIN * (budget if rate else value)
-        try:
-            solution = self._run(objective, top_level, tops[:_COARSE_ASSIGNMENTS], value,
-                                 budget, rate)
-        finally:
-            objective.cost_bin = 0.0
-        return solution if solution is not None and solution.beats(best, rate) else best
-
-    def _run(self, objective: Objective, top_level: int, ranked: list[RankedTop],
-             threshold: float, budget: float, rate: bool) -> Solution | None:
+    def _improved(self, objective: Objective, top_level: int, best_top: RankedTop,
+                  incumbent: Solution) -> Solution:
         """
-        Run the level DP of each top assignment whose bound reaches threshold; return the best.
+        Return the incumbent improved from the best top assignments.
 
-        ranked lists the top assignments of top_level, best first, from an enumeration at a
-        threshold no tighter than threshold.
+        Greedy walks from their Lagrangian sets, and on a tree that is not small whose
+        incumbent is still more than ``tuning.coarse_gap`` from the bound, a coarse run on them.
         """
-        tolerance = objective.tolerance
-        found = None
-        for top_bound_value, mask in ranked:
-            check_deadline(objective.deadline)
-            if ((rate and top_bound_value < threshold - tolerance)
-                    or (not rate and top_bound_value > threshold + tolerance)):
-                break
-            objective.threshold = threshold
-            assignment = TopAssignment(objective, top_level, mask)
-            self.stats['dp_runs'] += 1
-            solution = self._root_solution(objective, level_dp(objective, assignment), budget,
-                                           rate)
-            if solution is False:
-                # Merged by key, the pairs of a cost key keep only the one of most gain; a
-                # cheaper one, by rounding, may be what fits.
-                objective.lattice = False
-                try:
-                    self.stats['dp_runs'] += 1
-                    solution = self._root_solution(objective, level_dp(objective, assignment),
-                                                   budget, rate)
-                finally:
-                    objective.lattice = True
-            if solution is None or solution is False:
-                continue
-            if found is None or solution.beats(found, rate):
-                found = solution
-            self._note(found, rate)
-            value = found.value(rate)
-            threshold = max(threshold, value) if rate else min(threshold, value)
-        return found
-
-    def _root_solution(self, objective: Objective,
-                       frontier: tuple[np.ndarray, np.ndarray, list] | None, budget: float,
-                       rate: bool) -> Solution | None | bool:
-        """
-        Return the best set of a root frontier that meets the budget, exactly summed.
-
-        The candidates are the root's points within the screens, best first: the first of
-        _ROOT_CANDIDATES that meets the budget is the set. None if there is none; False if the
-        best of them fails while the DP merged on the cost lattice.
-        """
-        if frontier is None:
-            return None
-        tree = self._tree
-        root_cost, root_gain, traces = frontier
-        candidates = _best_first(objective, root_cost, root_gain)
-        for rank, point in enumerate(candidates[:_ROOT_CANDIDATES]):
-            solution = finished(tree, reconstruct(tree, traces, point))
-            if solution.meets(budget, rate):
-                return solution
-            if rank == 0 and objective.merges_by_key:
-                return False
-        return None
+        best, tops = self._runs.top_lagrangian(objective, top_level, best_top, incumbent)
+        value = best.value(objective.rate)
+        far = (bound_gap(best_top.bound, value, objective.rate)
+               > objective.tuning.coarse_gap * abs(value))
+        if not self._verification.small_tree and far:
+            best = self._runs.coarse_run(objective, top_level, best, tops)
+        return best

@@ -22,9 +22,6 @@ import numpy as np
 
 from .bounds import check_deadline, Objective, top_bound
 
-# The most top assignments an enumeration lists (it visits at most twice as many).
-_ASSIGNMENT_LIMIT = 3000
-
 
 class TopAssignment:
     """
@@ -132,10 +129,100 @@ class RankedTop(NamedTuple):
     mask: np.ndarray
 
 
+class Listing(NamedTuple):
+    """
+    What an enumeration of top assignments lists.
+
+    Attributes
+    ----------
+    ranked : list of RankedTop
+        The top assignments that reach the threshold, best first (with ``best_only``, the best
+        alone); empty if none does, or if the enumeration overflowed.
+    overflowed : bool
+        Whether more assignments reached the threshold, or more branches were kept, than the
+        limits allow.
+
+    """
+
+    ranked: list[RankedTop]
+    overflowed: bool = False
+
+    @property
+    def best(self) -> RankedTop | None:
+        """Return the best assignment listed, None if there is none."""
+        return self.ranked[0] if self.ranked else None
+
+
+class TopTreeTooLarge(Exception):
+    """The top tree has more assignments that reach a threshold than a run may list."""
+
+
+class TopTree(NamedTuple):
+    """
+    The top tree {level <= top_level} as an enumeration branches on it.
+
+    Attributes
+    ----------
+    nodes : numpy.ndarray
+        The top nodes, in preorder.
+    parent_slot : numpy.ndarray
+        Per top node, its parent's index in nodes.
+    children, top_children : numpy.ndarray
+        Per top node, the sum of the Q+ of its children, and of those inside the top tree,
+        shape (nodes, K).
+
+    """
+
+    nodes: np.ndarray
+    parent_slot: np.ndarray
+    children: np.ndarray
+    top_children: np.ndarray
+
+
+class Branches(NamedTuple):
+    """
+    The partial assignments of an enumeration, a row each.
+
+    Attributes
+    ----------
+    chosen : numpy.ndarray
+        The chosen top nodes, shape (rows, top nodes).
+    cost, gain : numpy.ndarray
+        The totals of the chosen top nodes.
+    roots_value : numpy.ndarray
+        The Q+ of the subtrees still open, shape (rows, K).
+    pending, partial, complete : numpy.ndarray or None
+        With ``best_only``: of roots_value, the Q+ of the open top nodes not yet branched on;
+        the bounds as they are; and the bounds completed with their open top nodes left.
+
+    """
+
+    chosen: np.ndarray
+    cost: np.ndarray
+    gain: np.ndarray
+    roots_value: np.ndarray
+    pending: np.ndarray | None
+    partial: np.ndarray | None
+    complete: np.ndarray | None
+
+    def rows(self, index: np.ndarray) -> 'Branches':
+        """Return the rows index of every array."""
+        return Branches(*(None if column is None else column[index] for column in self))
+
+
+class Split(NamedTuple):
+    """A top node's branching: the open rows, and the bounds of their taken and left branches."""
+
+    is_open: np.ndarray
+    rows: np.ndarray
+    bounds: np.ndarray
+    take: np.ndarray
+    leave: np.ndarray
+
+
 def enumerate_top_assignments(objective: Objective, top_level: int, threshold: float | None,
-                              limit: int = _ASSIGNMENT_LIMIT, best_only: bool = False,
-                              branch_limit: int | None = None
-                              ) -> list[RankedTop] | tuple[float | None, np.ndarray | None]:
+                              limit: int | None = None, best_only: bool = False,
+                              branch_limit: int | None = None) -> Listing:
     """
     Enumerate the top assignments whose bound can reach threshold, a top node at a time.
 
@@ -143,20 +230,43 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
     assignments are branched on the top nodes in preorder, all of them at once: a node whose
     parent is chosen is taken or left, each branch kept if its bound reaches threshold, in the
     order of a depth-first search (taken first). With best_only, threshold rises to the best
-    bound of a complete assignment at hand: each partial one, its open nodes left. Returns
-    the list of RankedTop, best first, or with best_only the pair (bound, mask) of the best
-    one, (None, None) if none. Raises OverflowError if more than limit assignments reach
-    threshold, or more than branch_limit branches are kept (twice limit if not given).
+    bound of a complete assignment at hand: each partial one, its open nodes left, and only the
+    best is listed. The listing overflows if more than limit assignments reach threshold
+    (``tuning.assignment_limit`` if not given), or more than branch_limit branches are kept
+    (twice limit if not given).
     """
-    if branch_limit is None:
-        branch_limit = 2 * limit
-    tree = objective.tree
+    limit = objective.tuning.assignment_limit if limit is None else limit
+    branch_limit = 2 * limit if branch_limit is None else branch_limit
+    top_tree = _top_tree(objective, top_level)
+    branches = _root_branches(objective, top_tree, best_only)
+    if best_only:
+        threshold = _raised(threshold, float(branches.complete[0]), objective.rate)
+    kept = 1
+    for index in range(top_tree.nodes.size):
+        check_deadline(objective.deadline)
+        split = _split(objective, top_tree, index, branches, threshold)
+        if split is None:
+            continue
+        kept += int(split.take.sum() + split.leave.sum())
+        if kept > branch_limit:
+            return Listing([], overflowed=True)
+        branches, threshold = _branched(objective, top_tree, index, branches, split, threshold)
+    if branches.cost.size > limit:
+        return Listing([], overflowed=True)
+    # Bounds as proofs: a relevance bound less the rounding it may carry.
+    bounds = (top_bound(objective, branches.cost, branches.gain, branches.roots_value)
+              - objective.rounding)
+    order = np.argsort(-bounds if objective.rate else bounds, kind='stable')
+    return Listing([RankedTop(float(bounds[row]), branches.chosen[row])
+                    for row in (order[:1] if best_only else order)])
+
+
+def _top_tree(objective: Objective, top_level: int) -> TopTree:
+    """Return the top tree of top_level, with the Q+ of each top node's children."""
+    tree, q_plus = objective.tree, objective.q_plus
     top = np.flatnonzero(tree.level <= top_level)
     slot = np.full(tree.n, -1, np.int64)
     slot[top] = np.arange(top.size)
-    parent_slot = np.where(top > 0, slot[tree.parent[top]], -1)
-    q_plus = objective.q_plus
-    # Per top node, the Q+ of its children: all of them, and those inside the top tree.
     children = np.zeros((top.size, q_plus.shape[1]))
     top_children = np.zeros((top.size, q_plus.shape[1]))
     for depth in range(1, min(top_level + 2, tree.level_count)):
@@ -164,99 +274,103 @@ def enumerate_top_assignments(objective: Objective, top_level: int, threshold: f
         np.add.at(children, slot[tree.parent[nodes]], q_plus[nodes])
         if depth <= top_level:
             np.add.at(top_children, slot[tree.parent[nodes]], q_plus[nodes])
-    rate = objective.form == 'rate'
-    tolerance = objective.tolerance
+    return TopTree(top, np.where(top > 0, slot[tree.parent[top]], -1), children, top_children)
 
-    def reaching(bounds: np.ndarray, threshold: float | None) -> np.ndarray:
-        if threshold is None:
-            return bounds > -math.inf if rate else bounds < math.inf
-        return bounds >= threshold - tolerance if rate else bounds <= threshold + tolerance
 
-    # The partial assignments: chosen top nodes, their totals, the Q+ of the open subtrees
-    # and, with best_only, of those the Q+ of the open top nodes not yet branched on, and their
-    # bounds as they are and completed with their open top nodes left.
-    chosen = np.zeros((1, top.size), bool)
-    cost, gain = np.zeros(1), np.zeros(1)
-    roots_value = q_plus[0][None, :].copy()
+def _root_branches(objective: Objective, top_tree: TopTree, best_only: bool) -> Branches:
+    """Return the one partial assignment before any branching: nothing chosen, the root open."""
+    roots_value = objective.q_plus[0][None, :].copy()
     pending = partial = complete = None
     if best_only:
         pending = roots_value.copy()
         partial = np.array([top_bound(objective, 0.0, 0.0, roots_value[0])])
         complete = np.array([top_bound(objective, 0.0, 0.0, roots_value[0] - pending[0])])
-        threshold = _raised(threshold, float(complete[0]), rate)
-    branches = 1
-    for index, node in enumerate(top.tolist()):
-        check_deadline(objective.deadline)
-        is_open = (np.ones(cost.size, bool) if index == 0
-                   else chosen[:, parent_slot[index]])
-        rows = np.flatnonzero(is_open)
-        if rows.size == 0:
-            continue
-        left_value = roots_value[rows] - q_plus[node]
-        # The taken branches and the left ones, bounded in one call.
-        branch_bounds = top_bound(
-            objective, np.concatenate((cost[rows] + tree.cost[node], cost[rows])),
-            np.concatenate((gain[rows] + tree.gain[node], gain[rows])),
-            np.concatenate((left_value + children[index], left_value)))
-        reach = reaching(branch_bounds, threshold)
-        take, leave = reach[:rows.size], reach[rows.size:]
-        branches += int(take.sum() + leave.sum())
-        if branches > branch_limit:
-            raise OverflowError
-        # Each open row becomes its taken and its left branch, in this order, if kept; the
-        # others stay as they are.
-        copies = (~is_open).astype(np.int64)
-        copies[rows] = take.astype(np.int64) + leave
-        takes = np.zeros(cost.size, bool)
-        takes[rows] = take
-        if (copies == 1).all():          # no row split or dropped: update in place
-            source = None
-            taken, branched = takes, is_open
-        else:
-            source = np.repeat(np.arange(cost.size), copies)
-            first_copy = np.ones(source.size, bool)
-            first_copy[1:] = source[1:] != source[:-1]
-            taken = takes[source] & first_copy
-            branched = is_open[source]
-            chosen, cost, gain = chosen[source], cost[source], gain[source]
-            roots_value = roots_value[source]
-        chosen[taken, index] = True
-        cost[taken] += tree.cost[node]
-        gain[taken] += tree.gain[node]
-        roots_value[branched] -= q_plus[node]
-        roots_value[taken] += children[index]
-        if best_only and cost.size:
-            if source is not None:
-                pending = pending[source]
-            pending[branched] -= q_plus[node]
-            pending[taken] += top_children[index]
-            # The bounds of the new branches: as they are from the branching, completed with
-            # their open top nodes left anew; the threshold rises to the best completed one.
-            old_row = np.arange(is_open.size) if source is None else source
-            rank = (np.cumsum(is_open) - 1)[old_row]
-            partial = np.where(taken, branch_bounds[rank],
-                               np.where(branched, branch_bounds[rows.size + rank],
-                                        partial[old_row]))
-            complete = complete[old_row]
-            changed = np.flatnonzero(branched)
-            if changed.size:
-                complete[changed] = top_bound(objective, cost[changed], gain[changed],
-                                              roots_value[changed] - pending[changed])
-                threshold = _raised(threshold, float(complete[changed].max() if rate
-                                                     else complete[changed].min()), rate)
-            alive = reaching(partial, threshold)
-            if not alive.all():
-                chosen, cost, gain = chosen[alive], cost[alive], gain[alive]
-                roots_value, pending = roots_value[alive], pending[alive]
-                partial, complete = partial[alive], complete[alive]
-    if cost.size > limit:
-        raise OverflowError
-    # Bounds as proofs: a relevance bound less the rounding it may carry.
-    bounds = top_bound(objective, cost, gain, roots_value) - objective.rounding
-    order = np.argsort(-bounds if rate else bounds, kind='stable')
-    if best_only:
-        return (float(bounds[order[0]]), chosen[order[0]]) if order.size else (None, None)
-    return [RankedTop(float(bounds[row]), chosen[row]) for row in order]
+    return Branches(np.zeros((1, top_tree.nodes.size), bool), np.zeros(1), np.zeros(1),
+                    roots_value, pending, partial, complete)
+
+
+def _reaching(objective: Objective, bounds: np.ndarray, threshold: float | None) -> np.ndarray:
+    """Return where the bounds reach threshold (None: where they are finite)."""
+    if threshold is None:
+        return bounds > -math.inf if objective.rate else bounds < math.inf
+    if objective.rate:
+        return bounds >= threshold - objective.tolerance
+    return bounds <= threshold + objective.tolerance
+
+
+def _split(objective: Objective, top_tree: TopTree, index: int, branches: Branches,
+           threshold: float | None) -> Split | None:
+    """Return the branching of the rows open at a top node, None if no row is open."""
+    tree, node = objective.tree, int(top_tree.nodes[index])
+    is_open = (np.ones(branches.cost.size, bool) if index == 0
+               else branches.chosen[:, top_tree.parent_slot[index]])
+    rows = np.flatnonzero(is_open)
+    if rows.size == 0:
+        return None
+    cost, gain = branches.cost[rows], branches.gain[rows]
+    left_value = branches.roots_value[rows] - objective.q_plus[node]
+    # The taken branches and the left ones, bounded in one call.
+    bounds = top_bound(objective, np.concatenate((cost + tree.cost[node], cost)),
+                       np.concatenate((gain + tree.gain[node], gain)),
+                       np.concatenate((left_value + top_tree.children[index], left_value)))
+    reach = _reaching(objective, bounds, threshold)
+    return Split(is_open, rows, bounds, reach[:rows.size], reach[rows.size:])
+
+
+def _branched(objective: Objective, top_tree: TopTree, index: int, branches: Branches,
+              split: Split, threshold: float | None) -> tuple[Branches, float | None]:
+    """
+    Return the partial assignments branched at a top node, and the threshold.
+
+    Each open row becomes its taken and its left branch, in this order, if kept; the others
+    stay as they are. With best_only, the threshold rises to the best completed bound, and
+    the rows whose bounds fall short of it go.
+    """
+    tree, q_plus, node = objective.tree, objective.q_plus, int(top_tree.nodes[index])
+    is_open, rows = split.is_open, split.rows
+    copies = (~is_open).astype(np.int64)
+    copies[rows] = split.take.astype(np.int64) + split.leave
+    takes = np.zeros(is_open.size, bool)
+    takes[rows] = split.take
+    if (copies == 1).all():          # no row split or dropped: update in place
+        source = None
+        taken, branched = takes, is_open
+    else:
+        source = np.repeat(np.arange(is_open.size), copies)
+        first_copy = np.ones(source.size, bool)
+        first_copy[1:] = source[1:] != source[:-1]
+        taken = takes[source] & first_copy
+        branched = is_open[source]
+        branches = branches._replace(chosen=branches.chosen[source], cost=branches.cost[source],
+                                     gain=branches.gain[source],
+                                     roots_value=branches.roots_value[source])
+    branches.chosen[taken, index] = True
+    branches.cost[taken] += tree.cost[node]
+    branches.gain[taken] += tree.gain[node]
+    branches.roots_value[branched] -= q_plus[node]
+    branches.roots_value[taken] += top_tree.children[index]
+    if branches.pending is None or branches.cost.size == 0:
+        return branches, threshold
+    pending = branches.pending if source is None else branches.pending[source]
+    pending[branched] -= q_plus[node]
+    pending[taken] += top_tree.top_children[index]
+    # The bounds of the new branches: as they are from the branching, completed with their
+    # open top nodes left anew; the threshold rises to the best completed one.
+    old_row = np.arange(is_open.size) if source is None else source
+    rank = (np.cumsum(is_open) - 1)[old_row]
+    partial = np.where(taken, split.bounds[rank],
+                       np.where(branched, split.bounds[rows.size + rank],
+                                branches.partial[old_row]))
+    complete = branches.complete[old_row]
+    changed = np.flatnonzero(branched)
+    if changed.size:
+        complete[changed] = top_bound(objective, branches.cost[changed], branches.gain[changed],
+                                      branches.roots_value[changed] - pending[changed])
+        threshold = _raised(threshold, float(complete[changed].max() if objective.rate
+                                             else complete[changed].min()), objective.rate)
+    branches = branches._replace(pending=pending, partial=partial, complete=complete)
+    alive = _reaching(objective, partial, threshold)
+    return (branches if alive.all() else branches.rows(alive)), threshold
 
 
 def _raised(threshold: float | None, bound: float, rate: bool) -> float:
@@ -280,8 +394,6 @@ class TopTrees:
 
     Parameters
     ----------
-    objective : Objective
-        The objective of the runs.
     levels : list of int
         The top levels, ascending.
     pool : list of RankedTop or None
@@ -293,9 +405,8 @@ class TopTrees:
 
     """
 
-    def __init__(self, objective: Objective, levels: list[int], pool: list[RankedTop] | None,
-                 listed_at: float, assignment_limit: int, branch_limit: int) -> None:
-        self._objective = objective
+    def __init__(self, levels: list[int], pool: list[RankedTop] | None, listed_at: float,
+                 assignment_limit: int, branch_limit: int) -> None:
         self._levels = levels
         self._pool = pool
         self._assignment_limit = assignment_limit
@@ -308,21 +419,33 @@ class TopTrees:
         """Return the assignments of the shallowest level, or None if each run lists its own."""
         return self._pool
 
-    def at(self, threshold: float) -> tuple[int, list[RankedTop]]:
-        """Return the top level of a run at threshold and the assignments that reach it."""
-        objective = self._objective
-        rate = objective.form == 'rate'
+    def at(self, objective: Objective, threshold: float) -> tuple[int, list[RankedTop]]:
+        """
+        Return the top level of a run at threshold and the assignments that reach it.
+
+        The enumerations are those of the run's objective (and its deadline).
+
+        Raises
+        ------
+        TopTreeTooLarge
+            If the shallowest level, with no pool, lists too many.
+
+        """
+        rate = objective.rate
         for level in reversed(self._levels[1:]):
             overflowed = self._overflowed[level]
             if threshold <= overflowed if rate else threshold >= overflowed:
                 continue
-            try:
-                return level, enumerate_top_assignments(objective, level, threshold,
-                                                        limit=self._assignment_limit,
-                                                        branch_limit=self._branch_limit)
-            except OverflowError:
-                self._overflowed[level] = threshold
+            listing = enumerate_top_assignments(objective, level, threshold,
+                                                limit=self._assignment_limit,
+                                                branch_limit=self._branch_limit)
+            if not listing.overflowed:
+                return level, listing.ranked
+            self._overflowed[level] = threshold
         level = self._levels[0]
         if self._pool is not None:
             return level, self._pool
-        return level, enumerate_top_assignments(objective, level, threshold)
+        listing = enumerate_top_assignments(objective, level, threshold)
+        if listing.overflowed:
+            raise TopTreeTooLarge
+        return level, listing.ranked

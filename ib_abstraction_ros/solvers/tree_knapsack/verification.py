@@ -16,53 +16,24 @@
 """
 Deeper top trees and the verification ladder: the proof half of TreeKnapsack's solve.
 
-:class:`Verification` is a base of :class:`.search.TreeKnapsack`: its methods use the
-solver's tree (``_tree``), worker count (``_workers``) and ``stats``, its record of the best
-incumbent and bound (``_note``, ``_note_bound``), its threshold runs (``_run``) and its greedy
-walks from a top assignment's Lagrangian sets (``_top_lagrangian``).
+:class:`Verification` works with the solve's threshold runs (:class:`.runs.ThresholdRuns`) and
+notes what it finds and proves in the solve's :class:`.solutions.Progress`.
 """
 
+from dataclasses import replace
 import math
 import time
 from typing import NamedTuple
 
 import numpy as np
 
-from .bounds import bound_gap, Objective, Timeout
+from .bounds import bound_gap, Objective, settled, Timeout
 from .ladder import at_incumbent, Ladder, Step
-from .solutions import Solution
-from .top import enumerate_top_assignments, RankedTop, TopTrees
+from .levels import Tree
+from .runs import ThresholdRuns
+from .solutions import Progress, Proof, Solution
+from .top import enumerate_top_assignments, TopTrees
 from .workers import Workers
-
-# The most nodes a deepened top tree may have (one branching step per node), at most one per
-# _CORE_PER_DEEP_TOP nodes of the tree.
-_TOP_NODES_DEEPEST = 400
-_CORE_PER_DEEP_TOP = 50
-# On a tree of more than _SMALL_TREE nodes each deeper level is enumerated at thresholds these
-# shares of the way from the bound to the incumbent, first before the ladder, then again
-# after a rung of the ladder fails, from the bound it proved, keeping as many branches as
-# _BRANCHES_PER_SECOND of the rung's seconds (about what they cost), within _LEAST_BRANCHES
-# and _RUN_BRANCHES, once that is twice the last deepening's (those that fit kept up to
-# 72,000 on the nav2 maps and the large generated ones, those that did not over 870,000). A
-# run enumerates a deeper level if at most _RUN_ASSIGNMENTS of its assignments reach its
-# threshold, within _RUN_BRANCHES branches.
-_DEEPEN_SHARES = (2.0 ** -4, 2.0 ** -2, 1.0)
-_BRANCHES_PER_SECOND = 400_000
-_LEAST_BRANCHES = 10_000
-_RUN_BRANCHES = 100_000
-_RUN_ASSIGNMENTS = 16
-# The verification is a try at the incumbent alone, with no rung, on a tree of at most
-# _SMALL_TREE nodes (the rungs' fixed work per level would cost more than they save), and on
-# a larger tree when the incumbent is within _NEAR_GAP of the bound (relative): most
-# incumbents within 3e-4 of the bound were optimal, most from there to 1e-3 not.
-_SMALL_TREE = 5000
-_NEAR_GAP = 3e-4
-# With more than one worker, the ladder's steps run in worker processes, as many at once,
-# once a rung has taken _FORK_SECONDS (forking and reaping one takes about 5 ms, and two runs
-# at once each run about 20% slower), on trees of at most _FORK_NODES nodes (each worker's
-# tables are its own, so the memory grows with the workers).
-_FORK_SECONDS = 0.05
-_FORK_NODES = 250_000
 
 
 class Deepening(NamedTuple):
@@ -99,28 +70,65 @@ def _tighter(bound: float, other: float, rate: bool) -> float:
     return min(bound, other) if rate else max(bound, other)
 
 
+class StepResult(NamedTuple):
+    """
+    The result of a step of the ladder, as a worker sends it back.
+
+    Attributes
+    ----------
+    solution : Solution or None
+        The set found; None if none reaches the step's threshold (or the try ran out).
+    ran_out : bool
+        Whether the step was a try that ran out of its time: it proved nothing.
+    dp_runs, off_lattice_runs : int
+        The DPs it ran, and of those the runs again off the lattice.
+
+    """
+
+    solution: Solution | None
+    ran_out: bool
+    dp_runs: int
+    off_lattice_runs: int
+
+
 class Verification:
-    """The deepenings of the top tree and the verification ladder of a TreeKnapsack solve."""
+    """
+    The deepenings of the top tree and the verification ladder of a solve.
 
-    def _small_tree(self) -> bool:
+    Parameters
+    ----------
+    tree : Tree
+        The tree.
+    runs : ThresholdRuns
+        The solve's threshold runs and greedy walks.
+    progress : Progress
+        The solve's incumbent, bound and counts.
+    workers : int
+        The most processes the ladder's steps may run in at once.
+
+    """
+
+    def __init__(self, tree: Tree, runs: ThresholdRuns, progress: Progress,
+                 workers: int) -> None:
+        self._tree = tree
+        self._tuning = tree.tuning
+        self._runs = runs
+        self._progress = progress
+        self._workers = workers
+
+    @property
+    def small_tree(self) -> bool:
         """Whether the tree is small: a coarse run and rungs would cost more than they save."""
-        return self._tree.n <= _SMALL_TREE
+        return self._tree.n <= self._tuning.small_tree
 
-    def _deepen_first(self, objective: Objective, deepening: Deepening, budget: float,
-                      rate: bool, rel_gap: float, limit: int) -> Deepening:
+    def deepen_first(self, objective: Objective, deepening: Deepening, rel_gap: float,
+                     limit: int) -> Deepening:
         """Deepen the top tree before the ladder: at the incumbent, on a large tree inside it."""
-        shares = (1.0,) if self._small_tree() else _DEEPEN_SHARES
-        return self._deepen(objective, deepening, budget, rate, rel_gap, shares, limit)
+        shares = (1.0,) if self.small_tree else self._tuning.deepen_shares
+        return self._deepen(objective, deepening, rel_gap, shares, limit)
 
-    @staticmethod
-    def _settled(objective: Objective, bound: float, value: float, rel_gap: float) -> bool:
-        """Whether the gap from a proven bound to the value is within rel_gap or rounding."""
-        rate = objective.form == 'rate'
-        tolerance = 1e-11 * (objective.gain_scale if rate else objective.cost_scale)
-        return bound_gap(bound, value, rate) <= max(rel_gap * abs(value), tolerance)
-
-    def _deepen(self, objective: Objective, deepening: Deepening, budget: float, rate: bool,
-                rel_gap: float, shares: tuple[float, ...], limit: int,
+    def _deepen(self, objective: Objective, deepening: Deepening, rel_gap: float,
+                shares: tuple[float, ...], limit: int,
                 branch_limit: int | None = None) -> Deepening:
         """
         Deepen the top tree a level at a time while that tightens the bound.
@@ -133,174 +141,166 @@ class Verification:
         proven on it: runs nearer the bound may list it), when the bound does not tighten, at
         the most top nodes, and when the incumbent is settled.
         """
-        tree = self._tree
+        tree, rate = self._tree, objective.rate
         levels = list(deepening.levels)
         level_bound, proven, best = deepening.level_bound, deepening.proven, deepening.best
-        tolerance = objective.tolerance
-        deepest = min(_TOP_NODES_DEEPEST, tree.n // _CORE_PER_DEEP_TOP)
+        deepest = min(self._tuning.top_nodes_deepest, tree.n // self._tuning.core_per_deep_top)
         while (levels[-1] + 2 < tree.level_count
                and tree.levels_up_to(levels[-1] + 1) <= deepest
-               and not self._settled(objective, proven, best.value(rate), rel_gap)):
+               and not settled(objective, proven, best.value(rate), rel_gap)):
             level, value = levels[-1] + 1, best.value(rate)
             gap = bound_gap(proven, value, rate)
             before = proven
-            deeper = mask = None
-            try:
-                for share in shares:
-                    threshold = (value if share == 1.0 else proven - share * gap if rate
-                                 else proven + share * gap)
-                    deeper, mask = enumerate_top_assignments(objective, level, threshold,
-                                                             limit=limit, best_only=True,
-                                                             branch_limit=branch_limit)
-                    if deeper is not None:
-                        break
-                    proven = _tighter(proven, threshold, rate)
-                    self._note_bound(proven, rate)
-            except OverflowError:
+            for share in shares:
+                threshold = (value if share == 1.0 else proven - share * gap if rate
+                             else proven + share * gap)
+                listing = enumerate_top_assignments(objective, level, threshold, limit=limit,
+                                                    best_only=True, branch_limit=branch_limit)
+                if listing.overflowed or listing.best is not None:
+                    break
+                proven = _tighter(proven, threshold, rate)
+                self._progress.note_bound(proven)
+            if listing.overflowed:
                 if proven != before:
                     levels.append(level)
                 break
+            deeper = listing.best
             if deeper is None:           # no deeper top assignment reaches the incumbent
                 return deepening._replace(levels=levels, level_bound=level_bound, proven=value,
                                           best=best, optimal=True)
-            if not (deeper < level_bound - tolerance if rate
-                    else deeper > level_bound + tolerance):
+            if not (deeper.bound < level_bound - objective.tolerance if rate
+                    else deeper.bound > level_bound + objective.tolerance):
                 break
             levels.append(level)
-            level_bound = deeper
-            proven = _tighter(proven, deeper, rate)
-            self._note_bound(proven, rate)
-            if not np.array_equal(best.chosen[tree.level <= level], mask):
-                best, _ = self._top_lagrangian(objective, level, RankedTop(deeper, mask),
-                                               budget, rate, best)
+            level_bound = deeper.bound
+            proven = _tighter(proven, deeper.bound, rate)
+            self._progress.note_bound(proven)
+            if not np.array_equal(best.chosen[tree.level <= level], deeper.mask):
+                best, _ = self._runs.top_lagrangian(objective, level, deeper, best)
         return deepening._replace(levels=levels, level_bound=level_bound, proven=proven,
                                   best=best)
 
-    def _top_trees(self, objective: Objective, deepening: Deepening,
-                   rel_gap: float) -> TopTrees:
+    def top_trees(self, objective: Objective, deepening: Deepening, rel_gap: float) -> TopTrees:
         """
         Return the top trees of the runs, from the deepest level listable at the incumbent.
 
         The try at the incumbent lists that level, as the deeper ones overflowed there.
         """
-        levels = deepening.levels
-        rate = objective.form == 'rate'
-        value = deepening.best.value(rate)
-        listed_at = at_incumbent(value, rate, rel_gap)
+        levels, tuning = deepening.levels, self._tuning
+        value = deepening.best.value(objective.rate)
+        listed_at = at_incumbent(value, objective.rate, rel_gap)
         for index in range(len(levels) - 1, -1, -1):
-            try:
-                pool = enumerate_top_assignments(objective, levels[index], value)
-                return TopTrees(objective, levels[index:], pool, listed_at, _RUN_ASSIGNMENTS,
-                                _RUN_BRANCHES)
-            except OverflowError:
-                pass
-        return TopTrees(objective, levels, None, listed_at, _RUN_ASSIGNMENTS, _RUN_BRANCHES)
+            listing = enumerate_top_assignments(objective, levels[index], value)
+            if not listing.overflowed:
+                return TopTrees(levels[index:], listing.ranked, listed_at,
+                                tuning.run_assignments, tuning.run_branches)
+        return TopTrees(levels, None, listed_at, tuning.run_assignments, tuning.run_branches)
 
-    def _verify(self, objective: Objective, top_trees: TopTrees, deepening: Deepening,
-                budget: float, rate: bool, rel_gap: float) -> tuple[np.ndarray, float, float]:
+    def verify(self, objective: Objective, top_trees: TopTrees, deepening: Deepening,
+               rel_gap: float) -> Proof:
         """
         Prove the incumbent optimal within rel_gap, or find the optimum, up the ladder.
 
-        The ladder starts from the bound proven. On a tree of over _SMALL_TREE nodes, a rung
-        that fails deepens the top tree again from there, at thresholds inside the incumbent,
-        with as many branches as _BRANCHES_PER_SECOND of the rung's seconds, once they are at
+        The ladder starts from the bound proven. On a tree that is not small, a rung that fails
+        deepens the top tree again from there, at thresholds inside the incumbent, with as many
+        branches as ``tuning.branches_per_second`` of the rung's seconds, once they are at
         least twice the last deepening's; if that tightens the bound, improves the incumbent
         or gives the runs a deeper level, the ladder starts again from the new bound.
         """
-        branches = None if self._small_tree() else 0
+        branches = None if self.small_tree else 0
+        stats = self._progress.stats
         while True:
-            self.stats['k0'] = deepening.levels[-1]
-            self.stats['ub'] = float(deepening.proven)
-            outcome = self._climb(objective, top_trees, deepening, budget, rate, rel_gap,
-                                  branches)
-            if not isinstance(outcome, Deepening):
+            stats.k0 = deepening.levels[-1]
+            stats.ub = float(deepening.proven)
+            outcome = self._climb(objective, top_trees, deepening, rel_gap, branches)
+            if isinstance(outcome, Proof):
                 return outcome
             if outcome.optimal:
-                value = outcome.best.value(rate)
-                return outcome.best.chosen, value, value
+                value = outcome.best.value(objective.rate)
+                return Proof(outcome.best.chosen, value, value)
+            stats.restarts += 1
             deepening, branches = outcome, outcome.branches
-            top_trees = self._top_trees(objective, deepening, rel_gap)
+            top_trees = self.top_trees(objective, deepening, rel_gap)
 
     def _climb(self, objective: Objective, top_trees: TopTrees, deepening: Deepening,
-               budget: float, rate: bool, rel_gap: float,
-               branches: int | None) -> tuple[np.ndarray, float, float] | Deepening:
+               rel_gap: float, branches: int | None) -> Proof | Deepening:
         """
-        Climb the ladder from deepening's proven bound: return the result, or a new deepening.
+        Climb the ladder from deepening's proven bound: return the proof, or a new deepening.
 
-        On a tree of at most _SMALL_TREE nodes, whose runs cost about their fixed work per
-        level whatever the window, the ladder is a try at the incumbent alone, and on a larger
-        tree too when the incumbent is within _NEAR_GAP of the bound. With workers, the steps
-        run in as many worker processes at once once a rung that ran a DP has taken
-        _FORK_SECONDS (a rung whose enumeration lists no top assignment is a proof at once, and
-        says nothing of the DPs' time): the first to find a set has found the optimum, and a
-        rung that finds nothing stops those inside it. top_trees gives each run its top level
-        and assignments. branches are those of the last deepening (None: none is made); a
-        deepening that changes anything is returned, to start again.
+        On a small tree, whose runs cost about their fixed work per level whatever the window,
+        the ladder is a try at the incumbent alone, and on a larger tree too when the incumbent
+        is within ``tuning.near_gap`` of the bound. With workers, the steps run in as many
+        worker processes at once once a rung that ran a DP has taken ``tuning.fork_seconds``
+        (a rung whose enumeration lists no top assignment is a proof at once, and says nothing
+        of the DPs' time): the first to find a set has found the optimum, and a rung that finds
+        nothing stops those inside it. top_trees gives each run its top level and assignments.
+        branches are those of the last deepening (None: none is made); a deepening that
+        changes anything is returned, to start again.
         """
+        tuning, rate = self._tuning, objective.rate
         best, best_bound = deepening.best, deepening.proven
         value = best.value(rate)
-        near = bound_gap(best_bound, value, rate) <= _NEAR_GAP * abs(value)
-        try_only = top_trees.pool is not None and (self._small_tree() or near)
-        ladder = Ladder(best_bound, value, rate, rel_gap, try_only)
-        width = self._workers if self._tree.n <= _FORK_NODES else 1
+        near = bound_gap(best_bound, value, rate) <= tuning.near_gap * abs(value)
+        try_only = top_trees.pool is not None and (self.small_tree or near)
+        ladder = Ladder(best_bound, value, rate, rel_gap, try_only, tuning)
+        width = self._workers if self._tree.n <= tuning.fork_nodes else 1
         slowest_run = 0.0        # the slowest rung that ran a DP and found nothing
-        with Workers(lambda step: self._counted_step(objective, top_trees, budget, rate,
-                                                     step)) as workers:
+        with Workers(lambda step: self._step(objective, top_trees, step)) as workers:
             while True:
-                if workers.running or (width > 1 and slowest_run >= _FORK_SECONDS):
+                if workers.running or (width > 1 and slowest_run >= tuning.fork_seconds):
                     finished = self._in_workers(objective, ladder, workers, width)
                 else:
                     step, started = ladder.next_step(), time.monotonic()
-                    solution, dp_runs = self._counted_step(objective, top_trees, budget, rate,
-                                                           step)
-                    finished = [(step, solution, time.monotonic() - started, dp_runs)]
-                for step, solution, seconds, dp_runs in finished:
+                    result = self._step(objective, top_trees, step)
+                    finished = [(step, result, time.monotonic() - started)]
+                for step, result, seconds in finished:
                     if step.at_incumbent:
-                        ladder.tried(seconds, ran_out=solution is False)
-                    if solution is False:
+                        ladder.tried(seconds, ran_out=result.ran_out)
+                    if result.ran_out:
+                        self._progress.stats.tries_run_out += 1
                         continue
-                    if solution is not None:
-                        if solution.beats(best, rate):
-                            best = solution
-                        self._note(best, rate)
-                        found = best.value(rate)
-                        return best.chosen, found, found
-                    self._note_bound(step.threshold, rate)
+                    if result.solution is not None:
+                        if result.solution.beats(best, rate):
+                            best = result.solution
+                        self._progress.note(best)
+                        return Proof(best.chosen, best.value(rate), best.value(rate))
+                    self._progress.note_bound(step.threshold)
                     if ladder.ends(step):
-                        return best.chosen, value, step.threshold
+                        return Proof(best.chosen, value, step.threshold)
                     ladder.failed(step, seconds)
-                    if dp_runs:
+                    if result.dp_runs:
                         slowest_run = max(slowest_run, seconds)
                     for other in workers.running:
                         # A rung inside would find nothing either; one far out is too slow.
                         if ((not other.at_incumbent and other.window < step.window)
                                 or ladder.beyond_reach(other)):
                             workers.stop(other)
-                    allowed = min(int(seconds * _BRANCHES_PER_SECOND), _RUN_BRANCHES)
-                    if branches is not None and allowed >= max(2 * branches, _LEAST_BRANCHES):
+                    allowed = min(int(seconds * tuning.branches_per_second), tuning.run_branches)
+                    if branches is not None and allowed >= max(2 * branches, tuning.least_branches):
                         branches = allowed
-                        start = deepening._replace(proven=self._proven, best=best,
+                        start = deepening._replace(proven=self._progress.proven, best=best,
                                                    branches=branches)
-                        deeper = self._deepen(objective, start, budget, rate, rel_gap,
-                                              _DEEPEN_SHARES, branches, branches)
+                        deeper = self._deepen(objective, start, rel_gap, tuning.deepen_shares,
+                                              branches, branches)
                         if (deeper.optimal or deeper.levels != start.levels
                                 or deeper.proven != start.proven or deeper.best is not best):
                             return deeper
 
     def _in_workers(self, objective: Objective, ladder: Ladder, workers: Workers,
-                    width: int) -> list[tuple[Step, Solution | None | bool, float, int]]:
+                    width: int) -> list[tuple[Step, StepResult, float]]:
         """
         Start the ladder's next steps in workers, up to width, and return those that finish.
 
-        Each is returned with its result, its seconds and the DPs it ran.
-
-        A worker's error, Timeout at the solve's deadline included, is raised here.
+        Each is returned with its result and its seconds. A worker's error, Timeout at the
+        solve's deadline included, is raised here.
         """
+        stats = self._progress.stats
         while len(workers.running) < width:
             step = ladder.next_step(workers.running)
             if step is None:
                 break
             workers.start(step)
+            stats.forked_steps += 1
         done = workers.wait(objective.deadline)
         if not done:
             raise Timeout
@@ -308,38 +308,30 @@ class Verification:
         for step, result, seconds in done:
             if isinstance(result, BaseException):
                 raise result
-            solution, dp_runs = result
-            self.stats['dp_runs'] += dp_runs
-            finished.append((step, solution, seconds, dp_runs))
+            stats.dp_runs += result.dp_runs
+            stats.off_lattice_runs += result.off_lattice_runs
+            finished.append((step, result, seconds))
         return finished
 
-    def _counted_step(self, objective: Objective, top_trees: TopTrees, budget: float,
-                      rate: bool, step: Step) -> tuple[Solution | None | bool, int]:
-        """Return the result of a step, as a worker runs it, and the DPs it ran."""
-        before = self.stats['dp_runs']
-        solution = self._step(objective, top_trees, budget, rate, step)
-        return solution, self.stats['dp_runs'] - before
+    def _step(self, objective: Objective, top_trees: TopTrees, step: Step) -> StepResult:
+        """
+        Run a step of the ladder, as a worker runs it: a rung, or a try given step.seconds.
 
-    def _step(self, objective: Objective, top_trees: TopTrees, budget: float, rate: bool,
-              step: Step) -> Solution | None | bool:
-        """Return the result of a step of the ladder: False if a try ran out of its time."""
-        if step.at_incumbent:
-            return self._attempt(objective, step.seconds, top_trees, step.threshold, budget,
-                                 rate)
-        return self._run(objective, *top_trees.at(step.threshold), step.threshold, budget,
-                         rate)
-
-    def _attempt(self, objective: Objective, time_budget: float, top_trees: TopTrees,
-                 threshold: float, budget: float, rate: bool) -> Solution | None | bool:
-        """Return the result of a run, or False if it ran out of its time budget first."""
+        A try that runs out of its time, before the solve's deadline, has ``ran_out``.
+        """
+        stats = self._progress.stats
+        dp_runs, off_lattice_runs = stats.dp_runs, stats.off_lattice_runs
         deadline = objective.deadline
-        objective.deadline = min(math.inf if deadline is None else deadline,
-                                 time.monotonic() + time_budget)
+        if step.at_incumbent:
+            objective = replace(objective, deadline=min(
+                math.inf if deadline is None else deadline, time.monotonic() + step.seconds))
         try:
-            return self._run(objective, *top_trees.at(threshold), threshold, budget, rate)
+            solution = self._runs.run(objective, *top_trees.at(objective, step.threshold),
+                                      step.threshold)
         except Timeout:
-            if deadline is not None and time.monotonic() > deadline:
+            if not step.at_incumbent or (deadline is not None and time.monotonic() > deadline):
                 raise
-            return False
-        finally:
-            objective.deadline = deadline
+            return StepResult(None, True, stats.dp_runs - dp_runs,
+                              stats.off_lattice_runs - off_lattice_runs)
+        return StepResult(solution, False, stats.dp_runs - dp_runs,
+                          stats.off_lattice_runs - off_lattice_runs)
