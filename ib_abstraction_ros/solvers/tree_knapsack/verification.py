@@ -276,7 +276,8 @@ class Verification:
                                 or ladder.beyond_reach(other)):
                             workers.stop(other)
                     allowed = min(int(seconds * tuning.branches_per_second), tuning.run_branches)
-                    if branches is not None and allowed >= max(2 * branches, tuning.least_branches):
+                    if branches is not None and allowed >= max(2 * branches,
+                                                               tuning.least_branches):
                         branches = allowed
                         start = deepening._replace(proven=self._progress.proven, best=best,
                                                    branches=branches)
