@@ -99,7 +99,7 @@ outside value Out
 forced cost
     The cost outside a node's subtree that every set through it pays: its chosen top nodes.
 top tree, top level, top assignment
-    The top tree is {level <= k0} (``top_level`` in the code, ``'k0'`` in the stats); a top
+    The top tree is {level <= k0} (``top_level`` in the code, ``SolveStats.k0``); a top
     assignment fixes which of its nodes are chosen (an ancestor-closed subset), and the DP
     runs on the forest below its chosen nodes.
 deepening, top trees of the runs
@@ -143,12 +143,13 @@ coarse run, cost bin
 Modules: :mod:`.levels` (the level structure and the tables Q+, Out), :mod:`.bounds` (the
 objective, its bounds, the multiplier grids), :mod:`.pareto` (staircases and the merge),
 :mod:`.top` (top assignments), :mod:`.dp` (the level DP and the reconstruction),
-:mod:`.greedy` (the greedy ratio tree and its fractional bound), :mod:`.search`
-(:class:`TreeKnapsack`: the solve schedule, incumbents and threshold runs),
+:mod:`.greedy` (the greedy ratio tree and its fractional bound), :mod:`.runs` (the threshold
+runs and the greedy walks), :mod:`.search` (:class:`TreeKnapsack`: the solve schedule),
 :mod:`.verification` (deeper top trees and the ladder's climb), :mod:`.ladder` (the
 verification's thresholds), :mod:`.workers` (tasks in forked worker processes),
-:mod:`.solutions` (candidate sets, their exact sums and the tie rule), :mod:`.inputs` (the
-checks of the input arrays).
+:mod:`.solutions` (candidate sets, their exact sums and the tie rule, the solve's progress),
+:mod:`.tuning` (:class:`Tuning`: the knobs that trade time and memory, with the measurements
+behind their defaults), :mod:`.inputs` (the checks of the input arrays).
 """
 
 from .search import KnapsackResult, TreeKnapsack
