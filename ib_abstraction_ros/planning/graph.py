@@ -15,6 +15,7 @@
 """The leaf graph of an abstraction and its plans: pieces, gates and routes."""
 
 from dataclasses import dataclass
+from functools import cached_property
 import math
 import time
 
@@ -23,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .geometry import blocked_cells, PULL_WINDOW
-from .kernels import plan_path, segments_touch
+from .kernels import GraphArrays, plan_path, Query, segments_touch
 from ..errors import InputError
 from ..quadtree import Leaves
 
@@ -342,11 +343,9 @@ class LeafGraph:
                 return failed(f'no route: the goal {_text(goal)} {where} and no reachable free '
                               f'cell has its centre within {tolerance:g} m of it')
             target = self._vertex_at(end)
-        gates = self.gates
         corners, vertices, clear = plan_path(
-            gates.indptr, gates.of_vertex, gates.tail, gates.head, gates.axis, gates.line,
-            gates.low, gates.high, self.box, self.weight, self.cheapest, self.blocked,
-            self.cell_weight, PULL_WINDOW, source, target, start_cell, end)
+            self._arrays, Query(source=source, target=target, start=start_cell, goal=end),
+            PULL_WINDOW)
         if not clear:
             return failed(f'no route: the path from {_text(start)} through the gates of its '
                           f'route touches a blocked cell, which is a bug: please report it '
@@ -355,6 +354,16 @@ class LeafGraph:
         length = float(np.hypot(*np.diff(poses, axis=0).T).sum())
         return Plan(found=True, poses=poses, length=length, reached_goal=reached_goal,
                     reason='', vertices=vertices, seconds=time.perf_counter() - started)
+
+    @cached_property
+    def _arrays(self) -> GraphArrays:
+        """Return the arrays the query kernels read: the graph's own, gathered once."""
+        gates = self.gates
+        return GraphArrays(tail=gates.tail, head=gates.head, axis=gates.axis, line=gates.line,
+                           low=gates.low, high=gates.high, indptr=gates.indptr,
+                           of_vertex=gates.of_vertex, box=self.box, weight=self.weight,
+                           cheapest=self.cheapest, blocked=self.blocked,
+                           cell_weight=self.cell_weight)
 
     def _checked_point(self, name: str, point) -> np.ndarray:
         """Return a point given in metres in cell units, or raise InputError."""

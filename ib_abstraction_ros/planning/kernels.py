@@ -15,15 +15,19 @@
 """
 The compiled loops of a query (numba): A* over the vertices, the corridor and the funnel.
 
-Each kernel works on plain arrays in cell units and releases the GIL, so that concurrent
-queries run side by side. They are compiled once and cached beside the package (or in the
-user's numba cache where that is not writable).
+Each kernel works on arrays in cell units, a graph's in a :class:`GraphArrays` record and a
+query's ends in a :class:`Query`, and releases the GIL, so that concurrent queries run side by
+side. They are compiled once and cached beside the package (or in the user's numba cache
+where that is not writable).
 """
+
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-__all__ = ['corridor', 'funnel', 'plan_path', 'pull_taut', 'route_astar', 'segments_touch']
+__all__ = ['corridor', 'funnel', 'GraphArrays', 'plan_path', 'pull_taut', 'Query',
+           'route_astar', 'segments_touch']
 
 # Slack of the cell tests: a segment within it of a cell's side touches the cell.
 TOUCH = 1e-9
@@ -31,32 +35,84 @@ TOUCH = 1e-9
 _KERNEL = {'cache': True, 'nogil': True}
 
 
+class GraphArrays(NamedTuple):
+    """
+    The arrays of a leaf graph that a query reads, in cell units: the graph's own, not copies.
+
+    Attributes
+    ----------
+    tail, head, axis, line, low, high, indptr, of_vertex : numpy.ndarray
+        The gates, as the fields of the same names of ``planning.Gates``.
+    box : numpy.ndarray of int64
+        (n, 4) every vertex's rectangle: first row, first column, end row, end column.
+    weight : numpy.ndarray
+        (n,) every vertex's weight, eq. (cost).
+    cheapest : float
+        The least weight, the heuristic's factor of eq. (route).
+    blocked : numpy.ndarray of bool
+        (H, W), the cells a path may not touch.
+    cell_weight : numpy.ndarray of float32
+        (H, W), the weight of every free cell's vertex, inf on blocked cells.
+
+    """
+
+    tail: np.ndarray
+    head: np.ndarray
+    axis: np.ndarray
+    line: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    indptr: np.ndarray
+    of_vertex: np.ndarray
+    box: np.ndarray
+    weight: np.ndarray
+    cheapest: float
+    blocked: np.ndarray
+    cell_weight: np.ndarray
+
+
+class Query(NamedTuple):
+    """
+    The ends of one query, in cell units.
+
+    Attributes
+    ----------
+    source, target : int
+        The vertices of the start and of the goal, of one component.
+    start, goal : numpy.ndarray
+        (2,) the points (x, y).
+
+    """
+
+    source: int
+    target: int
+    start: np.ndarray
+    goal: np.ndarray
+
+
 @numba.njit(**_KERNEL)
-def plan_path(indptr, gates_of, tail, head, axis, line, low, high, box, weight, cheapest,
-              blocked, cell_weight, window, source, target, start, goal):
+def plan_path(graph, query, window):
     """
     Return the path of a query between two points of one component, eqs. (route)-(taut).
 
     The route's gates by :func:`route_astar`, the corridor through them, the funnel's
-    polyline, pulled taut twice among cells of no higher weight than the route's costliest
-    vertex. Returns the corners, the route's vertices and whether the corners' segments
-    touch no blocked cell, as they never should.
+    polyline, pulled taut twice, joining up to ``window`` corners ahead, among cells of no
+    higher weight than the route's costliest vertex. ``graph`` is a :class:`GraphArrays`,
+    ``query`` a :class:`Query`, as for the kernels it calls. Returns the corners, the route's
+    vertices and whether the corners' segments touch no blocked cell, as they never should.
     """
-    route = route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, source,
-                        target, start, goal, cheapest)
-    left, right, vertices = corridor(route, tail, head, axis, line, low, high, box, blocked,
-                                     source, start, goal)
-    limit = np.float32(weight[vertices].max())
+    route = route_astar(graph, query)
+    left, right, vertices = corridor(route, graph, query)
+    limit = np.float32(graph.weight[vertices].max())
     corners = funnel(left, right)[1]
     for _ in range(2):
-        corners = pull_taut(corners, cell_weight, limit, window)
-    clear = not segments_touch(blocked, 0, corners[:-1], corners[1:]).any()
+        corners = pull_taut(corners, graph.cell_weight, limit, window)
+    clear = not segments_touch(graph.blocked, 0, corners[:-1], corners[1:]).any()
     return corners, vertices, clear
 
 
 @numba.njit(**_KERNEL)
-def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, source, target,
-                start, goal, cheapest):
+def route_astar(graph, query):
     """
     Return the gates of a route from the start to the goal, eq. (route), by A*.
 
@@ -72,6 +128,11 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
     Returns the gates crossed, in order: empty without a route, or where it stays in the
     start's vertex.
     """
+    # The records' fields are read once: a field read in the loop costs a query some 2%.
+    indptr, of_vertex, tail, head = graph.indptr, graph.of_vertex, graph.tail, graph.head
+    axis, line, low, high = graph.axis, graph.line, graph.low, graph.high
+    weight, cheapest = graph.weight, graph.cheapest
+    source, target, start, goal = query.source, query.target, query.start, query.goal
     count = weight.shape[0]
     goal_node = count
     cost = np.full(count + 1, np.inf)
@@ -80,7 +141,7 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
     entry = np.empty((count + 1, 2))
     settled = np.zeros(count + 1, dtype=np.bool_)
     # A push relaxes an arc out of a settled vertex, once each, or reaches the goal.
-    keys = np.empty(gates_of.shape[0] + 2)
+    keys = np.empty(of_vertex.shape[0] + 2)
     items = np.empty(keys.shape[0], dtype=np.int64)
     cost[source], entry[source] = 0.0, start
     size = _push(keys, items, 0, 0.0, source)
@@ -98,7 +159,7 @@ def route_astar(indptr, gates_of, tail, head, axis, line, low, high, weight, sou
                 cost[goal_node], parent[goal_node] = step, node
                 size = _push(keys, items, size, step, goal_node)
         for slot in range(indptr[node], indptr[node + 1]):
-            gate = gates_of[slot]
+            gate = of_vertex[slot]
             other = head[gate] if tail[gate] == node else tail[gate]
             if settled[other]:
                 continue
@@ -189,7 +250,7 @@ def _pop(keys, items, size):
 
 
 @numba.njit(**_KERNEL)
-def corridor(route, tail, head, axis, line, low, high, box, blocked, source, start, goal):
+def corridor(route, graph, query):
     """
     Return the funnel's gates along a route, eq. (corridor), and its vertices.
 
@@ -201,9 +262,9 @@ def corridor(route, tail, head, axis, line, low, high, box, blocked, source, sta
 
     Returns the (m, 2) left and right ends and the (k + 1,) vertices, start to goal.
     """
-    left, right, vertices, stop_axis, stop_line = _oriented(route, tail, head, axis, line,
-                                                            low, high, source, start, goal)
-    inner, after = _inner_points(left, right, vertices, stop_axis, stop_line, box, blocked)
+    left, right, vertices, stop_axis, stop_line = _oriented(route, graph, query)
+    inner, after = _inner_points(left, right, vertices, stop_axis, stop_line, graph.box,
+                                 graph.blocked)
     if inner.shape[0] == 0:
         return left, right, vertices
     out_left = np.empty((left.shape[0] + inner.shape[0], 2))
@@ -220,7 +281,7 @@ def corridor(route, tail, head, axis, line, low, high, box, blocked, source, sta
 
 
 @numba.njit(**_KERNEL)
-def _oriented(route, tail, head, axis, line, low, high, source, start, goal):
+def _oriented(route, graph, query):
     """
     Return the route's stops, each as (left, right) ends seen going through it.
 
@@ -228,6 +289,9 @@ def _oriented(route, tail, head, axis, line, low, high, source, start, goal):
     from the start's to the goal's, and each stop's line (its axis, -1 for a point, and its
     coordinate).
     """
+    tail, head, axis, line, low, high = (graph.tail, graph.head, graph.axis, graph.line,
+                                         graph.low, graph.high)
+    source, start, goal = query.source, query.start, query.goal
     steps = route.shape[0]
     vertices = np.empty(steps + 1, dtype=np.int64)
     vertices[0] = source
