@@ -28,15 +28,17 @@ per concern:
 - ``baselines``: :func:`qtree_search` and :func:`convex_relaxation`;
 - ``greedy``: :func:`greedy_tree`;
 - ``methods``: :data:`METHODS` and :func:`solve`;
+- ``stability``: stable leaves, the last tree kept while it stays within a loss of the optimum;
 - ``tree_knapsack``: the exact combinatorial solver.
 """
 
-from .abstraction import Abstraction
+from .abstraction import Abstraction, StabilityReport
 from .baselines import convex_relaxation, qtree_search
 from .greedy import greedy_tree
 from .methods import METHODS, solve
 from .milp import solve_core_highs, solve_milp
 from .problem import Core, informative_core, leaf_costs
+from .stability import leaves_changed
 
 __all__ = [
     'Abstraction',
@@ -46,8 +48,10 @@ __all__ = [
     'greedy_tree',
     'informative_core',
     'leaf_costs',
+    'leaves_changed',
     'qtree_search',
     'solve',
     'solve_core_highs',
     'solve_milp',
+    'StabilityReport',
 ]

@@ -21,13 +21,37 @@ checks that it is closed under ancestors.
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import SolverError
 from ..quadtree import Leaves, QuadTree
 
-__all__ = ['Abstraction', 'make_abstraction']
+__all__ = ['Abstraction', 'make_abstraction', 'StabilityReport']
+
+
+class StabilityReport(NamedTuple):
+    """
+    What the stability rule chose for a map.
+
+    Attributes
+    ----------
+    outcome : str
+        ``kept``, ``repaired`` or ``optimum`` (see the module).
+    loss : float
+        The relative loss of the tree chosen against the bound on the new optimum.
+    leaves_changed : int
+        The leaves of the tree chosen that are not leaves of the last tree.
+    last_loss : float or None
+        The last tree's loss on the new map; None where it misses the budget.
+
+    """
+
+    outcome: str
+    loss: float
+    leaves_changed: int
+    last_loss: float | None
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +82,10 @@ class Abstraction:
         ``|dual_bound - objective| / max(|objective|, tiny)``, where there is a bound.
     seconds : float
         Wall time of the solve, without building the tree.
+    stability : StabilityReport or None
+        Given a previous abstraction and a stability > 0 (:func:`.methods.solve`): whether the
+        last tree was kept, repaired or replaced by the optimum (:mod:`.stability`), and what
+        that lost.
 
     """
 
@@ -72,6 +100,7 @@ class Abstraction:
     dual_bound: float | None
     gap: float | None
     seconds: float
+    stability: StabilityReport | None = None
 
 
 def _minimal(tree: QuadTree, expanded: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ from .abstraction import Abstraction
 from .baselines import convex_relaxation, qtree_search
 from .greedy import greedy_tree
 from .milp import solve_milp
+from .stability import Budget, checked_stability, Limits, stable_choice
 from .tree_knapsack.inputs import checked_workers
 from ..errors import InputError
 from ..quadtree import QuadTree
@@ -32,7 +33,8 @@ METHODS = ('milp', 'milp-full', 'qtree', 'relaxation', 'greedy')
 def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 'milp',
           beta=None,
           time_limit: float = 60.0, mip_rel_gap: float = 1e-6,
-          start: np.ndarray | None = None, workers: int = 2) -> Abstraction:
+          start: np.ndarray | None = None, workers: int = 2,
+          previous: Abstraction | None = None, stability: float = 0.0) -> Abstraction:
     """
     Solve with any of :data:`METHODS`.
 
@@ -58,6 +60,12 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
     workers : int
         For ``milp``: the most processes its exact solver may use at once, as in
         :func:`solve_milp`; an integer >= 1 whatever the method.
+    previous : Abstraction, optional
+        For ``milp`` and ``milp-full``: the last abstraction of a map of the same shape, kept
+        if it stays within ``stability`` of the optimum (:mod:`.stability`).
+    stability : float
+        The relative loss of the objective, in [0, 1), that buys keeping ``previous`` or a
+        tree that changes few of its leaves; 0 (the default) returns the optimum.
 
     Returns
     -------
@@ -73,6 +81,9 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
     if method not in METHODS:
         raise InputError(f'unknown method {method!r}; choose one of {", ".join(METHODS)}')
     workers = checked_workers(workers)
+    stability = checked_stability(stability, previous, tree)
+    if stability and method not in ('milp', 'milp-full'):
+        raise InputError(f'stability is for milp and milp-full, not {method!r}')
     if max_leaves is not None and method not in ('milp', 'milp-full', 'greedy'):
         raise InputError(f'max_leaves is solved by milp, milp-full and greedy, not {method!r}')
     if method == 'qtree':
@@ -83,6 +94,11 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
         return convex_relaxation(tree, D=D, D_hat=D_hat, time_limit=time_limit)
     if method == 'greedy':
         return greedy_tree(tree, D=D, D_hat=D_hat, max_leaves=max_leaves)
-    return solve_milp(tree, D=D, D_hat=D_hat, max_leaves=max_leaves, time_limit=time_limit,
-                      mip_rel_gap=mip_rel_gap, full=method == 'milp-full', start=start,
-                      workers=workers)
+    optimum = solve_milp(tree, D=D, D_hat=D_hat, max_leaves=max_leaves, time_limit=time_limit,
+                         mip_rel_gap=mip_rel_gap, full=method == 'milp-full', start=start,
+                         workers=workers)
+    if previous is None or not stability:
+        return optimum
+    return stable_choice(optimum, previous, stability,
+                         Budget.of(tree, D=D, D_hat=D_hat, max_leaves=max_leaves),
+                         Limits(time_limit, mip_rel_gap, workers))
