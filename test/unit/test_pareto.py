@@ -15,6 +15,7 @@
 """The Pareto merges of the tree knapsack's DP against every pair, made and sorted."""
 
 from ib_abstraction_ros.solvers.tree_knapsack import bounds, levels, pareto
+from ib_abstraction_ros.solvers.tree_knapsack.points import Points
 from knapsack_oracle import merge_by_key_whenever
 import numpy as np
 import pytest
@@ -76,16 +77,15 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
     shifted = rng.random(nseg) < 0.6 if lattice == 'shifted' else None
     a_off, a_len, acc_c, acc_g = staircases(rng, nseg, 60, unit or 0.0, shifted)
     b_off, b_len, ch_c, ch_g = staircases(rng, nseg, 60, unit or 0.0, shifted)
-    acc_key, acc_shift = lattice_of(acc_c, unit or 1.0)
-    ch_key, ch_shift = lattice_of(ch_c, unit or 1.0)
+    acc = Points(a_off, a_len, acc_c, acc_g, *lattice_of(acc_c, unit or 1.0))
+    child = Points(b_off, b_len, ch_c, ch_g, *lattice_of(ch_c, unit or 1.0))
     if unit:
         # Merged by key: the segments whose class pairs and keys make few slots per pair.
         a_first, a_last, a_classes = slot_spread(a_off, a_len, acc_c, unit)
         b_first, b_last, b_classes = slot_spread(b_off, b_len, ch_c, unit)
         slots = a_classes * b_classes * (a_last - a_first + b_last - b_first + 1)
         expected = np.flatnonzero(slots <= pareto._LATTICE_SPREAD * a_len * b_len)
-        grid = pareto.key_grid(a_off, a_len, acc_key, acc_shift, b_off, b_len, ch_key,
-                               ch_shift)
+        grid = pareto.key_grid(acc, child)
         assert np.array_equal(grid.rows if grid else [], expected)
         if lattice == 'shifted':
             assert np.array_equal(grid.classes, (a_classes * b_classes)[expected])
@@ -117,9 +117,9 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
                 sel = np.array(sorted(best.values(), key=lambda index: (seg[index], c[index])),
                                np.int64)
             want = (seg[sel], ia[sel], ib[sel], c[sel], g[sel])
-            got = pareto.merge_child(ctx, P, a_off, a_len, acc_c, acc_g, acc_key, acc_shift,
-                                     b_off, b_len, ch_c, ch_g, ch_key, ch_shift, tree.cost,
-                                     tree.gain, outside, fc, unit is not None)
+            got = pareto.merge_child(ctx, P, acc, child,
+                                     pareto.NodeValues(tree.cost, tree.gain, outside, fc),
+                                     unit is not None)
             for got_column, want_column in zip(got, want):
                 assert np.array_equal(got_column, want_column)
 
@@ -132,11 +132,14 @@ def test_root_pairs_hold_the_best_pair(seed):
     lams = bounds.coarse_grid(tree)
     q_plus, outside = tree.lagrangian(lams)
     for trial in range(20):
-        _, _, acc_c, acc_g = staircases(rng, 1, 30)
+        acc_offset, acc_length, acc_c, acc_g = staircases(rng, 1, 30)
         child_offset, child_length, child_c, child_g = staircases(rng, 2, 30)
-        child = slice(child_offset[1], child_offset[1] + child_length[1])
-        c = (acc_c[:, None] + child_c[None, child]).ravel() + 0.1
-        g = (acc_g[:, None] + child_g[None, child]).ravel() + 0.2
+        acc = Points(acc_offset, acc_length, acc_c, acc_g, *lattice_of(acc_c, 1.0))
+        child = Points(child_offset[1:], child_length[1:], child_c, child_g,
+                       *lattice_of(child_c, 1.0))
+        span = slice(child_offset[1], child_offset[1] + child_length[1])
+        c = (acc_c[:, None] + child_c[None, span]).ravel() + 0.1
+        g = (acc_g[:, None] + child_g[None, span]).ravel() + 0.2
         for form in ('rate', 'rel'):
             rate = form == 'rate'
             budget = float(rng.choice(c if rate else g)) if trial % 2 else float(
@@ -149,8 +152,7 @@ def test_root_pairs_hold_the_best_pair(seed):
             ties = np.flatnonzero(keys == keys.min())
             want = min(ties, key=lambda pair: (c[pair], -g[pair]) if rate
                        else (-g[pair], c[pair]))
-            got = pareto.best_root_pairs(objective, acc_c, acc_g, int(child_offset[1]),
-                                         int(child_length[1]), child_c, child_g, 0.1, 0.2)
+            got = pareto.best_root_pairs(objective, acc, child, 0.1, 0.2)
             segment, acc_point, child_point, got_c, got_g = got
             assert np.all(segment == 0)
             assert np.array_equal(got_c, acc_c[acc_point] + child_c[child_point])

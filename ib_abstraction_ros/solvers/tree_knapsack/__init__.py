@@ -141,10 +141,10 @@ coarse run, cost bin
     of most gain in each cost bin (an interval of cost of a fixed width).
 
 Modules: :mod:`.levels` (the level structure and the tables Q+, Out), :mod:`.bounds` (the
-objective, its bounds, the multiplier grids), :mod:`.pareto` (staircases and the merge),
-:mod:`.top` (top assignments), :mod:`.dp` (the level DP and the reconstruction),
-:mod:`.greedy` (the greedy ratio tree and its fractional bound), :mod:`.search`
-(:class:`TreeKnapsack`: the solve schedule, incumbents and threshold runs),
+objective, its bounds, the multiplier grids), :mod:`.points` (ragged frontier points),
+:mod:`.pareto` (staircases and the merge), :mod:`.top` (top assignments), :mod:`.dp` (the level
+DP and the reconstruction), :mod:`.greedy` (the greedy ratio tree and its fractional bound),
+:mod:`.search` (:class:`TreeKnapsack`: the solve schedule, incumbents and threshold runs),
 :mod:`.verification` (deeper top trees and the ladder's climb), :mod:`.ladder` (the
 verification's thresholds), :mod:`.workers` (tasks in forked worker processes),
 :mod:`.solutions` (candidate sets, their exact sums and the tie rule), :mod:`.inputs` (the

@@ -22,7 +22,8 @@ import numpy as np
 
 from .bounds import check_deadline, Objective
 from .levels import Tree
-from .pareto import best_root_pairs, merge_child, ragged_range, segment_sums
+from .pareto import best_root_pairs, merge_child, NodeValues, ragged_range, segment_sums
+from .points import Points
 from .top import TopAssignment
 
 # Passes that prune a finished level again at the values its own frontiers give.
@@ -222,22 +223,21 @@ def level_dp(objective: Objective, assignment: TopAssignment
             # The outside of a partial point: the node's outside and its unmerged children.
             outside = segment_sums(child_values, child_row, count)
             outside += node_outside
+            node = NodeValues(node_cost, node_gain, outside, forced_cost)
             for merged in range(most_children):
                 check_deadline(objective.deadline)
                 merging = np.flatnonzero(child_count > merged)
                 child = child_start[merging] + merged
                 outside[merging] -= child_values[child]
+                acc = Points(acc_offset, acc_length, acc_cost, acc_gain, acc_key, acc_shift)
+                child_points = Points(below.offset[child], below.length[child], below.cost,
+                                      below.gain, below.key, below.shift)
                 if depth == 0 and merged == most_children - 1:
                     segment, acc_point, child_point, c, g = best_root_pairs(
-                        objective, acc_cost, acc_gain, below.offset[child[0]],
-                        below.length[child[0]], below.cost, below.gain, node_cost[0],
-                        node_gain[0])
+                        objective, acc, child_points, node_cost[0], node_gain[0])
                 else:
                     segment, acc_point, child_point, c, g = merge_child(
-                        objective, merging, acc_offset[merging], acc_length[merging],
-                        acc_cost, acc_gain, acc_key, acc_shift, below.offset[child],
-                        below.length[child], below.cost, below.gain, below.key, below.shift,
-                        node_cost, node_gain, outside, forced_cost, by_key)
+                        objective, merging, acc.segments(merging), child_points, node, by_key)
                 new_length = np.bincount(segment, minlength=merging.size)
                 acc_offset = np.zeros(count, np.int64)
                 acc_offset[merging] = np.cumsum(new_length) - new_length

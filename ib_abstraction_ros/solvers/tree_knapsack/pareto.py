@@ -20,6 +20,7 @@ from typing import Iterator, NamedTuple
 import numpy as np
 
 from .bounds import check_deadline, Objective
+from .points import Points
 
 # Pairs of a merge's grid taken at once, and the most pairs a block has when they are made.
 _PAIR_CHUNK = 1 << 20
@@ -46,8 +47,59 @@ _LOW_MASK = (1 << _SEG_SHIFT) - 1
 
 # The blocks of a pair grid: segment, first and last + 1 row, first and last + 1 column.
 Blocks = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-# Merged points: segment, accumulated point, child point, cost and gain.
-MergedPoints = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class MergedPairs(NamedTuple):
+    """
+    The pairs a merge keeps, sorted by (segment, cost).
+
+    Attributes
+    ----------
+    segment : numpy.ndarray
+        Per pair, its segment: an index into the segments merged.
+    acc_point, child_point : numpy.ndarray
+        Per pair, its point of the accumulated frontier and of the child's.
+    cost, gain : numpy.ndarray
+        Per pair, the sums of its two points' cost and gain.
+
+    """
+
+    segment: np.ndarray
+    acc_point: np.ndarray
+    child_point: np.ndarray
+    cost: np.ndarray
+    gain: np.ndarray
+
+    def take(self, index: np.ndarray) -> 'MergedPairs':
+        """Return the pairs at index (an index array or a mask)."""
+        return MergedPairs(*(column[index] for column in self))
+
+    @staticmethod
+    def concat(parts: list['MergedPairs']) -> 'MergedPairs':
+        """Return the pairs of parts, one after another."""
+        return MergedPairs(*(np.concatenate(column) for column in zip(*parts)))
+
+
+class NodeValues(NamedTuple):
+    """
+    The node side of a merge, per node row of its level.
+
+    Attributes
+    ----------
+    cost, gain : numpy.ndarray
+        The node's own cost and gain, which its pairs do not count yet.
+    outside : numpy.ndarray
+        The outside value of its partial points, shape (rows, K): its outside and its
+        children not yet merged.
+    forced_cost : numpy.ndarray
+        Its forced cost.
+
+    """
+
+    cost: np.ndarray
+    gain: np.ndarray
+    outside: np.ndarray
+    forced_cost: np.ndarray
 
 
 def ragged_range(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -153,41 +205,33 @@ class Staircase:
                 & (gain > g))
 
 
-def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarray,
-                acc_length: np.ndarray, acc_cost: np.ndarray, acc_gain: np.ndarray,
-                acc_key: np.ndarray, acc_shift: np.ndarray, child_offset: np.ndarray,
-                child_length: np.ndarray, child_cost: np.ndarray, child_gain: np.ndarray,
-                child_key: np.ndarray, child_shift: np.ndarray, node_cost: np.ndarray,
-                node_gain: np.ndarray, outside: np.ndarray, forced_cost: np.ndarray,
-                by_key: bool) -> MergedPoints:
+def merge_child(objective: Objective, merging: np.ndarray, acc: Points, child: Points,
+                node: NodeValues, by_key: bool) -> MergedPairs:
     """
     Merge one child into the accumulated frontiers of the nodes merging: the kept pairs.
 
-    Returns segment, acc_point, child_point, c, g: the segment (index into merging), the
-    accumulated point and the child point of every kept pair, and its cost and gain without
-    the node itself, sorted by (segment, cost). A pair is kept if it is on its segment's
-    Pareto staircase and passes the bounds, and in a coarse run (``objective.cost_bin``) if
-    it is the best of its cost bin. The keys and shifts are the points' costs in lattice units,
-    rounded, and their offsets from them (``Tree.cost_key``, ``Tree.cost_shift``): with by_key,
-    a segment whose pairs fall on few slots is merged by key (:func:`key_grid`,
-    :func:`lattice_pairs`), the others block by block (:func:`block_pairs`). Equal pairs
-    resolve the same way in both: the first in row-major order wins.
+    acc and child hold a segment per node merging, node the values of every node row of the
+    level. Returns the accumulated point and the child point of every kept pair, its segment
+    (index into merging) and its cost and gain without the node itself, sorted by (segment,
+    cost). A pair is kept if it is on its segment's Pareto staircase and passes the bounds, and
+    in a coarse run (``objective.cost_bin``) if it is the best of its cost bin. With by_key, a
+    segment whose pairs fall on few slots of the points' keys and shifts is merged by key
+    (:func:`key_grid`, :func:`lattice_pairs`), the others block by block
+    (:func:`block_pairs`). Equal pairs resolve the same way in both: the first in row-major
+    order wins.
     """
     screen = None
     if objective.threshold is not None:
         lam = objective.lams[objective.screen]
-        own = (node_gain[merging] - lam * node_cost[merging]
-               + outside[merging, objective.screen])
+        own = (node.gain[merging] - lam * node.cost[merging]
+               + node.outside[merging, objective.screen])
         slack = 1e-10 * (objective.gain_scale + lam * objective.cost_scale)
         if objective.form == 'rate':
             floor = objective.threshold - lam * objective.budget - own - slack
         else:
             floor = objective.budget - lam * objective.threshold - own - slack
         screen = lam, floor
-    grid = None
-    if by_key:
-        grid = key_grid(acc_offset, acc_length, acc_key, acc_shift, child_offset, child_length,
-                        child_key, child_shift)
+    grid = key_grid(acc, child) if by_key else None
 
     def rows_screen(rows: np.ndarray) -> tuple[float, np.ndarray] | None:
         return None if screen is None else (screen[0], screen[1][rows])
@@ -195,42 +239,40 @@ def merge_child(objective: Objective, merging: np.ndarray, acc_offset: np.ndarra
     merged = []
     if grid is not None:
         keyed[grid.rows] = True
-        merged.append((grid.rows, lattice_pairs(
-            objective, rows_screen(grid.rows), grid, acc_offset[grid.rows],
-            acc_length[grid.rows], acc_cost, acc_gain, acc_key, child_offset[grid.rows],
-            child_length[grid.rows], child_cost, child_gain, child_key)))
+        merged.append((grid.rows, lattice_pairs(objective, rows_screen(grid.rows), grid,
+                                                acc.segments(grid.rows),
+                                                child.segments(grid.rows))))
     rows = np.flatnonzero(~keyed)
     if rows.size:
-        merged.append((rows, block_pairs(
-            objective, rows_screen(rows), acc_offset[rows], acc_length[rows], acc_cost,
-            acc_gain, child_offset[rows], child_length[rows], child_cost, child_gain)))
+        merged.append((rows, block_pairs(objective, rows_screen(rows), acc.segments(rows),
+                                         child.segments(rows))))
     parts = []
-    for rows, pairs in merged:
-        for segment, acc_point, child_point, c, g in pairs:
-            nodes = merging[rows[segment]]
-            selected = np.flatnonzero(objective.keep(c + node_cost[nodes], g + node_gain[nodes],
-                                                     outside, forced_cost, nodes))
+    for rows, staircases in merged:
+        for pairs in staircases:
+            nodes = merging[rows[pairs.segment]]
+            selected = np.flatnonzero(objective.keep(
+                pairs.cost + node.cost[nodes], pairs.gain + node.gain[nodes], node.outside,
+                node.forced_cost, nodes))
             if objective.cost_bin:
-                selected = selected[best_per_bin(segment[selected], c[selected],
+                selected = selected[best_per_bin(pairs.segment[selected], pairs.cost[selected],
                                                  objective.cost_bin)]
-            parts.append((rows[segment[selected]], acc_point[selected], child_point[selected],
-                          c[selected], g[selected]))
+            parts.append(MergedPairs(rows[pairs.segment[selected]], pairs.acc_point[selected],
+                                     pairs.child_point[selected], pairs.cost[selected],
+                                     pairs.gain[selected]))
     if not parts:
         empty = np.zeros(0, np.int64)
-        return empty, empty, empty, np.zeros(0), np.zeros(0)
-    segment, acc_point, child_point, c, g = (np.concatenate(column) for column in zip(*parts))
+        return MergedPairs(empty, empty, empty, np.zeros(0), np.zeros(0))
+    pairs = MergedPairs.concat(parts)
     if len(parts) > 1:
         # Each part is sorted by (segment, cost); a segment whose rows were split over parts is
         # a staircase again only once merged.
-        part = np.repeat(np.arange(len(parts)), [column[0].size for column in parts])
-        selected = np.argsort(segment, kind='stable')
-        if np.any((segment[selected][1:] == segment[selected][:-1])
+        part = np.repeat(np.arange(len(parts)), [each.segment.size for each in parts])
+        selected = np.argsort(pairs.segment, kind='stable')
+        if np.any((pairs.segment[selected][1:] == pairs.segment[selected][:-1])
                   & (part[selected][1:] != part[selected][:-1])):
-            selected = segment_pareto(segment, c, g)
-        segment, acc_point, child_point, c, g = (segment[selected], acc_point[selected],
-                                                 child_point[selected], c[selected],
-                                                 g[selected])
-    return segment, acc_point, child_point, c, g
+            selected = segment_pareto(pairs.segment, pairs.cost, pairs.gain)
+        pairs = pairs.take(selected)
+    return pairs
 
 
 class FrontierKeys(NamedTuple):
@@ -286,23 +328,23 @@ class KeyGrid(NamedTuple):
     child_class: np.ndarray
 
 
-def frontier_keys(offset: np.ndarray, length: np.ndarray, key: np.ndarray,
-                  shift: np.ndarray) -> FrontierKeys:
+def frontier_keys(points: Points) -> FrontierKeys:
     """
-    Return the keys of the (non-empty) segments of a frontier.
+    Return the keys of the (non-empty) segments of points.
 
     Points of one shift (an offset class) whose keys are equal have costs equal but for
     rounding (of the costs, and of the nodes' shifts: :func:`.levels.cost_lattice`), and in a
     segment of one class the keys rise with the costs.
     """
-    points = ragged_range(offset, length)
-    keys, shifts = key[points], shift[points]
+    length = points.length
+    index = ragged_range(points.offset, length)
+    keys, shifts = points.key[index], points.shift[index]
     starts = np.cumsum(length) - length
     ends = starts + length - 1
     changes = np.concatenate(([0], np.cumsum(shifts[1:] != shifts[:-1])))
     first, last = keys[starts], keys[ends]
-    classes = np.ones(offset.size, np.int64)
-    point_class = np.zeros(key.size, np.int32)
+    classes = np.ones(length.size, np.int64)
+    point_class = np.zeros(points.key.size, np.int32)
     varied = np.flatnonzero(changes[ends] != changes[starts])
     if varied.size:
         inside = ragged_range(starts[varied], length[varied])
@@ -315,53 +357,52 @@ def frontier_keys(offset: np.ndarray, length: np.ndarray, key: np.ndarray,
         new = np.r_[True, (segment[1:] != segment[:-1]) | (ordered[1:] != ordered[:-1])]
         counts = np.bincount(segment, weights=new, minlength=varied.size).astype(np.int64)
         classes[varied] = counts
-        point_class[points[inside[order]]] = (np.cumsum(new) - 1
-                                              - (np.cumsum(counts) - counts)[segment])
+        point_class[index[inside[order]]] = (np.cumsum(new) - 1
+                                             - (np.cumsum(counts) - counts)[segment])
     return FrontierKeys(first, last, classes, point_class)
 
 
-def key_grid(acc_offset: np.ndarray, acc_length: np.ndarray, acc_key: np.ndarray,
-             acc_shift: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
-             child_key: np.ndarray, child_shift: np.ndarray) -> KeyGrid | None:
+def key_grid(acc: Points, child: Points) -> KeyGrid | None:
     """
-    Return the slots of the segments to merge by key, None if there are none.
+    Return the slots of the segments of the two frontiers to merge by key, None if none.
 
     A segment's pairs fall on the slots of its class pairs and keys; it is merged by key if its
     points have keys, its slots are at most _LATTICE_SPREAD per pair and _LATTICE_PAIRS[1] in
     all, its pairs within _LATTICE_PAIRS, and those of the segments merged by key at least
     _LATTICE_LEAST.
     """
-    pairs = acc_length * child_length
+    pairs = acc.length * child.length
     least, most = _LATTICE_PAIRS
     rows = np.flatnonzero((pairs >= max(least, 1)) & (pairs <= most))
     if pairs[rows].sum() < _LATTICE_LEAST:
         return None
     # Segments with a point that has no key (NaN) go by blocks.
-    keyless_acc = np.concatenate(([0], np.cumsum(np.isnan(acc_key))))
-    keyless_child = np.concatenate(([0], np.cumsum(np.isnan(child_key))))
-    acc_end, child_end = acc_offset + acc_length, child_offset + child_length
-    rows = rows[(keyless_acc[acc_end[rows]] == keyless_acc[acc_offset[rows]])
-                & (keyless_child[child_end[rows]] == keyless_child[child_offset[rows]])]
+    keyless_acc = np.concatenate(([0], np.cumsum(np.isnan(acc.key))))
+    keyless_child = np.concatenate(([0], np.cumsum(np.isnan(child.key))))
+    acc_end, child_end = acc.offset + acc.length, child.offset + child.length
+    rows = rows[(keyless_acc[acc_end[rows]] == keyless_acc[acc.offset[rows]])
+                & (keyless_child[child_end[rows]] == keyless_child[child.offset[rows]])]
     if pairs[rows].sum() < _LATTICE_LEAST:
         return None
-    acc = frontier_keys(acc_offset[rows], acc_length[rows], acc_key, acc_shift)
-    child = frontier_keys(child_offset[rows], child_length[rows], child_key, child_shift)
-    span = (acc.last - acc.first + child.last - child.first + 1).astype(np.int64)
-    classes = acc.classes * child.classes
+    acc_keys = frontier_keys(acc.segments(rows))
+    child_keys = frontier_keys(child.segments(rows))
+    span = (acc_keys.last - acc_keys.first + child_keys.last - child_keys.first
+            + 1).astype(np.int64)
+    classes = acc_keys.classes * child_keys.classes
     by_key = classes * span <= np.minimum(_LATTICE_SPREAD * pairs[rows], most)
     if by_key.sum() == 0 or pairs[rows[by_key]].sum() < _LATTICE_LEAST:
         return None
-    return KeyGrid(rows[by_key], acc.first[by_key], child.first[by_key], span[by_key],
-                   child.classes[by_key], classes[by_key], acc.point_class, child.point_class)
+    return KeyGrid(rows[by_key], acc_keys.first[by_key], child_keys.first[by_key],
+                   span[by_key], child_keys.classes[by_key], classes[by_key],
+                   acc_keys.point_class, child_keys.point_class)
 
 
 def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
-                  grid: KeyGrid, acc_offset: np.ndarray, acc_length: np.ndarray,
-                  acc_cost: np.ndarray, acc_gain: np.ndarray, acc_key: np.ndarray,
-                  child_offset: np.ndarray, child_length: np.ndarray, child_cost: np.ndarray,
-                  child_gain: np.ndarray, child_key: np.ndarray) -> Iterator[MergedPoints]:
+                  grid: KeyGrid, acc: Points, child: Points) -> Iterator[MergedPairs]:
     """
     Yield the staircases of every pair of the segments of grid, merged by cost key.
+
+    acc and child hold the segments of grid.rows, in that order.
 
     A segment's pairs fall on its slots (:class:`KeyGrid`). Every pair is made, in row-major
     order, and each slot keeps the pair of most gain, the first among equals: the slots filled
@@ -369,16 +410,16 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
     segments go in groups of about _PAIR_CHUNK pairs and slots.
     """
     # Pair-sized arrays in 32 bits: a group holds under 2^31 pairs, slots and points.
-    acc_keys = np.nan_to_num(acc_key).astype(np.int32)
-    child_keys = np.nan_to_num(child_key).astype(np.int32)
+    acc_keys = np.nan_to_num(acc.key).astype(np.int32)
+    child_keys = np.nan_to_num(child.key).astype(np.int32)
     slots = grid.classes * grid.span
-    group = np.cumsum(slots + acc_length * child_length) // _PAIR_CHUNK
-    for members in np.split(np.arange(acc_offset.size), np.flatnonzero(np.diff(group)) + 1):
+    group = np.cumsum(slots + acc.length * child.length) // _PAIR_CHUNK
+    for members in np.split(np.arange(acc.offset.size), np.flatnonzero(np.diff(group)) + 1):
         check_deadline(objective.deadline)
         base = np.cumsum(slots[members]) - slots[members]
-        rows = ragged_range(acc_offset[members], acc_length[members])
-        row_segment = np.repeat(np.arange(members.size), acc_length[members])
-        width = child_length[members][row_segment]
+        rows = ragged_range(acc.offset[members], acc.length[members])
+        row_segment = np.repeat(np.arange(members.size), acc.length[members])
+        width = child.length[members][row_segment]
         row_start = np.cumsum(width) - width
         # Row by row, the pairs of each accumulated point with every child point.
         row_slot = ((base - grid.acc_first[members] - grid.child_first[members])[row_segment]
@@ -387,7 +428,7 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         if shifted:
             class_stride = grid.span[members] * grid.child_classes[members]
             row_slot += (grid.acc_class[rows] * class_stride[row_segment]).astype(np.int32)
-        child_point = np.repeat((child_offset[members][row_segment] - row_start)
+        child_point = np.repeat((child.offset[members][row_segment] - row_start)
                                 .astype(np.int32), width)
         child_point += np.arange(child_point.size, dtype=np.int32)
         slot = np.repeat(row_slot, width)
@@ -395,8 +436,8 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         if shifted:
             slot += grid.child_class[child_point] * np.repeat(
                 grid.span[members][row_segment].astype(np.int32), width)
-        pair_gain = np.repeat(acc_gain[rows], width)
-        pair_gain += child_gain[child_point]
+        pair_gain = np.repeat(acc.gain[rows], width)
+        pair_gain += child.gain[child_point]
         best = np.full(int(base[-1] + slots[members[-1]]), -np.inf)
         np.maximum.at(best, slot, pair_gain)
         top = np.flatnonzero(pair_gain == best[slot])
@@ -410,7 +451,7 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         acc_point = rows[row]
         segment = members[row_segment[row]]
         child_point = child_point[pair].astype(np.int64)
-        c = acc_cost[acc_point] + child_cost[child_point]
+        c = acc.cost[acc_point] + child.cost[child_point]
         g = pair_gain[pair]
         if shifted:
             selected = segment_pareto(segment, c, g)
@@ -423,25 +464,23 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         if screen is not None:
             lam, floor = screen
             selected = selected[g[selected] - lam * c[selected] >= floor[segment[selected]]]
-        yield (segment[selected], acc_point[selected], child_point[selected], c[selected],
-               g[selected])
+        yield MergedPairs(segment, acc_point, child_point, c, g).take(selected)
 
 
-def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
-                acc_offset: np.ndarray, acc_length: np.ndarray, acc_cost: np.ndarray,
-                acc_gain: np.ndarray, child_offset: np.ndarray, child_length: np.ndarray,
-                child_cost: np.ndarray, child_gain: np.ndarray) -> Iterator[MergedPoints]:
+def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None, acc: Points,
+                child: Points) -> Iterator[MergedPairs]:
     """
     Yield the staircases of the pairs of the segments, block by block, in groups of rows.
 
-    Both frontiers of a segment are sorted by cost, with gains non-decreasing, so a block of
-    rows i0:i1 by columns j0:j1 of the pair grid costs at least ``c_a[i0] + c_b[j0]`` and gains
-    at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in four, and a block is dropped when
-    a pair already made beats that corner (its corners are the pairs made), or when, with a
-    screen, the corner misses the bound of one multiplier, linear in the pair. Pairs are
-    made only in the blocks of at most _LEAF_PAIRS that remain, so the work follows the
-    staircase rather than the grid. Rows are taken in groups of at most about _PAIR_CHUNK
-    pairs, so memory stays bounded and the deadline is checked between them.
+    acc and child hold the two frontiers of each segment. Both are sorted by cost, with gains
+    non-decreasing, so a block of rows i0:i1 by columns j0:j1 of the pair grid costs at least
+    ``c_a[i0] + c_b[j0]`` and gains at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in
+    four, and a block is dropped when a pair already made beats that corner (its corners are
+    the pairs made), or when, with a screen, the corner misses the bound of one multiplier,
+    linear in the pair. Pairs are made only in the blocks of at most _LEAF_PAIRS that remain,
+    so the work follows the staircase rather than the grid. Rows are taken in groups of at
+    most about _PAIR_CHUNK pairs, so memory stays bounded and the deadline is checked between
+    them.
     """
     made = Staircase()
 
@@ -450,9 +489,9 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         if screen is not None:
             kept &= g - screen[0] * c >= screen[1][segment]
         return kept
-    row_start = np.cumsum(acc_length) - acc_length
-    acc_segment = np.repeat(np.arange(acc_length.size), acc_length)
-    ends = np.cumsum(child_length[acc_segment])
+    row_start = np.cumsum(acc.length) - acc.length
+    acc_segment = np.repeat(np.arange(acc.length.size), acc.length)
+    ends = np.cumsum(child.length[acc_segment])
     cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
                                            _PAIR_CHUNK), side='right')
     for low, high in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [acc_segment.size]))):
@@ -460,11 +499,11 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         if high <= low:
             continue
         segment = np.unique(acc_segment[low:high])
-        segment = segment[child_length[segment] > 0]
+        segment = segment[child.length[segment] > 0]
         made.rebase(int(acc_segment[low]))
         blocks = (segment, np.maximum(low - row_start[segment], 0),
-                  np.minimum(high - row_start[segment], acc_length[segment]),
-                  np.zeros(segment.size, np.int64), child_length[segment].astype(np.int64))
+                  np.minimum(high - row_start[segment], acc.length[segment]),
+                  np.zeros(segment.size, np.int64), child.length[segment].astype(np.int64))
         leaves = []
         if int(np.sum((blocks[2] - blocks[1]) * blocks[4])) <= _DIRECT_PAIRS:
             leaves, blocks = [blocks], ()
@@ -475,17 +514,17 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
             leaves.append(tuple(column[leaf] for column in blocks))
             blocks = split_blocks(*(column[~leaf] for column in blocks))
             segment, row_lo, row_hi, col_lo, col_hi = blocks
-            acc_first = acc_offset[segment] + row_lo
-            acc_last = acc_offset[segment] + row_hi - 1
-            child_first = child_offset[segment] + col_lo
-            child_last = child_offset[segment] + col_hi - 1
+            acc_first = acc.offset[segment] + row_lo
+            acc_last = acc.offset[segment] + row_hi - 1
+            child_first = child.offset[segment] + col_lo
+            child_last = child.offset[segment] + col_hi - 1
             made.add(np.concatenate((segment, segment)),
-                     np.concatenate((acc_cost[acc_first] + child_cost[child_last],
-                                     acc_cost[acc_last] + child_cost[child_first])),
-                     np.concatenate((acc_gain[acc_first] + child_gain[child_last],
-                                     acc_gain[acc_last] + child_gain[child_first])))
-            alive = passes(segment, acc_cost[acc_first] + child_cost[child_first],
-                           acc_gain[acc_last] + child_gain[child_last])
+                     np.concatenate((acc.cost[acc_first] + child.cost[child_last],
+                                     acc.cost[acc_last] + child.cost[child_first])),
+                     np.concatenate((acc.gain[acc_first] + child.gain[child_last],
+                                     acc.gain[acc_last] + child.gain[child_first])))
+            alive = passes(segment, acc.cost[acc_first] + child.cost[child_first],
+                           acc.gain[acc_last] + child.gain[child_last])
             blocks = tuple(column[alive] for column in blocks)
         if not leaves:
             continue
@@ -496,55 +535,53 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
         block = np.repeat(np.arange(segment.size), size)
         in_block = np.arange(block.size) - np.repeat(np.cumsum(size) - size, size)
         pair_segment = segment[block]
-        acc_point = acc_offset[pair_segment] + row_lo[block] + in_block // width[block]
+        acc_point = acc.offset[pair_segment] + row_lo[block] + in_block // width[block]
         child_column = col_lo[block] + in_block % width[block]
-        child_point = child_offset[pair_segment] + child_column
-        c = acc_cost[acc_point] + child_cost[child_point]
-        g = acc_gain[acc_point] + child_gain[child_point]
+        child_point = child.offset[pair_segment] + child_column
+        c = acc.cost[acc_point] + child.cost[child_point]
+        g = acc.gain[acc_point] + child.gain[child_point]
         # Row-major order, as if every pair were made: equal pairs resolve the same way.
         selected = np.flatnonzero(passes(pair_segment, c, g))
-        selected = selected[np.argsort(acc_point[selected] * (int(child_length.max()) + 1)
+        selected = selected[np.argsort(acc_point[selected] * (int(child.length.max()) + 1)
                                        + child_column[selected], kind='stable')]
         selected = selected[segment_pareto(pair_segment[selected], c[selected], g[selected])]
-        yield (pair_segment[selected], acc_point[selected], child_point[selected], c[selected],
-               g[selected])
+        yield MergedPairs(pair_segment, acc_point, child_point, c, g).take(selected)
 
 
-def best_root_pairs(objective: Objective, acc_cost: np.ndarray, acc_gain: np.ndarray,
-                    child_offset: int, child_length: int, child_cost: np.ndarray,
-                    child_gain: np.ndarray, node_cost: float, node_gain: float
-                    ) -> MergedPoints:
+def best_root_pairs(objective: Objective, acc: Points, child: Points, node_cost: float,
+                    node_gain: float) -> MergedPairs:
     """
     Merge the root's last child: only the best pairs, as merge_child returns them.
 
+    acc and child hold one segment each: acc all its points, child the root's last child.
     Nothing is left outside, so a root point is only worth its objective. The child's points
     are sorted by cost with gains non-decreasing, so for each accumulated point the
     _ROOT_PAIRS cheapest children that reach the gain floor (relevance), or the
     _ROOT_PAIRS best that fit the cost cap (rate), hold its best pairs and their tie breaks,
     the rest being worse and kept only as the rounding fallbacks of the reconstruction.
     """
-    child = slice(child_offset, child_offset + child_length)
+    child_offset, child_length = child.offset[0], child.length[0]
+    span = slice(child_offset, child_offset + child_length)
     if objective.form == 'rate':
-        last = np.searchsorted(child_cost[child], objective.cost_cap - node_cost - acc_cost,
+        last = np.searchsorted(child.cost[span], objective.cost_cap - node_cost - acc.cost,
                                side='right') - 1
         columns = last[:, None] - np.arange(_ROOT_PAIRS)[None, :]
         fits = columns >= 0
     else:
-        first = np.searchsorted(child_gain[child], objective.gain_floor - node_gain - acc_gain,
+        first = np.searchsorted(child.gain[span], objective.gain_floor - node_gain - acc.gain,
                                 side='left')
         columns = first[:, None] + np.arange(_ROOT_PAIRS)[None, :]
         fits = columns < child_length
     acc_point, column = np.nonzero(fits)
     child_point = child_offset + columns[acc_point, column]
-    c = acc_cost[acc_point] + child_cost[child_point]
-    g = acc_gain[acc_point] + child_gain[child_point]
+    c = acc.cost[acc_point] + child.cost[child_point]
+    g = acc.gain[acc_point] + child.gain[child_point]
     segment = np.zeros(acc_point.size, np.int64)
     selected = segment_pareto(segment, c, g)
     selected = selected[objective.keep(c[selected] + node_cost, g[selected] + node_gain,
                                        np.zeros((1, objective.lams.size)), np.zeros(1),
                                        segment[selected])]
-    return (segment[selected], acc_point[selected], child_point[selected], c[selected],
-            g[selected])
+    return MergedPairs(segment, acc_point, child_point, c, g).take(selected)
 
 
 def best_per_bin(segment: np.ndarray, c: np.ndarray, width: float) -> np.ndarray:
