@@ -15,14 +15,15 @@
 
 """The level DP of a top assignment, and the reconstruction of its chosen set."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
 
 from .bounds import check_deadline, Objective
 from .levels import Tree
-from .pareto import best_root_pairs, merge_child, NodeValues, ragged_range, segment_sums
+from .pareto import (best_root_pairs, merge_child, MergedPairs, NodeValues, ragged_range,
+                     segment_sums)
 from .points import Points
 from .top import TopAssignment
 
@@ -43,33 +44,57 @@ class PointLinks:
 
 @dataclass(frozen=True, slots=True)
 class MergeRound:
-    """The points of one merge round of a level, ragged per node, and their back-pointers."""
+    """The points of one merge round of a level, a segment per node, and their back-pointers."""
 
     links: PointLinks
-    offset: np.ndarray
-    length: np.ndarray
-    cost: np.ndarray
-    gain: np.ndarray
-    key: np.ndarray
-    shift: np.ndarray
+    points: Points
 
 
 @dataclass(frozen=True, slots=True)
 class LevelFrontier:
-    """
-    The frontiers of the active nodes of a level, ragged per node and sorted by cost.
-
-    key and shift are each point's cost in lattice units, rounded, and its offset from it: the
-    sums of its nodes' ``Tree.cost_key`` and ``Tree.cost_shift``.
-    """
+    """The frontiers of the active nodes of a level, a segment per node, sorted by cost."""
 
     nodes: np.ndarray
-    offset: np.ndarray
-    length: np.ndarray
+    points: Points
+
+
+@dataclass(frozen=True, slots=True)
+class Candidates:
+    """
+    The candidate points of a level's frontiers, one entry per point.
+
+    Attributes
+    ----------
+    node : numpy.ndarray
+        Its node's row in the level.
+    source : numpy.ndarray
+        Its point in the round of its node's last child, -1 if none.
+    empty : numpy.ndarray
+        Whether it is the empty point (the node not chosen).
+    cost, gain, key, shift : numpy.ndarray
+        As those of :class:`.points.Points`.
+
+    """
+
+    node: np.ndarray
+    source: np.ndarray
+    empty: np.ndarray
     cost: np.ndarray
     gain: np.ndarray
     key: np.ndarray
     shift: np.ndarray
+
+    def take(self, index: np.ndarray) -> 'Candidates':
+        """Return the points at index (an index array or a mask)."""
+        return Candidates(self.node[index], self.source[index], self.empty[index],
+                          self.cost[index], self.gain[index], self.key[index],
+                          self.shift[index])
+
+    @staticmethod
+    def concat(parts: list['Candidates']) -> 'Candidates':
+        """Return the points of parts, one after another."""
+        return Candidates(*(np.concatenate([getattr(part, field.name) for part in parts])
+                            for field in fields(Candidates)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,169 +184,246 @@ class TightenedValues:
         return outside, above
 
 
+class LevelNodes(NamedTuple):
+    """
+    The node side of a level's merges and candidates, per node row.
+
+    Attributes
+    ----------
+    nodes : numpy.ndarray
+        The active nodes of the level.
+    cost, gain, key, shift : numpy.ndarray
+        Their own cost, gain, cost key and shift.
+    outside : numpy.ndarray
+        Their outside values, shape (nodes, K): Out, or Out' once the level below tightened it.
+    forced_cost, forced : numpy.ndarray
+        Their forced cost, and whether they are forced.
+    child_row : numpy.ndarray
+        Per active node of the level below, its parent's row.
+    child_count, child_start : numpy.ndarray
+        Their active children, and the row of the first in the level below.
+
+    """
+
+    nodes: np.ndarray
+    cost: np.ndarray
+    gain: np.ndarray
+    key: np.ndarray
+    shift: np.ndarray
+    outside: np.ndarray
+    forced_cost: np.ndarray
+    forced: np.ndarray
+    child_row: np.ndarray
+    child_count: np.ndarray
+    child_start: np.ndarray
+
+
+class PrunedLevel(NamedTuple):
+    """
+    A finished level: its frontiers and what the level above takes from it.
+
+    Attributes
+    ----------
+    frontier : LevelFrontier
+        The frontiers of its nodes.
+    candidates : Candidates
+        Their points, for the trace.
+    values : numpy.ndarray or None
+        The frontier values V of its nodes if it tightened the values, shape (nodes, K).
+    outside_above : numpy.ndarray or None
+        Then Out' of the level above, shape (nodes above, K).
+
+    """
+
+    frontier: LevelFrontier
+    candidates: Candidates
+    values: np.ndarray | None
+    outside_above: np.ndarray | None
+
+
 def frontier_values(objective: Objective, frontier: LevelFrontier) -> np.ndarray:
     """Return V: the best g - lam c of each node's frontier points, shape (nodes, K)."""
-    values = np.multiply(frontier.cost[:, None], -objective.lams[None, :])
-    values += frontier.gain[:, None]
-    return np.maximum.reduceat(values, frontier.offset, axis=0)
+    values = np.multiply(frontier.points.cost[:, None], -objective.lams[None, :])
+    values += frontier.points.gain[:, None]
+    return np.maximum.reduceat(values, frontier.points.offset, axis=0)
+
+
+def level_nodes(tree: Tree, assignment: TopAssignment, levels: list[ActiveLevel], depth: int,
+                below: PrunedLevel | None) -> LevelNodes:
+    """Return the node side of the level at depth; below is the level below, if any."""
+    nodes = levels[depth].nodes
+    count = nodes.size
+    if below is not None:
+        child_row = levels[depth + 1].parent_row
+        child_count = np.bincount(child_row, minlength=count)
+        child_start = np.cumsum(child_count) - child_count
+    else:
+        child_row = np.zeros(0, np.int64)
+        child_count = np.zeros(count, np.int64)
+        child_start = np.zeros(count, np.int64)
+    outside = (assignment.outside(nodes) if below is None or below.outside_above is None
+               else below.outside_above)
+    return LevelNodes(nodes, tree.cost[nodes], tree.gain[nodes], tree.cost_key[nodes],
+                      tree.cost_shift[nodes], outside, assignment.forced_cost(nodes),
+                      assignment.forced[nodes], child_row, child_count, child_start)
+
+
+def merge_children(objective: Objective, assignment: TopAssignment, level: LevelNodes,
+                   below: PrunedLevel | None, root: bool) -> list[MergeRound]:
+    """
+    Return the merge rounds of a level: round r merges the child r of each node into its points.
+
+    The outside of a partial point counts the node's outside and its children not yet merged.
+    The root's last merge makes only its best pairs (:func:`.pareto.best_root_pairs`).
+    """
+    count = level.nodes.size
+    most_children = int(level.child_count.max())
+    if not most_children:
+        return []
+    frontier = below.frontier
+    child_values = (assignment.values(frontier.nodes) if below.values is None
+                    else below.values)
+    outside = segment_sums(child_values, level.child_row, count)
+    outside += level.outside
+    node = NodeValues(level.cost, level.gain, outside, level.forced_cost)
+    acc = Points(np.arange(count, dtype=np.int64), np.ones(count, np.int64), np.zeros(count),
+                 np.zeros(count), np.zeros(count), np.zeros(count, np.int64))
+    rounds = []
+    for merged in range(most_children):
+        check_deadline(objective.deadline)
+        merging = np.flatnonzero(level.child_count > merged)
+        child_rows = level.child_start[merging] + merged
+        outside[merging] -= child_values[child_rows]     # node.outside: in place, per round
+        child = frontier.points.segments(child_rows)
+        if root and merged == most_children - 1:
+            pairs = best_root_pairs(objective, acc, child, level.cost[0], level.gain[0])
+        else:
+            pairs = merge_child(objective, merging, acc.segments(merging), child, node,
+                                objective.merges_by_key)
+        acc = merged_points(acc, frontier.points, pairs, merging)
+        rounds.append(MergeRound(PointLinks(pairs.acc_point, pairs.child_point), acc))
+    return rounds
+
+
+def merged_points(acc: Points, child: Points, pairs: MergedPairs,
+                  merging: np.ndarray) -> Points:
+    """Return the accumulated points after a merge: the pairs, a segment per node."""
+    new_length = np.bincount(pairs.segment, minlength=merging.size)
+    offset = np.zeros(acc.offset.size, np.int64)
+    offset[merging] = np.cumsum(new_length) - new_length
+    length = np.zeros(acc.offset.size, np.int64)
+    length[merging] = new_length
+    return Points(offset, length, pairs.cost, pairs.gain,
+                  acc.key[pairs.acc_point] + child.key[pairs.child_point],
+                  acc.shift[pairs.acc_point] + child.shift[pairs.child_point])
+
+
+def level_candidates(objective: Objective, level: LevelNodes, rounds: list[MergeRound]
+                     ) -> tuple[Candidates, np.ndarray]:
+    """
+    Return the candidate points of a level, sorted by node, and which pass the bounds so far.
+
+    A node with j children takes the points of round j - 1, a leaf (0, 0), the node's own cost,
+    gain, key and shift added; the empty points of the free nodes come first.
+    """
+    def zero_points(nodes: np.ndarray, empty: bool) -> Candidates:
+        return Candidates(nodes, np.full(nodes.size, -1, np.int64), np.full(nodes.size, empty),
+                          np.zeros(nodes.size), np.zeros(nodes.size), np.zeros(nodes.size),
+                          np.zeros(nodes.size, np.int64))
+    parts = [zero_points(np.flatnonzero(~level.forced), True),
+             zero_points(np.flatnonzero(level.child_count == 0), False)]
+    for children in range(1, len(rounds) + 1):
+        parents = np.flatnonzero(level.child_count == children)
+        if parents.size == 0:
+            continue
+        last = rounds[children - 1].points
+        points = ragged_range(last.offset[parents], last.length[parents])
+        parts.append(Candidates(np.repeat(parents, last.length[parents]), points,
+                                np.zeros(points.size, bool), last.cost[points],
+                                last.gain[points], last.key[points], last.shift[points]))
+    candidates = Candidates.concat(parts)
+    # The points that take their node add its own values, in place (concat made new arrays).
+    taken = ~candidates.empty
+    nodes = candidates.node[taken]
+    candidates.cost[taken] += level.cost[nodes]
+    candidates.gain[taken] += level.gain[nodes]
+    candidates.key[taken] += level.key[nodes]
+    candidates.shift[taken] += level.shift[nodes]
+    kept = np.ones(candidates.node.size, bool)
+    kept[taken] = (objective.keep(candidates.cost[taken], candidates.gain[taken],
+                                  level.outside, level.forced_cost, nodes)
+                   & ((candidates.gain[taken] > 0) | level.forced[nodes]))
+    order = np.argsort(candidates.node, kind='stable')
+    return candidates.take(order), kept[order]
+
+
+def prune_level(objective: Objective, tightened: TightenedValues | None, depth: int,
+                level: LevelNodes, candidates: Candidates, kept: np.ndarray
+                ) -> PrunedLevel | None:
+    """
+    Return the frontiers of a level: its candidates kept, None if a forced node lost them all.
+
+    Pass 0 keeps the points that pass the bounds so far. With a threshold and more than
+    _TIGHTEN_POINTS points per node, each next pass keeps those that pass the values tightened
+    by this level's frontiers (:class:`TightenedValues`; stale values stay valid bounds), and
+    the level above is pruned at them.
+    """
+    count = level.nodes.size
+    frontier = values = outside_above = None
+    tighten = tightened is not None and kept.sum() > _TIGHTEN_POINTS * count
+    for prune_pass in range(_PRUNE_PASSES + 1 if tighten else 1):
+        if prune_pass:
+            values = frontier_values(objective, frontier)
+            outside_here, outside_above = tightened.outside(depth, values)
+            kept = candidates.empty | objective.keep(candidates.cost, candidates.gain,
+                                                     outside_here, level.forced_cost,
+                                                     candidates.node)
+            if kept.all():
+                break
+        candidates = candidates.take(kept)
+        length = np.bincount(candidates.node, minlength=count).astype(np.int64)
+        if (length == 0).any():
+            return None
+        frontier = LevelFrontier(level.nodes, Points(np.cumsum(length) - length, length,
+                                                     candidates.cost, candidates.gain,
+                                                     candidates.key, candidates.shift))
+    return PrunedLevel(frontier, candidates, values, outside_above)
 
 
 def level_dp(objective: Objective, assignment: TopAssignment
              ) -> tuple[np.ndarray, np.ndarray, list[LevelTrace | None]] | None:
     """
-    Run the exact pruned Pareto DP of a top assignment.
+    Run the exact pruned Pareto DP of a top assignment, a level at a time from the bottom.
 
-    With a threshold, each finished level whose frontiers hold more than
-    _TIGHTEN_POINTS points per node tightens the values above it (:class:`TightenedValues`):
-    its frontiers are pruned again at them, and the next level is pruned at them. The root's
-    last merge makes only its best pairs (:func:`best_root_pairs`).
-    Returns (cost, gain, traces), the root frontier and the back-pointers of every level, or
-    None if nothing survives.
+    Each level merges its nodes' children (:func:`merge_children`), makes its candidate
+    points (:func:`level_candidates`) and prunes them (:func:`prune_level`): with a
+    threshold, a finished level whose frontiers hold more than _TIGHTEN_POINTS points per
+    node tightens the values above it (:class:`TightenedValues`). Returns (cost, gain,
+    traces), the root frontier and the back-pointers of every level, or None if nothing
+    survives.
     """
     tree = objective.tree
-    cost, gain = tree.cost, tree.gain
-    cost_key, cost_shift = tree.cost_key, tree.cost_shift
-    by_key = objective.merges_by_key
-    forced = assignment.forced
     levels = active_levels(tree, assignment.active)
     tightened = (TightenedValues(objective, assignment, levels)
                  if objective.threshold is not None else None)
     traces = [None] * tree.level_count
-    below = below_values = above_outside = None
+    below = None
     for depth in range(tree.level_count - 1, -1, -1):
         check_deadline(objective.deadline)
-        nodes = levels[depth].nodes
-        count = nodes.size
-        if count == 0:
+        if levels[depth].nodes.size == 0:
             if depth == 0:
                 return None
-            traces[depth] = None
             continue
-        node_cost, node_gain, node_key = cost[nodes], gain[nodes], cost_key[nodes]
-        node_shift = cost_shift[nodes]
-        node_outside = assignment.outside(nodes) if above_outside is None else above_outside
-        forced_cost = assignment.forced_cost(nodes)
-        is_forced = forced[nodes]
-        if below is not None:
-            child_row = levels[depth + 1].parent_row
-            child_count = np.bincount(child_row, minlength=count)
-            child_start = np.cumsum(child_count) - child_count
-            child_values = (assignment.values(below.nodes) if below_values is None
-                            else below_values)
-        else:
-            child_count = np.zeros(count, np.int64)
-            child_start = np.zeros(count, np.int64)
-        most_children = int(child_count.max())
-        rounds = []
-        acc_offset = np.arange(count, dtype=np.int64)
-        acc_length = np.ones(count, np.int64)
-        acc_cost = np.zeros(count)
-        acc_gain = np.zeros(count)
-        acc_key = np.zeros(count)
-        acc_shift = np.zeros(count, np.int64)
-        if most_children:
-            # The outside of a partial point: the node's outside and its unmerged children.
-            outside = segment_sums(child_values, child_row, count)
-            outside += node_outside
-            node = NodeValues(node_cost, node_gain, outside, forced_cost)
-            for merged in range(most_children):
-                check_deadline(objective.deadline)
-                merging = np.flatnonzero(child_count > merged)
-                child = child_start[merging] + merged
-                outside[merging] -= child_values[child]
-                acc = Points(acc_offset, acc_length, acc_cost, acc_gain, acc_key, acc_shift)
-                child_points = Points(below.offset[child], below.length[child], below.cost,
-                                      below.gain, below.key, below.shift)
-                if depth == 0 and merged == most_children - 1:
-                    segment, acc_point, child_point, c, g = best_root_pairs(
-                        objective, acc, child_points, node_cost[0], node_gain[0])
-                else:
-                    segment, acc_point, child_point, c, g = merge_child(
-                        objective, merging, acc.segments(merging), child_points, node, by_key)
-                new_length = np.bincount(segment, minlength=merging.size)
-                acc_offset = np.zeros(count, np.int64)
-                acc_offset[merging] = np.cumsum(new_length) - new_length
-                acc_length = np.zeros(count, np.int64)
-                acc_length[merging] = new_length
-                acc_cost, acc_gain = c, g
-                acc_key = acc_key[acc_point] + below.key[child_point]
-                acc_shift = acc_shift[acc_point] + below.shift[child_point]
-                rounds.append(MergeRound(PointLinks(acc_point, child_point), acc_offset,
-                                         acc_length, acc_cost, acc_gain, acc_key, acc_shift))
-        # Candidate points: a node with j children uses round j - 1, a leaf (0, 0); the empty
-        # points of the free nodes come first.
-        point_node = [np.flatnonzero(~is_forced)]
-        point_cost = [np.zeros(point_node[0].size)]
-        point_gain = [np.zeros(point_node[0].size)]
-        point_source = [np.full(point_node[0].size, -1, np.int64)]
-        point_key = [np.zeros(point_node[0].size)]
-        point_shift = [np.zeros(point_node[0].size, np.int64)]
-        empty_count = point_node[0].size
-        leaf = np.flatnonzero(child_count == 0)
-        point_node.append(leaf)
-        point_cost.append(np.zeros(leaf.size))
-        point_gain.append(np.zeros(leaf.size))
-        point_source.append(np.full(leaf.size, -1, np.int64))
-        point_key.append(np.zeros(leaf.size))
-        point_shift.append(np.zeros(leaf.size, np.int64))
-        for children in range(1, most_children + 1):
-            parents = np.flatnonzero(child_count == children)
-            if parents.size == 0:
-                continue
-            last_round = rounds[children - 1]
-            points = ragged_range(last_round.offset[parents], last_round.length[parents])
-            point_node.append(np.repeat(parents, last_round.length[parents]))
-            point_cost.append(last_round.cost[points])
-            point_gain.append(last_round.gain[points])
-            point_source.append(points)
-            point_key.append(last_round.key[points])
-            point_shift.append(last_round.shift[points])
-        point_node = np.concatenate(point_node)
-        point_cost = np.concatenate(point_cost)
-        point_gain = np.concatenate(point_gain)
-        point_source = np.concatenate(point_source)
-        point_key = np.concatenate(point_key)
-        point_shift = np.concatenate(point_shift)
-        point_empty = np.zeros(point_node.size, bool)
-        point_empty[:empty_count] = True
-        taken = ~point_empty
-        point_cost[taken] += node_cost[point_node[taken]]
-        point_gain[taken] += node_gain[point_node[taken]]
-        point_key[taken] += node_key[point_node[taken]]
-        point_shift[taken] += node_shift[point_node[taken]]
-        kept = np.ones(point_node.size, bool)
-        kept[taken] = (objective.keep(point_cost[taken], point_gain[taken], node_outside,
-                                      forced_cost, point_node[taken])
-                       & ((point_gain[taken] > 0) | is_forced[point_node[taken]]))
-        order = np.argsort(point_node, kind='stable')
-        point_node, point_cost = point_node[order], point_cost[order]
-        point_gain, point_source = point_gain[order], point_source[order]
-        point_key, point_shift = point_key[order], point_shift[order]
-        point_empty, kept = point_empty[order], kept[order]
-        # Pass 0 keeps the points that pass the bounds so far; each next pass, those that pass
-        # the values tightened by this level's frontiers (stale values stay valid bounds).
-        below_values = above_outside = None
-        tighten = tightened is not None and kept.sum() > _TIGHTEN_POINTS * count
-        for prune_pass in range(_PRUNE_PASSES + 1 if tighten else 1):
-            if prune_pass:
-                below_values = frontier_values(objective, below)
-                outside_here, above_outside = tightened.outside(depth, below_values)
-                kept = point_empty | objective.keep(point_cost, point_gain, outside_here,
-                                                    forced_cost, point_node)
-                if kept.all():
-                    break
-            point_node, point_cost, point_gain = (point_node[kept], point_cost[kept],
-                                                  point_gain[kept])
-            point_source, point_empty = point_source[kept], point_empty[kept]
-            point_key, point_shift = point_key[kept], point_shift[kept]
-            length = np.bincount(point_node, minlength=count).astype(np.int64)
-            if (length == 0).any():
-                return None     # a forced node lost all its points: the top assignment is dead
-            below = LevelFrontier(nodes, np.cumsum(length) - length, length, point_cost,
-                                  point_gain, point_key, point_shift)
-        traces[depth] = LevelTrace(nodes, tuple(merge_round.links for merge_round in rounds),
-                                   point_source, point_empty, child_count, child_start)
-    return below.cost, below.gain, traces
+        level = level_nodes(tree, assignment, levels, depth, below)
+        rounds = merge_children(objective, assignment, level, below, depth == 0)
+        candidates, kept = level_candidates(objective, level, rounds)
+        below = prune_level(objective, tightened, depth, level, candidates, kept)
+        if below is None:
+            return None     # a forced node lost all its points: the top assignment is dead
+        traces[depth] = LevelTrace(level.nodes, tuple(each.links for each in rounds),
+                                   below.candidates.source, below.candidates.empty,
+                                   level.child_count, level.child_start)
+    return below.frontier.points.cost, below.frontier.points.gain, traces
 
 
 def reconstruct(tree: Tree, traces: list[LevelTrace | None], root_point: int) -> np.ndarray:
