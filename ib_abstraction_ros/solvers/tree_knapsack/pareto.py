@@ -72,7 +72,8 @@ class MergedPairs(NamedTuple):
 
     def take(self, index: np.ndarray) -> 'MergedPairs':
         """Return the pairs at index (an index array or a mask)."""
-        return MergedPairs(*(column[index] for column in self))
+        return MergedPairs(self.segment[index], self.acc_point[index], self.child_point[index],
+                           self.cost[index], self.gain[index])
 
     @staticmethod
     def concat(parts: list['MergedPairs']) -> 'MergedPairs':
