@@ -14,6 +14,8 @@
 
 """The Pareto merges of the tree knapsack's DP against every pair, made and sorted."""
 
+from dataclasses import replace
+
 from ib_abstraction_ros.solvers.tree_knapsack import bounds, levels, pareto
 from ib_abstraction_ros.solvers.tree_knapsack.points import Points
 from knapsack_oracle import merge_by_key_whenever
@@ -62,14 +64,14 @@ def slot_spread(offset, length, cost, unit):
 
 @pytest.mark.parametrize('lattice', ['off', 'on', 'shifted'])
 @pytest.mark.parametrize('seed', range(6))
-def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
+def test_merge_is_the_staircase_of_all_pairs(seed, lattice):
     # The merge, block-refined and by key, against every pair made, Pareto-filtered and kept
     # by the bounds; in 'shifted', some segments' points off the lattice by a few offsets.
-    merge_by_key_whenever(monkeypatch)
+    tuning = merge_by_key_whenever()
     rng = np.random.default_rng(300 + seed)
     nseg = int(rng.integers(1, 6))
     parent = np.r_[-1, np.zeros(nseg - 1, np.int64)]
-    tree = levels.Tree(rng.random(nseg), rng.random(nseg), parent)
+    tree = levels.Tree(rng.random(nseg), rng.random(nseg), parent, tuning)
     lams = bounds.coarse_grid(tree)
     q_plus, outside = tree.lagrangian(lams)
     P = np.arange(nseg)
@@ -84,8 +86,8 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
         a_first, a_last, a_classes = slot_spread(a_off, a_len, acc_c, unit)
         b_first, b_last, b_classes = slot_spread(b_off, b_len, ch_c, unit)
         slots = a_classes * b_classes * (a_last - a_first + b_last - b_first + 1)
-        expected = np.flatnonzero(slots <= pareto._LATTICE_SPREAD * a_len * b_len)
-        grid = pareto.key_grid(acc, child)
+        expected = np.flatnonzero(slots <= tuning.lattice_spread * a_len * b_len)
+        grid = pareto.key_grid(tuning, acc, child)
         assert np.array_equal(grid.rows if grid else [], expected)
         if lattice == 'shifted':
             assert np.array_equal(grid.classes, (a_classes * b_classes)[expected])
@@ -96,16 +98,16 @@ def test_merge_is_the_staircase_of_all_pairs(monkeypatch, seed, lattice):
     row_start = np.cumsum(b_len[a_seg]) - b_len[a_seg]
     ib = b_off[seg] + np.arange(rows.size) - np.repeat(row_start, b_len[a_seg])
     c, g = acc_c[ia] + ch_c[ib], acc_g[ia] + ch_g[ib]
-    for form in ('rate', 'rel'):
-        ctx = bounds.Objective(tree, form, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
-                               outside, None)
+    for rate in (True, False):
+        ctx = bounds.Objective(tree, rate, 0.5 * (c.max() + tree.cost.max()), lams, q_plus,
+                               outside)
         fc = np.zeros(nseg)
         scores = ctx.score(c + tree.cost[seg], g + tree.gain[seg], outside, fc, seg)
         finite = scores[np.isfinite(scores)]
         thresholds = [None] + [float(np.quantile(finite, q)) if finite.size else None
                                for q in (0.2, 0.6, 0.95)]
         for thr, cost_bin in zip(thresholds * 2, [0.0] * 4 + [0.03 * c.max()] * 4):
-            ctx.threshold, ctx.cost_bin = thr, cost_bin
+            ctx = replace(ctx, threshold=thr, cost_bin=cost_bin)
             sel = pareto.segment_pareto(seg, c, g)
             sel = sel[ctx.keep(c[sel] + tree.cost[seg[sel]], g[sel] + tree.gain[seg[sel]],
                                outside, fc, seg[sel])]
@@ -140,11 +142,10 @@ def test_root_pairs_hold_the_best_pair(seed):
         span = slice(child_offset[1], child_offset[1] + child_length[1])
         c = (acc_c[:, None] + child_c[None, span]).ravel() + 0.1
         g = (acc_g[:, None] + child_g[None, span]).ravel() + 0.2
-        for form in ('rate', 'rel'):
-            rate = form == 'rate'
+        for rate in (True, False):
             budget = float(rng.choice(c if rate else g)) if trial % 2 else float(
                 rng.uniform(c.min(), c.max()) if rate else rng.uniform(g.min(), g.max()))
-            objective = bounds.Objective(tree, form, budget, lams, q_plus, outside, None)
+            objective = bounds.Objective(tree, rate, budget, lams, q_plus, outside)
             feasible = c <= objective.cost_cap if rate else g >= objective.gain_floor
             if not feasible.any():
                 continue

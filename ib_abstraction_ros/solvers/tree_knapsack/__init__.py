@@ -145,9 +145,9 @@ objective, its bounds, the multiplier grids), :mod:`.points` (ragged frontier po
 :mod:`.pareto` (staircases and the merge), :mod:`.top` (top assignments), :mod:`.dp` (the level
 DP and the reconstruction), :mod:`.greedy` (the greedy ratio tree and its fractional bound),
 :mod:`.runs` (the threshold runs and the greedy walks), :mod:`.search` (:class:`TreeKnapsack`:
-the solve schedule),
-:mod:`.verification` (deeper top trees and the ladder's climb), :mod:`.ladder` (the
-verification's thresholds), :mod:`.workers` (tasks in forked worker processes),
+the solve schedule), :mod:`.verification` (deeper top trees and the ladder's climb),
+:mod:`.ladder` (the verification's thresholds), :mod:`.workers` (tasks in forked worker
+processes),
 :mod:`.solutions` (candidate sets, their exact sums and the tie rule, the solve's progress),
 :mod:`.tuning` (:class:`Tuning`: the knobs that trade time and memory, with the measurements
 behind their defaults), :mod:`.inputs` (the checks of the input arrays).

@@ -164,11 +164,6 @@ class Objective:
             object.__setattr__(self, name, value)
 
     @property
-    def form(self) -> str:
-        """Return the form's name (TRANSITIONAL)."""
-        return 'rate' if self.rate else 'relevance'
-
-    @property
     def tuning(self) -> Tuning:
         """Return the solver's tuning, the tree's."""
         return self.tree.tuning

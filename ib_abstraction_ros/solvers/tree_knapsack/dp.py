@@ -27,12 +27,6 @@ from .pareto import (best_root_pairs, merge_child, MergedPairs, NodeValues, ragg
 from .points import Points
 from .top import TopAssignment
 
-# Passes that prune a finished level again at the values its own frontiers give.
-_PRUNE_PASSES = 1
-# A finished level tightens the values only if its frontiers hold more points per node than
-# this: with fewer, the merges above cost less than the tightening.
-_TIGHTEN_POINTS = 4
-
 
 @dataclass(frozen=True, slots=True)
 class PointLinks:
@@ -364,14 +358,14 @@ def prune_level(objective: Objective, tightened: TightenedValues | None, depth: 
     Return the frontiers of a level: its candidates kept, None if a forced node lost them all.
 
     Pass 0 keeps the points that pass the bounds so far. With a threshold and more than
-    _TIGHTEN_POINTS points per node, each next pass keeps those that pass the values tightened
-    by this level's frontiers (:class:`TightenedValues`; stale values stay valid bounds), and
-    the level above is pruned at them.
+    ``tuning.tighten_points`` points per node, each next pass keeps those that pass the values
+    tightened by this level's frontiers (:class:`TightenedValues`; stale values stay valid
+    bounds), and the level above is pruned at them.
     """
     count = level.nodes.size
     frontier = values = outside_above = None
-    tighten = tightened is not None and kept.sum() > _TIGHTEN_POINTS * count
-    for prune_pass in range(_PRUNE_PASSES + 1 if tighten else 1):
+    tighten = tightened is not None and kept.sum() > objective.tuning.tighten_points * count
+    for prune_pass in range(objective.tuning.prune_passes + 1 if tighten else 1):
         if prune_pass:
             values = frontier_values(objective, frontier)
             outside_here, outside_above = tightened.outside(depth, values)
@@ -397,9 +391,9 @@ def level_dp(objective: Objective, assignment: TopAssignment
 
     Each level merges its nodes' children (:func:`merge_children`), makes its candidate
     points (:func:`level_candidates`) and prunes them (:func:`prune_level`): with a
-    threshold, a finished level whose frontiers hold more than _TIGHTEN_POINTS points per
-    node tightens the values above it (:class:`TightenedValues`). Returns (cost, gain,
-    traces), the root frontier and the back-pointers of every level, or None if nothing
+    threshold, a finished level whose frontiers hold more than ``tuning.tighten_points``
+    points per node tightens the values above it (:class:`TightenedValues`). Returns (cost,
+    gain, traces), the root frontier and the back-pointers of every level, or None if nothing
     survives.
     """
     tree = objective.tree

@@ -21,23 +21,8 @@ import numpy as np
 
 from .bounds import check_deadline, Objective
 from .points import Points
+from .tuning import Tuning
 
-# Pairs of a merge's grid taken at once, and the most pairs a block has when they are made.
-_PAIR_CHUNK = 1 << 20
-_LEAF_PAIRS = 16
-# Grids of at most this many pairs are made whole: refining them costs more than it saves.
-_DIRECT_PAIRS = 1 << 16
-# A segment is merged by key if its pairs fall on at most _LATTICE_SPREAD slots each (and
-# _LATTICE_PAIRS[1] in all) and number from _LATTICE_PAIRS[0] to [1], and the segments of a
-# merge that qualify have _LATTICE_LEAST pairs in all: below, the fixed work costs more than
-# blocks, measured on the nav2 warehouse and a 2048 x 2048 floor plan; above, a segment's pairs
-# and slots take too much memory at once (about 20 and 16 bytes each). Keys and pairs are
-# merged in groups of about _PAIR_CHUNK.
-_LATTICE_SPREAD = 4
-_LATTICE_PAIRS = (8, 1 << 22)
-_LATTICE_LEAST = 1 << 12
-# The best pairs the root's last merge makes per accumulated point.
-_ROOT_PAIRS = 8
 # The staircase keys: bits of a double dropped, and where the segment starts (a group of
 # rows spans fewer than 2^(63 - _SEG_SHIFT) segments).
 _KEY_BITS = 23
@@ -227,12 +212,12 @@ def merge_child(objective: Objective, merging: np.ndarray, acc: Points, child: P
         own = (node.gain[merging] - lam * node.cost[merging]
                + node.outside[merging, objective.screen])
         slack = 1e-10 * (objective.gain_scale + lam * objective.cost_scale)
-        if objective.form == 'rate':
+        if objective.rate:
             floor = objective.threshold - lam * objective.budget - own - slack
         else:
             floor = objective.budget - lam * objective.threshold - own - slack
         screen = lam, floor
-    grid = key_grid(acc, child) if by_key else None
+    grid = key_grid(objective.tuning, acc, child) if by_key else None
 
     def rows_screen(rows: np.ndarray) -> tuple[float, np.ndarray] | None:
         return None if screen is None else (screen[0], screen[1][rows])
@@ -363,19 +348,19 @@ def frontier_keys(points: Points) -> FrontierKeys:
     return FrontierKeys(first, last, classes, point_class)
 
 
-def key_grid(acc: Points, child: Points) -> KeyGrid | None:
+def key_grid(tuning: Tuning, acc: Points, child: Points) -> KeyGrid | None:
     """
     Return the slots of the segments of the two frontiers to merge by key, None if none.
 
     A segment's pairs fall on the slots of its class pairs and keys; it is merged by key if its
-    points have keys, its slots are at most _LATTICE_SPREAD per pair and _LATTICE_PAIRS[1] in
-    all, its pairs within _LATTICE_PAIRS, and those of the segments merged by key at least
-    _LATTICE_LEAST.
+    points have keys, its slots are at most ``tuning.lattice_spread`` per pair and
+    ``tuning.lattice_pairs[1]`` in all, its pairs within ``tuning.lattice_pairs``, and those of
+    the segments merged by key at least ``tuning.lattice_least``.
     """
     pairs = acc.length * child.length
-    least, most = _LATTICE_PAIRS
+    least, most = tuning.lattice_pairs
     rows = np.flatnonzero((pairs >= max(least, 1)) & (pairs <= most))
-    if pairs[rows].sum() < _LATTICE_LEAST:
+    if pairs[rows].sum() < tuning.lattice_least:
         return None
     # Segments with a point that has no key (NaN) go by blocks.
     keyless_acc = np.concatenate(([0], np.cumsum(np.isnan(acc.key))))
@@ -383,15 +368,15 @@ def key_grid(acc: Points, child: Points) -> KeyGrid | None:
     acc_end, child_end = acc.offset + acc.length, child.offset + child.length
     rows = rows[(keyless_acc[acc_end[rows]] == keyless_acc[acc.offset[rows]])
                 & (keyless_child[child_end[rows]] == keyless_child[child.offset[rows]])]
-    if pairs[rows].sum() < _LATTICE_LEAST:
+    if pairs[rows].sum() < tuning.lattice_least:
         return None
     acc_keys = frontier_keys(acc.segments(rows))
     child_keys = frontier_keys(child.segments(rows))
     span = (acc_keys.last - acc_keys.first + child_keys.last - child_keys.first
             + 1).astype(np.int64)
     classes = acc_keys.classes * child_keys.classes
-    by_key = classes * span <= np.minimum(_LATTICE_SPREAD * pairs[rows], most)
-    if by_key.sum() == 0 or pairs[rows[by_key]].sum() < _LATTICE_LEAST:
+    by_key = classes * span <= np.minimum(tuning.lattice_spread * pairs[rows], most)
+    if by_key.sum() == 0 or pairs[rows[by_key]].sum() < tuning.lattice_least:
         return None
     return KeyGrid(rows[by_key], acc_keys.first[by_key], child_keys.first[by_key],
                    span[by_key], child_keys.classes[by_key], classes[by_key],
@@ -408,13 +393,13 @@ def lattice_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None,
     A segment's pairs fall on its slots (:class:`KeyGrid`). Every pair is made, in row-major
     order, and each slot keeps the pair of most gain, the first among equals: the slots filled
     are the candidates of the staircase, in cost order if the segment has one class pair. The
-    segments go in groups of about _PAIR_CHUNK pairs and slots.
+    segments go in groups of about ``tuning.pair_chunk`` pairs and slots.
     """
     # Pair-sized arrays in 32 bits: a group holds under 2^31 pairs, slots and points.
     acc_keys = np.nan_to_num(acc.key).astype(np.int32)
     child_keys = np.nan_to_num(child.key).astype(np.int32)
     slots = grid.classes * grid.span
-    group = np.cumsum(slots + acc.length * child.length) // _PAIR_CHUNK
+    group = np.cumsum(slots + acc.length * child.length) // objective.tuning.pair_chunk
     for members in np.split(np.arange(acc.offset.size), np.flatnonzero(np.diff(group)) + 1):
         check_deadline(objective.deadline)
         base = np.cumsum(slots[members]) - slots[members]
@@ -478,10 +463,10 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None, a
     ``c_a[i0] + c_b[j0]`` and gains at most ``g_a[i1 - 1] + g_b[j1 - 1]``. Blocks are split in
     four, and a block is dropped when a pair already made beats that corner (its corners are
     the pairs made), or when, with a screen, the corner misses the bound of one multiplier,
-    linear in the pair. Pairs are made only in the blocks of at most _LEAF_PAIRS that remain,
-    so the work follows the staircase rather than the grid. Rows are taken in groups of at
-    most about _PAIR_CHUNK pairs, so memory stays bounded and the deadline is checked between
-    them.
+    linear in the pair. Pairs are made only in the blocks of at most ``tuning.leaf_pairs`` that
+    remain, so the work follows the staircase rather than the grid. Rows are taken in groups of
+    at most about ``tuning.pair_chunk`` pairs, so memory stays bounded and the deadline is
+    checked between them.
     """
     made = Staircase()
 
@@ -493,8 +478,9 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None, a
     row_start = np.cumsum(acc.length) - acc.length
     acc_segment = np.repeat(np.arange(acc.length.size), acc.length)
     ends = np.cumsum(child.length[acc_segment])
-    cuts = np.searchsorted(ends, np.arange(_PAIR_CHUNK, int(ends[-1]) if ends.size else 0,
-                                           _PAIR_CHUNK), side='right')
+    chunk = objective.tuning.pair_chunk
+    cuts = np.searchsorted(ends, np.arange(chunk, int(ends[-1]) if ends.size else 0, chunk),
+                           side='right')
     for low, high in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [acc_segment.size]))):
         check_deadline(objective.deadline)
         if high <= low:
@@ -506,12 +492,12 @@ def block_pairs(objective: Objective, screen: tuple[float, np.ndarray] | None, a
                   np.minimum(high - row_start[segment], acc.length[segment]),
                   np.zeros(segment.size, np.int64), child.length[segment].astype(np.int64))
         leaves = []
-        if int(np.sum((blocks[2] - blocks[1]) * blocks[4])) <= _DIRECT_PAIRS:
+        if int(np.sum((blocks[2] - blocks[1]) * blocks[4])) <= objective.tuning.direct_pairs:
             leaves, blocks = [blocks], ()
         while blocks and blocks[0].size:
             check_deadline(objective.deadline)
             segment, row_lo, row_hi, col_lo, col_hi = blocks
-            leaf = (row_hi - row_lo) * (col_hi - col_lo) <= _LEAF_PAIRS
+            leaf = (row_hi - row_lo) * (col_hi - col_lo) <= objective.tuning.leaf_pairs
             leaves.append(tuple(column[leaf] for column in blocks))
             blocks = split_blocks(*(column[~leaf] for column in blocks))
             segment, row_lo, row_hi, col_lo, col_hi = blocks
@@ -557,21 +543,22 @@ def best_root_pairs(objective: Objective, acc: Points, child: Points, node_cost:
     acc and child hold one segment each: acc all its points, child the root's last child.
     Nothing is left outside, so a root point is only worth its objective. The child's points
     are sorted by cost with gains non-decreasing, so for each accumulated point the
-    _ROOT_PAIRS cheapest children that reach the gain floor (relevance), or the
-    _ROOT_PAIRS best that fit the cost cap (rate), hold its best pairs and their tie breaks,
-    the rest being worse and kept only as the rounding fallbacks of the reconstruction.
+    ``tuning.root_pairs`` cheapest children that reach the gain floor (relevance), or the
+    ``tuning.root_pairs`` best that fit the cost cap (rate), hold its best pairs and their tie
+    breaks, the rest being worse and kept only as the rounding fallbacks of the reconstruction.
     """
     child_offset, child_length = child.offset[0], child.length[0]
     span = slice(child_offset, child_offset + child_length)
-    if objective.form == 'rate':
+    pairs = objective.tuning.root_pairs
+    if objective.rate:
         last = np.searchsorted(child.cost[span], objective.cost_cap - node_cost - acc.cost,
                                side='right') - 1
-        columns = last[:, None] - np.arange(_ROOT_PAIRS)[None, :]
+        columns = last[:, None] - np.arange(pairs)[None, :]
         fits = columns >= 0
     else:
         first = np.searchsorted(child.gain[span], objective.gain_floor - node_gain - acc.gain,
                                 side='left')
-        columns = first[:, None] + np.arange(_ROOT_PAIRS)[None, :]
+        columns = first[:, None] + np.arange(pairs)[None, :]
         fits = columns < child_length
     acc_point, column = np.nonzero(fits)
     child_point = child_offset + columns[acc_point, column]
