@@ -23,7 +23,7 @@ from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import greedy_tree, informative_core, METHODS, solve
 from ib_abstraction_ros.solvers.tree_knapsack.greedy import fractional_bound, greedy_order
-from ib_abstraction_ros.solvers.tree_knapsack.greedy import ratio_greedy
+from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily, ratio_greedy
 from ib_abstraction_ros.solvers.tree_knapsack.levels import Tree
 from knapsack_oracle import brute_force, closed_sets, random_instance
 import numpy as np
@@ -190,3 +190,22 @@ def test_greedy_leaf_form_keeps_to_its_leaves_and_milp_beats_it(max_leaves):
     assert len(greedy.leaves) <= max_leaves and len(milp.leaves) <= max_leaves
     assert milp.status == 'optimal' and milp.I_Y >= greedy.I_Y
     assert milp.I_Y <= greedy.dual_bound * (1 + 1e-9)
+
+
+@pytest.mark.parametrize('form', ['rate', 'relevance'])
+def test_greedy_keeps_a_feasible_closed_set_and_never_worsens_it(form):
+    rng = np.random.default_rng(17)
+    for trial in range(60):
+        cost, gain, parent = random_instance(rng, trial)
+        tree = Tree(cost, gain, parent)
+        rate = form == 'rate'
+        bound = (cost.sum() if rate else math.fsum(gain)) * rng.choice([0.2, 0.5, 0.8])
+        start = np.zeros(parent.size, bool) if rate else np.ones(parent.size, bool)
+        chosen = improve_greedily(tree, start, bound, rate)
+        assert all(not chosen[i] or chosen[parent[i]] for i in range(1, parent.size))
+        if rate:
+            assert math.fsum(cost[chosen]) <= bound
+            assert math.fsum(gain[chosen]) >= math.fsum(gain[start])
+        else:
+            assert math.fsum(gain[chosen]) >= bound
+            assert math.fsum(cost[chosen]) <= math.fsum(cost[start])

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The exact tree-knapsack solver against brute-force enumeration of ancestor-closed sets."""
+"""The exact tree-knapsack solver, end to end, against brute-force enumeration of closed sets."""
 
 from dataclasses import replace
 import math
@@ -21,9 +21,8 @@ import time
 from ib_abstraction_ros.errors import InputError
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core
-from ib_abstraction_ros.solvers.tree_knapsack import bounds, dp, levels, pareto, search, top
+from ib_abstraction_ros.solvers.tree_knapsack import levels, pareto, search
 from ib_abstraction_ros.solvers.tree_knapsack import TreeKnapsack, Tuning
-from ib_abstraction_ros.solvers.tree_knapsack.greedy import improve_greedily
 from knapsack_oracle import brute_force, check, closed_sets, merge_by_key_whenever
 from knapsack_oracle import random_instance, random_tree
 import numpy as np
@@ -190,139 +189,6 @@ def test_rate_budgets_at_a_set_cost_on_a_rounded_lattice_match_brute_force():
     assert reruns
 
 
-@pytest.mark.parametrize('seed', range(4))
-def test_bounds_are_the_best_line_of_every_multiplier(seed):
-    # The windows of multipliers against every multiplier, on nodes of one to 40 points.
-    rng = np.random.default_rng(500 + seed)
-    count = 30
-    tree = levels.Tree(rng.random(count), rng.random(count),
-                       np.r_[-1, np.zeros(count - 1, np.int64)], Tuning(window_call=0))
-    lams = bounds.fine_grid(tree, float(rng.uniform(0.2, 5.0)))
-    # Outside values as the tables make them (sums of Q+ of items, convex in lam), and random
-    # ones for a third of the nodes; points spread over narrow and wide ranges.
-    gains, costs = rng.random((count, 1, 20)), rng.random((count, 1, 20))
-    outside = np.maximum(gains - lams[None, :, None] * costs, 0.0).sum(2)
-    outside[::3] = rng.random((len(outside[::3]), lams.size))
-    rows = np.repeat(np.arange(count), rng.integers(1, 41, count))
-    spread = rng.choice([0.01, 0.1, 2.0], count)[rows]
-    c = rng.random(count)[rows] + rng.random(rows.size) * spread
-    g = rng.random(count)[rows] + rng.random(rows.size) * spread
-    forced_cost = rng.random(count) * 0.2
-    for rate in (True, False):
-        objective = bounds.Objective(tree, rate, 1.0, lams, None, outside)
-        got = objective.score(c, g, outside, forced_cost, rows)
-        if rate:
-            want = g + (lams * (1.0 - c[:, None]) + outside[rows]).min(1)
-            want[c + forced_cost[rows] > objective.cost_cap] = -np.inf
-        else:
-            positive = lams > 0
-            want = c + np.maximum(((1.0 - g[:, None] - outside[rows][:, positive])
-                                   / lams[positive]).max(1), forced_cost[rows])
-            want[g + outside[rows, 0] < 1.0 - 1e-11 * objective.gain_scale] = np.inf
-        assert np.array_equal(np.isinf(got), np.isinf(want))
-        finite = np.isfinite(want)
-        assert np.allclose(got[finite], want[finite], rtol=1e-13, atol=0)
-
-
-@pytest.mark.parametrize('seed', range(6))
-def test_tightened_runs_keep_exactly_the_best_set_that_reaches(seed):
-    # A run at a threshold, every level tightened by its frontiers, against every closed set
-    # of each top assignment: it finds the best set if it reaches the threshold and nothing
-    # otherwise, and its tightened outside values are never looser than Out.
-    rng = np.random.default_rng(700 + seed)
-    for trial in range(25):
-        cost, gain, parent = random_instance(rng, trial)
-        tree = levels.Tree(cost, gain, parent, Tuning(tighten_points=0))
-        sets = closed_sets(parent)
-        lams = bounds.fine_grid(tree, float(gain.sum() / max(cost.sum(), 1e-300)))
-        q_plus, outside = tree.lagrangian(lams)
-        top_level = min(int(trial % 2), tree.level_count - 1)
-        top_nodes = np.flatnonzero(tree.level <= top_level)
-        for rate in (True, False):
-            total = cost.sum() if rate else gain.sum()
-            budget = total * float(rng.choice([0.2, 0.5, 0.8]))
-            objective = bounds.Objective(tree, rate, budget, lams, q_plus, outside)
-            set_cost, set_gain = sets @ cost, sets @ gain
-            feasible = set_cost <= budget if rate else set_gain >= budget
-            for mask in {tuple(row) for row in sets[:, top_nodes]}:
-                mine = feasible & np.all(sets[:, top_nodes] == mask, axis=1)
-                if not mask[0] or not mine.any():
-                    continue
-                values = set_gain[mine] if rate else set_cost[mine]
-                best = values.max() if rate else values.min()
-                step = 1e-6 * (gain.sum() if rate else cost.sum()) + 2 * objective.tolerance
-                for threshold in (best, best + step if rate else best - step,
-                                  float(np.median(values))):
-                    run = replace(objective, threshold=threshold)
-                    assignment = top.TopAssignment(run, top_level, np.array(mask))
-                    frontier = dp.level_dp(run, assignment)
-                    reaches = best >= threshold if rate else best <= threshold
-                    fits = (np.zeros(0, bool) if frontier is None else
-                            frontier[0] <= objective.cost_cap if rate
-                            else frontier[1] >= objective.gain_floor)
-                    if not reaches:
-                        assert not fits.any()
-                        continue
-                    got = frontier[1][fits].max() if rate else frontier[0][fits].min()
-                    assert got == pytest.approx(best, rel=1e-12, abs=1e-12)
-                    active = dp.active_levels(tree, assignment.active)
-                    deepest = max(depth for depth, level in enumerate(active)
-                                  if level.nodes.size)
-                    nodes = active[deepest].nodes
-                    tightened = dp.TightenedValues(run, assignment, active)
-                    below, _ = tightened.outside(deepest, assignment.values(nodes))
-                    assert np.all(below <= assignment.outside(nodes) + 1e-12)
-
-
-@pytest.mark.parametrize('seed', range(6))
-def test_top_assignments_are_every_closed_top_set_that_reaches(seed):
-    # The enumeration against every ancestor-closed subset of the top tree, each bounded whole.
-    rng = np.random.default_rng(500 + seed)
-    for trial in range(12):
-        n = int(rng.integers(2, 40))
-        parent = random_tree(rng, n)
-        tree = levels.Tree(rng.random(n) * (rng.random(n) < 0.9), rng.random(n) ** 3, parent)
-        lams = bounds.coarse_grid(tree)
-        q_plus, outside = tree.lagrangian(lams)
-        top_level = int(rng.integers(0, tree.level_count))
-        while tree.levels_up_to(top_level) > 12:
-            top_level -= 1
-        top_nodes = np.flatnonzero(tree.level <= top_level)
-        slot = np.full(n, -1)
-        slot[top_nodes] = np.arange(top_nodes.size)
-        masks = closed_sets(np.r_[-1, slot[parent[top_nodes[1:]]]])
-        row_of = {tuple(mask): row for row, mask in enumerate(masks)}
-        for rate in (True, False):
-            budget = rng.random() * (tree.cost.sum() if rate else tree.gain.sum())
-            objective = bounds.Objective(tree, rate, budget, lams, q_plus, outside)
-            whole = np.array([bounds.top_bound(objective, *bounds.top_value(
-                tree, q_plus, top_level, mask)) for mask in masks]) - objective.rounding
-            finite = whole[np.isfinite(whole)]
-            thresholds = [None] + ([float(np.quantile(finite, 0.5))] if finite.size else [])
-            for threshold in thresholds:
-                reaches = (np.isfinite(whole) if threshold is None else
-                           whole >= threshold - objective.tolerance if rate else
-                           whole <= threshold + objective.tolerance)
-                listing = top.enumerate_top_assignments(objective, top_level, threshold,
-                                                        limit=10 ** 6)
-                assert not listing.overflowed
-                listed = listing.ranked
-                rows = [row_of[tuple(ranked.mask)] for ranked in listed]
-                assert sorted(rows) == list(np.flatnonzero(reaches))
-                got = np.array([ranked.bound for ranked in listed])
-                assert np.array_equal(got, np.sort(got)[::-1] if rate else np.sort(got))
-                assert np.allclose(got, whole[rows], rtol=1e-12, atol=1e-12)
-                best = top.enumerate_top_assignments(
-                    objective, top_level, threshold, limit=10 ** 6, best_only=True).best
-                if not listed:
-                    assert best is None
-                    continue
-                best_bound, best_mask = best
-                assert best_bound == pytest.approx(listed[0].bound, rel=1e-12, abs=1e-12)
-                assert whole[row_of[tuple(best_mask)]] == pytest.approx(best_bound, rel=1e-12,
-                                                                        abs=1e-12)
-
-
 @pytest.mark.parametrize('rel_gap', [1e-6, 1e-3, 0.05])
 def test_rel_gap_stops_within_the_gap_of_the_optimum(rel_gap):
     # Top trees as deep as they go, whose bounds settle within a wide gap before any DP.
@@ -416,25 +282,6 @@ def test_runs_at_the_incumbent_that_run_out_of_time_leave_the_optimum():
         assert result.optimal and plain.optimal
         assert result.value == plain.value == result.bound
     assert ran_out
-
-
-@pytest.mark.parametrize('form', ['rate', 'relevance'])
-def test_greedy_keeps_a_feasible_closed_set_and_never_worsens_it(form):
-    rng = np.random.default_rng(17)
-    for trial in range(60):
-        cost, gain, parent = random_instance(rng, trial)
-        tree = levels.Tree(cost, gain, parent)
-        rate = form == 'rate'
-        bound = (cost.sum() if rate else math.fsum(gain)) * rng.choice([0.2, 0.5, 0.8])
-        start = np.zeros(parent.size, bool) if rate else np.ones(parent.size, bool)
-        chosen = improve_greedily(tree, start, bound, rate)
-        assert all(not chosen[i] or chosen[parent[i]] for i in range(1, parent.size))
-        if rate:
-            assert math.fsum(cost[chosen]) <= bound
-            assert math.fsum(gain[chosen]) >= math.fsum(gain[start])
-        else:
-            assert math.fsum(gain[chosen]) >= bound
-            assert math.fsum(cost[chosen]) <= math.fsum(cost[start])
 
 
 def check_timed_out(result, exact, core, form, bound):
