@@ -31,6 +31,8 @@ uses no ROS:
     A robot-centred focus, and the information plane with its tradeoff curve.
 ``pipeline``
     The node's solve pipeline without ROS: settings in, abstractions out.
+``scheduling``, ``focus_tracking``
+    The node's solve scheduling and its focus bookkeeping, without ROS.
 ``planning``
     Paths planned on the leaves of an abstraction.
 ``cli``, ``render``

@@ -29,8 +29,10 @@ need:
     Every QoS profile.
 ``solver_process``
     The solver processes and the jobs that run in them.
-``diagnostics``
-    The texts and values of the ``/diagnostics`` statuses.
+``diagnostics``, ``reporter``
+    The texts and values of the ``/diagnostics`` statuses, and the node's reports of problems.
+``outputs``
+    The node's publishers.
 ``conversions``
     The one adapter between messages and arrays.
 ``plan_service``

@@ -25,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import Header
 
+from ..focus_tracking import frame_text
 from ..pipeline import budget_names
 from ..pipeline import Outcome
 from ..pipeline import Settings
@@ -37,16 +38,6 @@ __all__ = [
     'solve_report',
     'stamp_text',
 ]
-
-# Longest frame id quoted in diagnostics, in characters.
-_MAX_FRAME_TEXT = 64
-
-
-def frame_text(frame: str) -> str:
-    """Return a frame id for a message, cut at 64 characters."""
-    if len(frame) > _MAX_FRAME_TEXT:
-        return f'{frame[:_MAX_FRAME_TEXT]}... ({len(frame)} characters)'
-    return frame
 
 
 def stamp_text(header: Header) -> str:

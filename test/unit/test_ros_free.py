@@ -20,7 +20,7 @@ import sys
 import pytest
 
 CORE = ['quadtree', 'solvers', 'maps', 'information', 'scenarios', 'focus', 'plane',
-        'pipeline', 'planning', 'render', 'cli', 'errors']
+        'pipeline', 'planning', 'render', 'cli', 'errors', 'scheduling', 'focus_tracking']
 
 
 @pytest.mark.parametrize('module', CORE)
