@@ -58,6 +58,7 @@ from nav_msgs.msg import OccupancyGrid
 from nav_msgs.srv import GetMap
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -77,6 +78,7 @@ from .parameters import DEFAULT_MAP_RESOLUTION
 from .parameters import DEFAULT_MAP_SIZE
 from .parameters import NO_DEFAULT_MAP
 from .parameters import parameter_problem
+from .parameters import PARAMETERS
 from .parameters import read_settings
 from .plan_service import PlanServer
 from .qos import FOCUS_QOS
@@ -149,6 +151,7 @@ class AbstractionNode(Node):
         self._map_subscription = self._pose_subscription = None
         self._map_service = self._default_timer = None
         self._plans: PlanServer | None = None
+        self._warn_unknown_overrides()
         self._bring_up()
 
     def _bring_up(self) -> None:
@@ -237,6 +240,34 @@ class AbstractionNode(Node):
             self._work_thread = None
 
     # Parameters (executor thread).
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        """Set parameters one at a time, as rclpy does; an undeclared one raises, named."""
+        try:
+            return super().set_parameters(parameter_list)
+        except ParameterNotDeclaredException:
+            raise self._undeclared(parameter_list) from None
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """Set parameters all at once, as rclpy does; undeclared ones raise, named."""
+        try:
+            return super().set_parameters_atomically(parameter_list)
+        except ParameterNotDeclaredException:
+            raise self._undeclared(parameter_list) from None
+
+    def _undeclared(self, parameter_list: list[Parameter]) -> ParameterNotDeclaredException:
+        """Return the exception of undeclared parameters, naming them (rclpy's names none)."""
+        return ParameterNotDeclaredException(
+            [parameter.name for parameter in parameter_list
+             if not self.has_parameter(parameter.name)])
+
+    def _warn_unknown_overrides(self) -> None:
+        """Warn of each parameter given at startup that the node does not have."""
+        # rclpy keeps the overrides, of the command line and of the constructor, only here.
+        for name in sorted(self._parameter_overrides):
+            if name not in PARAMETERS and not self.has_parameter(name):
+                self.get_logger().warning(f'Ignored the parameter {name!r} given at startup: '
+                                          'the node has no such parameter')
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Reject values out of their domain; the node then keeps its previous state."""

@@ -39,6 +39,8 @@ from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.parameter import Parameter
 from reference import expected_values
 from ros_harness import harnessed
 from ros_harness import NodeHarness
@@ -207,6 +209,27 @@ def test_rejected_parameters_leave_the_node_unchanged(ros):
     assert ros.get_parameters(*names) == before
     ros.spin_for(0.5)
     assert len(ros.grids) == 1 and len(ros.diagnostics) == 1
+
+
+def test_a_parameter_the_node_does_not_have_is_named(ros, capfd):
+    ros.start(D=2.5, nosuch=1)
+    # Given at startup, it is ignored with a warning; D is the node's own.
+    logged = capfd.readouterr().err
+    assert "Ignored the parameter 'nosuch' given at startup: the node has no such " \
+        'parameter' in logged, logged
+    assert "parameter 'D'" not in logged
+    # Set at runtime (ros2 param set), the answer names it, one by one or all at once.
+    (result,) = ros.set_parameters(nosuch=2)
+    assert not result.successful
+    assert result.reason == "Invalid access to undeclared parameter(s): ['nosuch']"
+    (result,) = ros.set_parameters(atomically=True, D=3.5, other=1, nosuch=2)
+    assert not result.successful
+    assert result.reason == "Invalid access to undeclared parameter(s): ['other', 'nosuch']"
+    assert ros.get_parameters('D') == [2.5]
+    with pytest.raises(ParameterNotDeclaredException, match=r"\['nosuch'\]"):
+        ros.node.set_parameters([Parameter('D', value=4.5), Parameter('nosuch', value=2)])
+    # As in rclpy, the parameters before the undeclared one are set.
+    assert ros.node.get_parameter('D').value == 4.5
 
 
 def _width_zero(msg):
