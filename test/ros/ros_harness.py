@@ -13,14 +13,22 @@
 # limitations under the License.
 
 """
-What the node tests share: a context per test, and a tester node beside the node under test.
+What the node tests share: a domain id, a context per test, and a tester node.
 
 Each test has its own context, executor and namespace, so tests cannot hear each other; the
-node's ``/diagnostics`` is remapped into the namespace.
+node's ``/diagnostics`` is remapped into the namespace. Every test module runs on
+:func:`domain_id`: ``ROS_DOMAIN_ID`` when it is set, else a domain that no other test process
+on this host holds.
 """
 
 from contextlib import contextmanager
+import fcntl
+import functools
+import os
+from pathlib import Path
+import tempfile
 import time
+from typing import IO
 import uuid
 
 from ib_abstraction_ros.ros.node import AbstractionNode
@@ -36,6 +44,39 @@ from rclpy.parameter_client import AsyncParameterClient
 # What the tester subscribes with: it keeps the node's latched outputs and a backlog.
 RESULT_QOS = result_qos(20)
 TIMEOUT = 10.0
+# The domain ids a test process may claim: 0 is every ROS user's default, and above 101 the
+# ports of a domain reach Linux's ephemeral ports.
+DOMAIN_IDS = range(1, 102)
+
+
+def domain_id():
+    """
+    Return the ROS domain id of this test process.
+
+    It is ``ROS_DOMAIN_ID`` when that is set. Otherwise the process claims one of
+    :data:`DOMAIN_IDS`, from a start that depends on its pid, by a lock on a file of the
+    temporary directory that it holds until it ends: test processes that run at the same time
+    on this host get distinct ids, and every module of one process the same.
+    """
+    if os.environ.get('ROS_DOMAIN_ID'):
+        return int(os.environ['ROS_DOMAIN_ID'])
+    return _claimed_domain()[0]
+
+
+@functools.cache
+def _claimed_domain() -> tuple[int, IO]:
+    """Claim the first domain id no other process holds; return it and its locked file."""
+    start = os.getpid() % len(DOMAIN_IDS)
+    for index in [*DOMAIN_IDS[start:], *DOMAIN_IDS[:start]]:
+        lock = open(Path(tempfile.gettempdir()) / f'ib_abstraction_ros_domain_{index}.lock', 'a')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        return index, lock
+    raise RuntimeError(f'other test processes hold every domain id of {DOMAIN_IDS}: set '
+                       'ROS_DOMAIN_ID')
 
 
 @contextmanager

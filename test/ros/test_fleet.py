@@ -16,12 +16,11 @@
 Tests of the fleet features: the focus prior, many budgets, get_abstract_map, the plane.
 
 The node runs with real rclpy, in process: a context, an executor and a namespace per test,
-and ``/diagnostics`` remapped into the namespace. The domain id is ``ROS_DOMAIN_ID`` when it
-is set.
+and ``/diagnostics`` remapped into the namespace, on the domain of
+:func:`ros_harness.domain_id`.
 """
 
 import math
-import os
 import time
 import warnings
 
@@ -48,6 +47,7 @@ import pytest
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
 from reference import expected_values
+from ros_harness import domain_id
 from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
@@ -55,7 +55,7 @@ from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-DOMAIN_ID = int(os.environ.get('ROS_DOMAIN_ID') or 1 + 2 * (os.getpid() % 50))
+DOMAIN_ID = domain_id()
 TIMEOUT = 10.0
 RESOLUTION = 0.25
 ORIGIN = (-3.0, 1.25, 0.4)  # x, y and yaw of the grid origin: a rotated map

@@ -43,13 +43,14 @@ from nav_msgs.srv import GetMap
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from ros_harness import domain_id
 from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-DOMAIN_ID = int(os.environ.get('ROS_DOMAIN_ID') or 1 + 2 * (os.getpid() % 50))
+DOMAIN_ID = domain_id()
 TIMEOUT = 10.0
 NAME = 'ib_abstraction'
 OUTPUTS = ('abstract_map', 'abstract_map_markers', 'information_plane')

@@ -42,13 +42,14 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 from reference import expected_values
+from ros_harness import domain_id
 from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-DOMAIN_ID = 1 + 2 * (os.getpid() % 50)
+DOMAIN_ID = domain_id()
 TIMEOUT = 10.0
 
 

@@ -15,7 +15,6 @@
 """The parameter table, the installed parameters file and the README's table agree."""
 
 import dataclasses
-import os
 from pathlib import Path
 import subprocess
 import sys
@@ -25,12 +24,13 @@ from ib_abstraction_ros.ros.node import AbstractionNode
 from ib_abstraction_ros.ros.parameters import markdown_table
 from ib_abstraction_ros.ros.parameters import PARAMETERS
 from ib_abstraction_ros.ros.parameters import SETTING_NAMES
+from ros_harness import domain_id
 from ros_harness import ros_context
 import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 PARAMETERS_FILE = ROOT / 'config' / 'abstraction_node.yaml'
-DOMAIN_ID = 40 + os.getpid() % 10
+DOMAIN_ID = domain_id()
 
 
 def ros_value(value):

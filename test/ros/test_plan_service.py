@@ -15,7 +15,6 @@
 """The node's get_plan services, through real rclpy executors, against the core planner."""
 
 import math
-import os
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -34,13 +33,14 @@ from nav_msgs.srv import GetPlan
 import numpy as np
 import pytest
 from reference import path_clear
+from ros_harness import domain_id
 from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
 from ros_harness import TIMEOUT
 from std_msgs.msg import Header
 
-DOMAIN_ID = int(os.environ.get('ROS_DOMAIN_ID') or 3 + 2 * (os.getpid() % 50))
+DOMAIN_ID = domain_id()
 RESOLUTION = 0.25
 ORIGIN = (-3.0, 1.25, 0.4)
 

@@ -56,10 +56,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message
+from ros_harness import domain_id
 from ros_harness import ros_context
 
-# Domains 215..231 lie above Linux's ephemeral ports, and apart from the other test modules'.
-DOMAIN_ID = 215 + os.getpid() % 17
+DOMAIN_ID = domain_id()
 TIMEOUT = 20.0
 GRID_TYPE = 'nav_msgs/msg/OccupancyGrid'
 # Keeps every message the player sends, for counting.

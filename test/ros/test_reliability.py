@@ -45,10 +45,11 @@ from nav_msgs.msg import MapMetaData
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from ros_harness import domain_id
 from ros_harness import harnessed
 from std_msgs.msg import Header
 
-DOMAIN_ID = 60 + os.getpid() % 10
+DOMAIN_ID = domain_id()
 D = corpus.SOAK_D
 TIMEOUT = 20.0
 

@@ -49,6 +49,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from ros_harness import domain_id
 from std_msgs.msg import Header
 
 pytestmark = pytest.mark.skipif(
@@ -58,7 +59,7 @@ pytestmark = pytest.mark.skipif(
 
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'ib_abstraction_ros'
-DOMAIN_ID = 2 + 2 * (os.getpid() % 50)
+DOMAIN_ID = domain_id()
 TIMEOUT = 30.0
 COLCON = [sys.executable, '-c', 'import sys; from colcon_core.command import main; '
           'sys.exit(main())']

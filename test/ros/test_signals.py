@@ -29,9 +29,10 @@ import sys
 import time
 
 import pytest
+from ros_harness import domain_id
 
 BIN = Path(sys.executable).parent
-DOMAIN_ID = int(os.environ.get('ROS_DOMAIN_ID') or 1 + 2 * (os.getpid() % 50))
+DOMAIN_ID = domain_id()
 TIMEOUT = 20.0
 
 pytestmark = pytest.mark.skipif(not (BIN / 'abstraction_node').exists(),
