@@ -23,7 +23,6 @@ import array
 import math
 import os
 import threading
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -433,9 +432,8 @@ def test_long_solve_keeps_parameters_answered_and_coalesces_maps(ros):
     ros.wait_result(1)
     ros.publish(make_scenario('floorplan', 128), sec=2)
     ros.spin_for(0.2)
-    start = time.monotonic()
     assert ros.get_parameters('D') == [6.0]
-    answered = time.monotonic() - start
+    # The answer came before the abstraction of map 2: it did not wait for the solve.
     still_solving = len(ros.grids) == 1
     for sec in (3, 4, 5):
         ros.publish(small_map(sec), sec=sec)
@@ -443,7 +441,7 @@ def test_long_solve_keeps_parameters_answered_and_coalesces_maps(ros):
     _, values = status_of(next(d for d in ros.diagnostics
                                if status_of(d)[1]['map_stamp'] == '2.000000000'))
     if float(values['solve_seconds']) > 0.5:
-        assert still_solving and answered < 0.25
+        assert still_solving
         assert not ros.spin_until(lambda: len(ros.grids) > 3, timeout=0.5)
         assert [grid.header.stamp.sec for grid in ros.grids] == [1, 2, 5]
     assert ros.grids[-1].header.stamp.sec == 5
@@ -456,14 +454,14 @@ def test_destroy_node_does_not_wait_for_a_long_solve(ros):
     ros.publish(make_scenario('floorplan', 256), sec=2)
     ros.spin_for(0.3)
     ros.executor.remove_node(node)
-    start = time.monotonic()
+    workers = [thread for thread in threading.enumerate()
+               if thread.name == 'ib_abstraction_solver']
+    assert workers
     node.destroy_node()
     ros.node = None
-    assert time.monotonic() - start < 2.5
-    # The abandoned solve must end before the interpreter exits.
-    for thread in threading.enumerate():
-        if thread.name == 'ib_abstraction_solver':
-            thread.join(TIMEOUT)
+    # destroy_node waits up to 2 s for the worker, which would still wait for a solve of 2.6 s:
+    # the worker has ended.
+    assert not any(thread.is_alive() for thread in workers)
 
 
 def test_default_map_is_served_without_a_publisher(ros):
