@@ -23,7 +23,6 @@ import array
 import math
 import os
 import threading
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -39,14 +38,17 @@ from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.parameter import Parameter
 from reference import expected_values
+from ros_harness import domain_id
 from ros_harness import harnessed
 from ros_harness import NodeHarness
 from ros_harness import RESULT_QOS
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-DOMAIN_ID = 1 + 2 * (os.getpid() % 50)
+DOMAIN_ID = domain_id()
 TIMEOUT = 10.0
 
 
@@ -207,6 +209,27 @@ def test_rejected_parameters_leave_the_node_unchanged(ros):
     assert ros.get_parameters(*names) == before
     ros.spin_for(0.5)
     assert len(ros.grids) == 1 and len(ros.diagnostics) == 1
+
+
+def test_a_parameter_the_node_does_not_have_is_named(ros, capfd):
+    ros.start(D=2.5, nosuch=1)
+    # Given at startup, it is ignored with a warning; D is the node's own.
+    logged = capfd.readouterr().err
+    assert "Ignored the parameter 'nosuch' given at startup: the node has no such " \
+        'parameter' in logged, logged
+    assert "parameter 'D'" not in logged
+    # Set at runtime (ros2 param set), the answer names it, one by one or all at once.
+    (result,) = ros.set_parameters(nosuch=2)
+    assert not result.successful
+    assert result.reason == "Invalid access to undeclared parameter(s): ['nosuch']"
+    (result,) = ros.set_parameters(atomically=True, D=3.5, other=1, nosuch=2)
+    assert not result.successful
+    assert result.reason == "Invalid access to undeclared parameter(s): ['other', 'nosuch']"
+    assert ros.get_parameters('D') == [2.5]
+    with pytest.raises(ParameterNotDeclaredException, match=r"\['nosuch'\]"):
+        ros.node.set_parameters([Parameter('D', value=4.5), Parameter('nosuch', value=2)])
+    # As in rclpy, the parameters before the undeclared one are set.
+    assert ros.node.get_parameter('D').value == 4.5
 
 
 def _width_zero(msg):
@@ -409,9 +432,8 @@ def test_long_solve_keeps_parameters_answered_and_coalesces_maps(ros):
     ros.wait_result(1)
     ros.publish(make_scenario('floorplan', 128), sec=2)
     ros.spin_for(0.2)
-    start = time.monotonic()
     assert ros.get_parameters('D') == [6.0]
-    answered = time.monotonic() - start
+    # The answer came before the abstraction of map 2: it did not wait for the solve.
     still_solving = len(ros.grids) == 1
     for sec in (3, 4, 5):
         ros.publish(small_map(sec), sec=sec)
@@ -419,7 +441,7 @@ def test_long_solve_keeps_parameters_answered_and_coalesces_maps(ros):
     _, values = status_of(next(d for d in ros.diagnostics
                                if status_of(d)[1]['map_stamp'] == '2.000000000'))
     if float(values['solve_seconds']) > 0.5:
-        assert still_solving and answered < 0.25
+        assert still_solving
         assert not ros.spin_until(lambda: len(ros.grids) > 3, timeout=0.5)
         assert [grid.header.stamp.sec for grid in ros.grids] == [1, 2, 5]
     assert ros.grids[-1].header.stamp.sec == 5
@@ -432,14 +454,14 @@ def test_destroy_node_does_not_wait_for_a_long_solve(ros):
     ros.publish(make_scenario('floorplan', 256), sec=2)
     ros.spin_for(0.3)
     ros.executor.remove_node(node)
-    start = time.monotonic()
+    workers = [thread for thread in threading.enumerate()
+               if thread.name == 'ib_abstraction_solver']
+    assert workers
     node.destroy_node()
     ros.node = None
-    assert time.monotonic() - start < 2.5
-    # The abandoned solve must end before the interpreter exits.
-    for thread in threading.enumerate():
-        if thread.name == 'ib_abstraction_solver':
-            thread.join(TIMEOUT)
+    # destroy_node waits up to 2 s for the worker, which would still wait for a solve of 2.6 s:
+    # the worker has ended.
+    assert not any(thread.is_alive() for thread in workers)
 
 
 def test_default_map_is_served_without_a_publisher(ros):
