@@ -23,6 +23,8 @@ ib_abstraction:
     method: 'milp'
     # >= 1
     workers: 2
+    # in [0, 1)
+    stability: 0.0
     # >= 1
     max_cells: 16777216
     # true or false

@@ -40,8 +40,10 @@ from .plane import tradeoff_curve
 from .quadtree import Leaves
 from .quadtree import paint_leaves
 from .quadtree import QuadTree
+from .solvers import Abstraction
 from .solvers import greedy_tree
 from .solvers import solve
+from .solvers import StabilityReport
 
 __all__ = [
     'BUDGET_KEYS',
@@ -67,6 +69,8 @@ BUDGET_MODES = ('rate', 'relevance', 'leaves')
 # The parameter that holds each budget mode's budget.
 BUDGET_KEYS = {'rate': 'D', 'relevance': 'D_hat', 'leaves': 'max_leaves'}
 PRIORS = ('uniform', 'focus')
+# The methods that keep the last tree under a stability.
+STABLE_METHODS = ('milp', 'milp-full')
 
 # The most points of a map's tradeoff curve on information_plane.
 PLANE_POINTS = 128
@@ -108,6 +112,7 @@ class Settings:
     unknown_probability: float = 0.5
     time_limit: float = 10.0
     mip_rel_gap: float = 1e-6
+    stability: float = 0.0
     max_cells: int = 16_777_216
     publish_borders: bool = False
     markers_max_leaves: int = 200_000
@@ -162,6 +167,7 @@ class Outcome:
     gains_updated: bool = False
     started_from_last: bool = False
     method: str = 'greedy'
+    stability: StabilityReport | None = None
 
 
 def relative_gap(bound: float | None, objective: float) -> float | None:
@@ -197,14 +203,22 @@ def _painted(outcome: Outcome, occupancy: np.ndarray) -> Outcome:
 
 
 def _solved_tree(tree: QuadTree, settings: Settings, time_limit: float,
-                 start: np.ndarray | None = None) -> tuple[Outcome, np.ndarray | None]:
-    """Return the tree of the settings' method and its expanded nodes, or why there is none."""
+                 last: Abstraction | None = None) -> tuple[Outcome, Abstraction | None]:
+    """
+    Return the tree of the settings' method and its abstraction, or why there is none.
+
+    It starts from the last tree of the budget, if there is one, and with a stability keeps
+    it where it stays within it (``milp`` and ``milp-full``).
+    """
     key = BUDGET_KEYS[settings.budget_mode]
     budget = {key: getattr(settings, key)}
+    stable = settings.method in STABLE_METHODS and last is not None
     try:
         abstraction = solve(tree, **budget, method=settings.method, time_limit=time_limit,
-                            mip_rel_gap=settings.mip_rel_gap, start=start,
-                            workers=settings.workers)
+                            mip_rel_gap=settings.mip_rel_gap,
+                            start=None if last is None else last.expanded,
+                            workers=settings.workers, previous=last if stable else None,
+                            stability=settings.stability if stable else 0.0)
     except AbstractionError as error:
         return Outcome(error=str(error)), None
     except Exception as error:  # a solver bug is reported like any failed solve
@@ -212,8 +226,8 @@ def _solved_tree(tree: QuadTree, settings: Settings, time_limit: float,
     return Outcome(leaves=abstraction.leaves, I_X=abstraction.I_X, I_Y=abstraction.I_Y,
                    I_XY=tree.I_XY, H_X=tree.H_X, status=abstraction.status,
                    bound=abstraction.dual_bound, gap=abstraction.gap,
-                   milp_seconds=abstraction.seconds, method=abstraction.method), \
-        abstraction.expanded
+                   milp_seconds=abstraction.seconds, method=abstraction.method,
+                   stability=abstraction.stability), abstraction
 
 
 def preferred(milp: Outcome, fallback: Outcome | None, settings: Settings) -> Outcome:
@@ -235,10 +249,10 @@ def preferred(milp: Outcome, fallback: Outcome | None, settings: Settings) -> Ou
 
 @dataclasses.dataclass
 class Memory:
-    """What a solver process keeps of its last map: its tree and each budget's tree."""
+    """What a solver process keeps of its last map: its tree and each budget's abstraction."""
 
     tree: QuadTree | None = None
-    expanded: dict = dataclasses.field(default_factory=dict)
+    last: dict[int, Abstraction] = dataclasses.field(default_factory=dict)
 
 
 def map_tree(occupancy: np.ndarray, settings: Settings,
@@ -298,7 +312,7 @@ def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
         before = None if memory is None else memory.tree
         tree, updated = map_tree(occupancy, settings, memory)
         if memory is not None and (before is None or before.shape != tree.shape):
-            memory.expanded.clear()
+            memory.last.clear()
         for index, budget in enumerate(budgets if settings.method != 'greedy' else ()):
             try:
                 fallback = _painted(fallback_tree(tree, budget), occupancy)
@@ -309,14 +323,14 @@ def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
         plane = _plane(tree, started + PLANE_SHARE * settings.time_limit)
         for index, budget in enumerate(budgets):
             time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
-            start = None if memory is None else memory.expanded.get(index)
-            outcome, expanded = _solved_tree(
-                tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT), start)
-            if memory is not None and expanded is not None:
-                memory.expanded[index] = expanded
+            last = None if memory is None else memory.last.get(index)
+            outcome, abstraction = _solved_tree(
+                tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT), last)
+            if memory is not None and abstraction is not None:
+                memory.last[index] = abstraction
             send(True, dataclasses.replace(_painted(outcome, occupancy), budget=index,
                                            plane=plane, gains_updated=updated,
-                                           started_from_last=start is not None))
+                                           started_from_last=last is not None))
             finished += 1
         return
     except AbstractionError as error:

@@ -101,7 +101,7 @@ def solve_report(msg: OccupancyGrid, settings: Settings, name: str, outcome: Out
     Returns
     -------
     SolveReport
-        OK when the tree is optimal, WARN otherwise.
+        OK when the tree is optimal or the stability chose it, WARN otherwise.
 
     """
     share = outcome.I_Y / outcome.I_XY if outcome.I_XY > 0 else 1.0
@@ -116,6 +116,11 @@ def solve_report(msg: OccupancyGrid, settings: Settings, name: str, outcome: Out
         'gains_updated': outcome.gains_updated,
         'started_from_last': outcome.started_from_last,
     })
+    report = outcome.stability
+    if report is not None:
+        values.update({'stability_outcome': report.outcome, 'stability_loss': report.loss,
+                       'leaves_changed': report.leaves_changed,
+                       'last_tree_loss': report.last_loss})
     noun = 'leaf' if leaves == 1 else 'leaves'
     summary = (f'{msg.info.width} x {msg.info.height} map: {leaves} {noun}, I_X '
                f'{outcome.I_X:.4g} nats, I_Y {outcome.I_Y:.4g} nats = '
@@ -128,7 +133,15 @@ def solve_report(msg: OccupancyGrid, settings: Settings, name: str, outcome: Out
     if settings.prior == 'focus':
         summary += (f' (focus at ({settings.focus.x:.6g}, {settings.focus.y:.6g}))'
                     if settings.focus else ' (no focus_pose yet: the uniform prior)')
-    level = DiagnosticStatus.OK if outcome.status == 'optimal' else DiagnosticStatus.WARN
+    if report is not None and report.outcome != 'optimum':
+        how = 'the last tree kept' if report.outcome == 'kept' else 'a tree near the last one'
+        summary += (f' (stability: {how}, {report.leaves_changed} '
+                    f'{"leaf" if report.leaves_changed == 1 else "leaves"} changed, '
+                    f'{report.loss:.1e} from the optimum)')
+    # A tree the stability chose is within it of the optimum: as asked, not a warning.
+    chosen = report is not None and report.outcome != 'optimum'
+    level = (DiagnosticStatus.OK if outcome.status == 'optimal' or chosen
+             else DiagnosticStatus.WARN)
     return SolveReport(level=level, summary=summary, values=values)
 
 

@@ -98,6 +98,13 @@ def _probability(name: str, value: float) -> str | None:
     return None
 
 
+def _share_below_one(name: str, value: float) -> str | None:
+    """Return why a value is not a number in [0, 1), or None."""
+    if not 0.0 <= value < 1.0:
+        return f'{name} must lie in [0, 1), got {value!r}'
+    return None
+
+
 def _at_least_one(name: str, value: int) -> str | None:
     """Return why a value is not >= 1, or None."""
     if value < 1:
@@ -203,6 +210,12 @@ PARAMETERS = {
                     'cores available: with 2 or more, a slow proof runs that many of its '
                     'threshold runs at a time (forked, on Linux). 1 keeps each solve on one '
                     'core. The optimum is the same.', '>= 1', _at_least_one),
+    'stability': Spec(_SOLVE.stability, 'Relative loss of the objective that buys stable '
+                      "leaves ('milp', 'milp-full'): the last tree is kept while it meets the "
+                      'budget within stability of the new optimum, else a tree within it that '
+                      'keeps most of its nodes; 0 publishes the optimum. /diagnostics says '
+                      'which (stability_outcome) and what it lost.', 'in [0, 1)',
+                      _share_below_one),
     'max_cells': Spec(_SOLVE.max_cells, "Largest map accepted, in cells of the quadtree's "
                       'padded 2^L x 2^L square; larger maps are rejected.', '>= 1',
                       _at_least_one),

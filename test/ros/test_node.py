@@ -136,7 +136,7 @@ def ros(monkeypatch):
 
 
 def check_against_core(grid, markers, diagnostics, source, abstraction, tree):
-    """Check a published abstraction against the core's."""
+    """Check a published abstraction against the core's, status and all."""
     occupancy = conversions.occupancy_grid_to_array(source)
     assert grid.header == source.header and grid.info == source.info
     painted = conversions.occupancy_grid_to_array(grid)
@@ -157,7 +157,7 @@ def check_against_core(grid, markers, diagnostics, source, abstraction, tree):
                           ('I_XY', tree.I_XY), ('H_X', tree.H_X)]:
         assert math.isclose(float(values[key]), expected, rel_tol=1e-8, abs_tol=1e-12), key
     assert int(values['leaves']) == len(leaves)
-    assert values['status'] == 'optimal'
+    assert values['status'] == abstraction.status
     stamp = source.header.stamp
     assert values['map_stamp'] == f'{stamp.sec}.{stamp.nanosec:09d}'
     assert {'gap', 'solve_seconds', 'budget_mode', 'D', 'D_hat'} <= set(values)
@@ -336,6 +336,29 @@ def test_a_local_change_is_solved_in_the_same_process_from_the_last_tree(ros, bu
     values = status_of(diagnostics)[1]
     assert values['gains_updated'] == 'False' and values['started_from_last'] == 'False'
     assert processes.solver_processes(os.getpid()) == [solver]
+
+
+def test_a_stability_keeps_the_last_tree_and_the_diagnostics_say_so(ros):
+    # A block flipped between two maps: within a loss of one half, the last tree is kept;
+    # the grid published is its painting on the new map.
+    first = make_scenario('floorplan', 64, 2)
+    ros.publish(first, sec=1)
+    ros.start(D=2.5, stability=0.5)
+    _, _, diagnostics = ros.wait_result(1)
+    assert 'stability_outcome' not in status_of(diagnostics)[1]
+    second = first.copy()
+    second[30:36, 30:36] = np.where(second[30:36, 30:36] == 0, 100, 0)
+    source = ros.publish(second, sec=2)
+    grid, markers, diagnostics = ros.wait_result(2)
+    status, values = status_of(diagnostics)
+    assert values['stability_outcome'] == 'kept' and values['started_from_last'] == 'True'
+    assert float(values['stability_loss']) <= 0.5
+    assert status.level == DiagnosticStatus.OK and 'the last tree kept' in status.message
+    tree = QuadTree.from_grid(*occupancy_to_probability(second))
+    last = solve(QuadTree.from_grid(*occupancy_to_probability(first)), D=2.5)
+    kept = solve(tree, D=2.5, previous=last, stability=0.5)
+    assert kept.stability.outcome == 'kept'
+    check_against_core(grid, markers, diagnostics, source, kept, tree)
 
 
 def test_relevance_mode(ros):

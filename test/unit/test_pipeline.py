@@ -126,3 +126,35 @@ def test_index_grid_and_painting_match_the_quadtree():
             values, painted = paint_leaves(leaves, occupancy)
             np.testing.assert_array_equal(values, leaf_occupancy(leaves, occupancy))
             np.testing.assert_array_equal(painted, values[index])
+
+
+def final_outcomes(occupancy, solve_settings, memory):
+    """Return the final outcomes of one map, solved as a solver process does."""
+    sent = []
+    pipeline.solve_map(occupancy, solve_settings, time.monotonic(),
+                       lambda final, outcome: sent.append(outcome) if final else None, memory)
+    return sent
+
+
+@pytest.mark.parametrize('stability', [0.0, 1e-3, 0.5])
+def test_a_stability_keeps_the_last_tree_of_each_budget_within_it(stability):
+    # Two maps in a row, a block closed between them, as a SLAM update; two budgets.
+    before = make_scenario('floorplan', 128, seed=2)
+    after = before.copy()
+    after[60:70, 60:70] = np.where(after[60:70, 60:70] == 0, 100, 0)
+    memory = pipeline.Memory()
+    chosen = settings(stability=stability, budgets=(2.0, 4.0))
+    first = final_outcomes(before, chosen, memory)
+    second = final_outcomes(after, chosen, memory)
+    exact = final_outcomes(after, settings(budgets=(2.0, 4.0), mip_rel_gap=0.0), None)
+    assert [outcome.budget for outcome in second] == [0, 1]
+    for old, new, best in zip(first, second, exact):
+        assert old.stability is None and new.started_from_last
+        assert new.I_X <= chosen.budgets[new.budget]
+        assert new.I_Y >= (1.0 - stability) * best.I_Y - 1e-12
+        if stability == 0.0:
+            assert new.stability is None and new.I_Y == pytest.approx(best.I_Y, rel=1e-6)
+        else:
+            assert new.stability.outcome in ('kept', 'near', 'optimum')
+    if stability == 0.5:       # a loss of half the information: the last trees stay
+        assert all(new.stability.outcome == 'kept' for new in second)
