@@ -36,6 +36,7 @@ from ib_abstraction_ros.ros.qos import result_qos
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter import parameter_value_to_python
@@ -102,6 +103,17 @@ def harnessed(monkeypatch, domain_id, harness_class):
             harness.close()
 
 
+def quiet(node):
+    """
+    Return the node, logging at WARN and above only.
+
+    Its worker thread logs an INFO line per map, which can come between pytest's captures and
+    land in its progress; the tests read /diagnostics, and WARN lines still reach capfd.
+    """
+    node.get_logger().set_level(LoggingSeverity.WARN)
+    return node
+
+
 class NodeHarness:
     """A tester node in the test's executor, and the node under test once started."""
 
@@ -116,11 +128,11 @@ class NodeHarness:
 
     def start(self, **parameters):
         """Create the node under test with parameter overrides (no built-in map: the default)."""
-        self.node = AbstractionNode(
+        self.node = quiet(AbstractionNode(
             context=self.context, namespace=self.namespace,
             parameter_overrides=[Parameter(name, value=value)
                                  for name, value in parameters.items()],
-            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
+            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics']))
         self.executor.add_node(self.node)
         self.client = AsyncParameterClient(self.tester, self.node.get_fully_qualified_name())
         assert self.client.wait_for_services(timeout_sec=TIMEOUT)

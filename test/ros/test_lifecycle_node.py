@@ -46,6 +46,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from ros_harness import domain_id
 from ros_harness import harnessed
 from ros_harness import NodeHarness
+from ros_harness import quiet
 from ros_harness import RESULT_QOS
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -85,11 +86,11 @@ class Harness(NodeHarness):
 
     def start(self, **parameters):
         """Create the lifecycle node, unconfigured, with parameter overrides."""
-        self.node = AbstractionLifecycleNode(
+        self.node = quiet(AbstractionLifecycleNode(
             context=self.context, namespace=self.namespace,
             parameter_overrides=[Parameter(name, value=value)
                                  for name, value in parameters.items()],
-            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
+            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics']))
         self.executor.add_node(self.node)
         assert self.change_client.wait_for_service(timeout_sec=TIMEOUT)
         assert self.state_client.wait_for_service(timeout_sec=TIMEOUT)

@@ -57,6 +57,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message
 from ros_harness import domain_id
+from ros_harness import quiet
 from ros_harness import ros_context
 
 DOMAIN_ID = domain_id()
@@ -532,10 +533,10 @@ class AbstractionHarness:
 
     def __init__(self, context):
         self.namespace = '/ib_player_' + uuid.uuid4().hex[:12]
-        self.node = AbstractionNode(
+        self.node = quiet(AbstractionNode(
             context=context, namespace=self.namespace,
             parameter_overrides=[Parameter('D', value=2.0)],
-            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
+            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics']))
         self.abstractions = Collector(f'{self.namespace}/abstract_map', context=context)
         self.abstractions.executor.add_node(self.node)
 

@@ -44,10 +44,10 @@ from ib_abstraction_ros.testing import processes
 from nav_msgs.msg import MapMetaData
 import numpy as np
 import pytest
-from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter
 from ros_harness import domain_id
 from ros_harness import harnessed
+from ros_harness import quiet
 from std_msgs.msg import Header
 
 DOMAIN_ID = domain_id()
@@ -67,14 +67,11 @@ class Harness:
     def start(self, **parameters):
         """Create the node with parameter overrides and return the client."""
         overrides = {'D': D, **parameters}
-        self.node = AbstractionNode(
+        self.node = quiet(AbstractionNode(
             context=self.context, namespace=self.namespace,
             parameter_overrides=[Parameter(name, value=value)
                                  for name, value in overrides.items()],
-            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics'])
-        # These tests read /diagnostics, not the log: its INFO line per map, written by the
-        # worker thread, could land between pytest's captures and in its progress.
-        self.node.get_logger().set_level(LoggingSeverity.WARN)
+            cli_args=['--ros-args', '-r', f'/diagnostics:={self.namespace}/diagnostics']))
         self.client.executor.add_node(self.node)
         assert self.client.parameters.wait_for_services(timeout_sec=TIMEOUT)
         return self.client
