@@ -17,8 +17,8 @@ Stable leaves: ``python benchmarks/stability.py [--out docs/results/stability.md
 
 Each map is solved at a rate budget; then, per change, a square of ``--side`` cells at a seeded
 place is flipped (free to occupied and back, as a door or a SLAM update) and the changed map
-is solved twice, side by side: the optimum, started from the last tree as the node does, and
-with ``stability`` eps (``solve(..., previous=last, stability=eps)``). Per change the page gives
+is solved twice, side by side, each started from the last tree as the node does: the optimum,
+and with ``stability`` eps (``solve(..., previous=last, stability=eps)``). Per change the page gives
 the share of the leaves that are not leaves of the last tree, the loss of each tree against
 the optimum, the outcome of the stability rule and the seconds of each solve.
 """
@@ -83,7 +83,8 @@ def changes_of(occupancy: np.ndarray, last: Abstraction, args: argparse.Namespac
         at = tuple(int(rng.integers(0, extent - args.side)) for extent in occupancy.shape)
         tree = QuadTree.from_grid(*occupancy_to_probability(flipped(occupancy, at, args.side)))
         optimum = solve(tree, D=args.D, start=last.expanded)
-        stable = solve(tree, D=args.D, previous=last, stability=args.stability)
+        stable = solve(tree, D=args.D, start=last.expanded, previous=last,
+                       stability=args.stability)
         rows.append(ChangeRow(at, optimum, stable, last.leaves.level.size))
     return rows
 
