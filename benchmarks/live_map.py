@@ -20,10 +20,11 @@ and a ``time_limit`` of one map period. It is sent the growing map of a robot th
 building (the ``slam`` scenario, ``--size`` 3000 x 4000 cells at the end, ``--frames`` frames)
 at slam_toolbox's period (``map_update_interval``, ``--period`` 5 s), as slam_toolbox
 publishes it: latched, each frame the whole map so far. Per frame the page gives the map's
-size, the latency from its publication to its abstraction's status on ``/diagnostics``, the
+size, the latency from its publication to its abstraction's status on ``/diagnostics`` (which
+may come after the next frame; a frame the node gave up for a newer one has none), the
 status and gap, the leaves and those not leaves of the last tree (with a stability), the peak
-resident memory of the node and of its processes (solver processes included) over the frame,
-and the sizes of the grid and marker messages received.
+resident memory of the node and of its processes (solver processes included) over the
+frame's period, and the sizes of the grid and marker messages received.
 """
 
 import argparse
@@ -72,7 +73,7 @@ class FrameRow:
         gap = values.get('gap', '')
         return [self.source.split()[-1], f'{self.shape[1]} x {self.shape[0]}',
                 f'{self.shape[0] * self.shape[1] / 1e6:.1f} M',
-                'no answer' if self.latency is None else f'{self.latency:.2f}',
+                'none' if self.latency is None else f'{self.latency:.2f}',
                 values.get('status', values.get('error', '-')),
                 f'{float(gap):.1e}' if gap else '-', values.get('leaves', '-'),
                 values.get('leaves_changed', '-'), f'{self.peak_node_mb:.0f}',
@@ -98,21 +99,26 @@ def _stamp_of(msg) -> int | None:
 
 def run_frames(client: SoakClient, node: NodeProcess, markers: list,
                args: argparse.Namespace) -> list[FrameRow]:
-    """Publish each frame at the period and record what the node made of it."""
-    rows = []
+    """Publish each frame at the period, then wait out the last answers; return the frames."""
+    frames, published, peaks = [], [], []
     for sec, frame in enumerate(slam_frames(args.frames, (args.size[0], args.size[1]),
                                             args.seed), start=1):
         msg = map_to_occupancy_grid(frame)
         msg.header.stamp.sec = sec
-        published = time.monotonic()
+        published.append(time.monotonic())
         client.publisher.publish(msg)
-        client.spin_until(lambda: client.status_for(sec) is not None, args.period)
+        client.spin_until(lambda: False, published[-1] + args.period - time.monotonic())
+        frames.append((frame.source, frame.occupancy.shape))
+        peaks.append(node.peak_since(published[-1]))
+    # A frame's answer may come after the next frame: its latency counts all the same.
+    client.spin_until(lambda: all(client.status_for(sec) for sec in range(1, len(frames) + 1)),
+                      args.grace)
+    rows = []
+    for sec, ((source, shape), start, (peak_node, peak_tree)) in enumerate(
+            zip(frames, published, peaks), start=1):
         answer = client.status_for(sec)
-        client.spin_until(lambda: False, published + args.period - time.monotonic())
-        peak_node, peak_tree = node.peak_since(published)
         rows.append(FrameRow(
-            frame.source, frame.occupancy.shape,
-            None if answer is None else answer[0] - published,
+            source, shape, None if answer is None else answer[0] - start,
             {} if answer is None else _values(answer[1]), peak_node / 1024, peak_tree / 1024,
             _last_size([grid for _, grid in client.grids], sec), _last_size(markers, sec)))
         print(' | '.join(map(str, rows[-1].cells())), flush=True)
@@ -136,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--frames', type=int, default=12)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--period', type=float, default=5.0, help='seconds between maps')
+    parser.add_argument('--grace', type=float, default=30.0,
+                        help='seconds to wait for the last answers after the last frame')
     parser.add_argument('--D', type=float, default=6.0, help='the rate budget, nats')
     parser.add_argument('--stability', type=float, default=1e-3)
     parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'results' / 'live_map.md')

@@ -18,9 +18,9 @@ Stable leaves: ``python benchmarks/stability.py [--out docs/results/stability.md
 Each map is solved at a rate budget; then, per change, a square of ``--side`` cells at a seeded
 place is flipped (free to occupied and back, as a door or a SLAM update) and the changed map
 is solved twice, side by side, each started from the last tree as the node does: the optimum,
-and with ``stability`` eps (``solve(..., previous=last, stability=eps)``). Per change the page gives
-the share of the leaves that are not leaves of the last tree, the loss of each tree against
-the optimum, the outcome of the stability rule and the seconds of each solve.
+and with ``stability`` eps (``solve(..., previous=last, stability=eps)``). Per change the page
+gives the share of the leaves that are not leaves of the last tree, the loss of each tree
+against the optimum, the outcome of the stability rule and the seconds of each solve.
 """
 
 import argparse
