@@ -98,7 +98,8 @@ def stable_choice(optimum: Abstraction, previous: Abstraction, stability: float,
     budget : Budget
         The budget optimum was solved for.
     limits : Limits
-        The limits of the solve of a tree near the last one.
+        The limits of the whole solve: the solve of a tree near the last one has what optimum
+        left of its time limit.
 
     Returns
     -------
@@ -153,9 +154,9 @@ def _near(optimum: Abstraction, last: Abstraction, stability: float, budget: Bud
     swap of a node of the last tree for another is then made only if it is worth more than
     mu. Of the m nodes of the last tree that optimum drops, the tree found drops no more than
     optimum keeps, so it loses at most mu m: mu = (stability - optimum's loss) |bound| / 2m
-    keeps it within stability of the bound, whatever is left for the solver's own gap. None
-    if optimum drops no node of the last tree (it changes the fewest leaves) or the solve
-    runs out of time.
+    keeps it within stability of the bound, whatever is left for the solver's own gap. It has
+    what optimum left of the time limit. None if optimum drops no node of the last tree (it
+    changes the fewest leaves) or no time is left or the solve runs out of it.
     """
     tree = optimum.tree
     bound = optimum.objective if optimum.dual_bound is None else optimum.dual_bound
@@ -163,7 +164,8 @@ def _near(optimum: Abstraction, last: Abstraction, stability: float, budget: Bud
     kept = last.expanded[core.ids]
     dropped = int(np.count_nonzero(kept & ~optimum.expanded[core.ids]))
     slack = stability - _loss(optimum, bound)
-    if dropped == 0 or slack <= 0:
+    remaining = limits.time_limit - optimum.seconds     # the solve's time limit holds for both
+    if dropped == 0 or slack <= 0 or remaining <= 0:
         return None
     mu = slack * abs(bound) / (2 * dropped)
     cost, gain = budget.node_cost[core.ids], tree.dIy[core.ids]
@@ -173,7 +175,7 @@ def _near(optimum: Abstraction, last: Abstraction, stability: float, budget: Bud
         cost = cost - np.minimum(mu, cost) * kept
     result = TreeKnapsack(cost, gain, core.parent).solve(
         'rate' if budget.rate else 'relevance', budget.bound,
-        deadline=time.monotonic() + limits.time_limit, rel_gap=limits.mip_rel_gap,
+        deadline=time.monotonic() + remaining, rel_gap=limits.mip_rel_gap,
         start=kept, workers=limits.workers)
     if not result.optimal:
         return None
