@@ -152,11 +152,12 @@ def _near(optimum: Abstraction, last: Abstraction, stability: float, budget: Bud
 
     Rate: each node of the last tree gains mu more; relevance: costs mu less (down to 0). A
     swap of a node of the last tree for another is then made only if it is worth more than
-    mu. Of the m nodes of the last tree that optimum drops, the tree found drops no more than
-    optimum keeps, so it loses at most mu m: mu = (stability - optimum's loss) |bound| / 2m
-    keeps it within stability of the bound, whatever is left for the solver's own gap. It has
-    what optimum left of the time limit. None if optimum drops no node of the last tree (it
-    changes the fewest leaves) or no time is left or the solve runs out of it.
+    mu. The tree found, best by the priced objective, loses at most mu (k - k*) against
+    optimum, k and k* the last tree's nodes each keeps: at most mu m, m the last tree's nodes
+    that optimum drops. So mu = (stability - optimum's loss) |bound| / 2m keeps it within
+    stability of the bound, with room for the solver's own gap. It has what optimum left of
+    the time limit. None if optimum drops no node of the last tree (it changes the fewest
+    leaves), if no time is left or if the solve runs out of it.
     """
     tree = optimum.tree
     bound = optimum.objective if optimum.dual_bound is None else optimum.dual_bound
