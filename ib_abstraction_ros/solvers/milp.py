@@ -102,14 +102,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
     """
     form, bound = validate_budget(D, D_hat, max_leaves)
     node_cost = node_costs(tree, max_leaves)
-    if start is not None and (np.asarray(start).dtype != bool
-                              or np.shape(start) != (tree.num_nodes,)):
-        raise InputError(f'start must be a boolean mask of the {tree.num_nodes} interior nodes')
-    if not time_limit > 0:
-        raise InputError(f'time_limit must be > 0 seconds, got {time_limit!r}')
-    if not mip_rel_gap >= 0:
-        raise InputError(f'mip_rel_gap must be >= 0, got {mip_rel_gap!r}')
-    workers = checked_workers(workers)
+    workers = _checked_options(tree, start, time_limit, mip_rel_gap, workers)
     method = 'milp-full' if full else 'milp'
     started = time.perf_counter()
     if full:
@@ -127,29 +120,10 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
     chosen = np.zeros(ids.size, dtype=bool)
     status, dual_bound = 'optimal', None
     if ids.size and total_gain > 0 and bound > 0:
-        warm_start, fast_bound = None, None
-        if not full:
-            # The exact combinatorial solver first. On a small core it gets a share of the
-            # time and HiGHS goes on from its incumbent if that runs out; on a large one HiGHS
-            # would overrun the time limit in its set-up, so the solver gets all of it.
-            share = _EXACT_SHARE if ids.size <= _HIGHS_FALLBACK_NODES else 1.0
-            exact = TreeKnapsack(cost, gain, parent).solve(
-                form, bound, deadline=time.monotonic() + share * time_limit,
-                rel_gap=mip_rel_gap, start=None if start is None else np.asarray(start)[ids],
-                workers=workers)
-            if exact.optimal:
-                chosen, dual_bound = exact.chosen, exact.bound
-            elif share < 1.0:
-                warm_start, fast_bound = exact.chosen, exact.bound
-            else:
-                status, chosen, dual_bound = 'time_limit', exact.chosen, exact.bound
-        if dual_bound is None:
-            remaining = max(time_limit - (time.perf_counter() - started), _MIN_HIGHS_SECONDS)
-            status, chosen, dual_bound = solve_core_highs(cost, gain, parent, form, bound,
-                                                          remaining, mip_rel_gap, warm_start)
-            if fast_bound is not None:
-                dual_bound = min(dual_bound, fast_bound) if form == 'rate' else \
-                    max(dual_bound, fast_bound)
+        status, chosen, dual_bound = _core_tree(
+            cost, gain, parent, form, bound, time_limit=time_limit, started=started,
+            mip_rel_gap=mip_rel_gap, start=None if full or start is None
+            else np.asarray(start)[ids], workers=workers, full=full)
     elif form == 'relevance' and bound > 0:
         chosen[:] = True
     expanded = np.zeros(tree.num_nodes, dtype=bool)
@@ -163,6 +137,52 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
         status = 'feasible'     # HiGHS's optimum was cut back into the budget
     return make_abstraction(tree, expanded, method=method, status=status, form=form,
                             dual_bound=dual_bound, seconds=time.perf_counter() - started)
+
+
+def _checked_options(tree: QuadTree, start: np.ndarray | None, time_limit: float,
+                     mip_rel_gap: float, workers: int) -> int:
+    """Return the worker count, or raise InputError naming the option out of range."""
+    if start is not None and (np.asarray(start).dtype != bool
+                              or np.shape(start) != (tree.num_nodes,)):
+        raise InputError(f'start must be a boolean mask of the {tree.num_nodes} interior nodes')
+    if not time_limit > 0:
+        raise InputError(f'time_limit must be > 0 seconds, got {time_limit!r}')
+    if not mip_rel_gap >= 0:
+        raise InputError(f'mip_rel_gap must be >= 0, got {mip_rel_gap!r}')
+    return checked_workers(workers)
+
+
+def _core_tree(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
+               bound: float, *, time_limit: float, started: float, mip_rel_gap: float,
+               start: np.ndarray | None, workers: int,
+               full: bool) -> tuple[str, np.ndarray, float]:
+    """
+    Return the status, the chosen nodes and the dual bound of the core's (or whole tree's) MILP.
+
+    The exact combinatorial solver first, unless ``full``. On a small core it gets a share of
+    the time and HiGHS goes on from its incumbent if that runs out; on a large one HiGHS would
+    overrun the time limit in its set-up, so the solver gets all of it. HiGHS has what is
+    left of time_limit from ``started``, a ``time.perf_counter()`` instant.
+    """
+    warm_start, fast_bound = None, None
+    if not full:
+        share = _EXACT_SHARE if cost.size <= _HIGHS_FALLBACK_NODES else 1.0
+        exact = TreeKnapsack(cost, gain, parent).solve(
+            form, bound,
+            deadline=time.monotonic() + share * time_limit,
+            rel_gap=mip_rel_gap, start=start, workers=workers)
+        if exact.optimal:
+            return 'optimal', exact.chosen, exact.bound
+        if share == 1.0:
+            return 'time_limit', exact.chosen, exact.bound
+        warm_start, fast_bound = exact.chosen, exact.bound
+    remaining = max(time_limit - (time.perf_counter() - started), _MIN_HIGHS_SECONDS)
+    status, chosen, dual_bound = solve_core_highs(cost, gain, parent, form, bound, remaining,
+                                                  mip_rel_gap, warm_start)
+    if fast_bound is not None:
+        dual_bound = min(dual_bound, fast_bound) if form == 'rate' else \
+            max(dual_bound, fast_bound)
+    return status, chosen, dual_bound
 
 
 def solve_core_highs(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str,
