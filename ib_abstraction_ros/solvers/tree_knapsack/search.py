@@ -315,12 +315,15 @@ class _Solve:
         tree, rate, budget = self._tree, objective.rate, objective.budget
         take = lagrangian_sets(tree, objective.q_plus)
         fitting = best_first(objective, tree.cost @ take, tree.gain @ take)
-        incumbent = finished(tree, np.zeros(tree.n, bool) if rate else np.ones(tree.n, bool))
+        incumbent = None
         for column in fitting[:tree.tuning.lagrangian_candidates]:   # exactly summed
             solution = finished(tree, take[:, column])
             if solution.meets(budget, rate):
                 incumbent = solution
                 break
+        if incumbent is None:
+            incumbent = finished(tree, np.zeros(tree.n, bool) if rate
+                                 else np.ones(tree.n, bool))
         ratio_tree = finished(tree, ratio_greedy(tree, 'rate' if rate else 'relevance', budget))
         if ratio_tree.meets(budget, rate) and ratio_tree.beats(incumbent, rate):
             incumbent = ratio_tree
