@@ -44,6 +44,7 @@ from .solvers import Abstraction
 from .solvers import greedy_tree
 from .solvers import solve
 from .solvers import StabilityReport
+from .solvers.stability import STABLE_METHODS
 
 __all__ = [
     'BUDGET_KEYS',
@@ -69,8 +70,6 @@ BUDGET_MODES = ('rate', 'relevance', 'leaves')
 # The parameter that holds each budget mode's budget.
 BUDGET_KEYS = {'rate': 'D', 'relevance': 'D_hat', 'leaves': 'max_leaves'}
 PRIORS = ('uniform', 'focus')
-# The methods that keep the last tree under a stability.
-STABLE_METHODS = ('milp', 'milp-full')
 
 # The most points of a map's tradeoff curve on information_plane.
 PLANE_POINTS = 128

@@ -20,7 +20,7 @@ from .abstraction import Abstraction
 from .baselines import convex_relaxation, qtree_search
 from .greedy import greedy_tree
 from .milp import solve_milp
-from .stability import Budget, checked_stability, Limits, stable_choice
+from .stability import Budget, checked_stability, Limits, stable_choice, STABLE_METHODS
 from .tree_knapsack.inputs import checked_workers
 from ..errors import InputError
 from ..quadtree import QuadTree
@@ -82,7 +82,7 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
         raise InputError(f'unknown method {method!r}; choose one of {", ".join(METHODS)}')
     workers = checked_workers(workers)
     stability = checked_stability(stability, previous, tree)
-    if stability and method not in ('milp', 'milp-full'):
+    if stability and method not in STABLE_METHODS:
         raise InputError(f'stability is for milp and milp-full, not {method!r}')
     if max_leaves is not None and method not in ('milp', 'milp-full', 'greedy'):
         raise InputError(f'max_leaves is solved by milp, milp-full and greedy, not {method!r}')

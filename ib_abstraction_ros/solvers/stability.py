@@ -42,7 +42,11 @@ from .tree_knapsack import TreeKnapsack
 from ..errors import InputError
 from ..quadtree import Leaves, QuadTree
 
-__all__ = ['Budget', 'Limits', 'checked_stability', 'leaves_changed', 'stable_choice']
+__all__ = ['Budget', 'Limits', 'STABLE_METHODS', 'checked_stability', 'leaves_changed',
+           'stable_choice']
+
+# The methods that can keep the last tree under a stability.
+STABLE_METHODS = ('milp', 'milp-full')
 
 
 class Budget(NamedTuple):
