@@ -290,7 +290,7 @@ def _solve(args: argparse.Namespace) -> int:
                          '--max-leaves K (leaf form)')
     start = time.perf_counter()
     p_occupied, prior = load_grid(args.map, args.unknown_policy, args.unknown_probability)
-    tree = QuadTree.from_grid(p_occupied, prior)
+    tree = QuadTree.from_grid(p_occupied, prior, copy=False)
     result = solve(tree, D=args.D, D_hat=args.D_hat, max_leaves=args.max_leaves,
                    method=args.method, beta=args.beta, time_limit=args.time_limit,
                    mip_rel_gap=args.mip_rel_gap, workers=args.workers)
@@ -308,7 +308,7 @@ def _render(args: argparse.Namespace) -> int:
     check_figure_path(args.output)
     p_occupied, prior, unknown = _read_map(args.map, args.unknown_policy,
                                            args.unknown_probability)
-    tree = QuadTree.from_grid(p_occupied, prior)
+    tree = QuadTree.from_grid(p_occupied, prior, copy=False)
     form, bounds = ('D', args.D) if args.D is not None else ('D_hat', args.D_hat)
     suffix = '' if args.method == 'milp' else f' ({args.method})'
     panels = []
@@ -367,7 +367,7 @@ def _plane(args: argparse.Namespace) -> int:
         check_figure_path(args.output)
     start = time.perf_counter()
     p_occupied, prior = load_grid(args.map, args.unknown_policy, args.unknown_probability)
-    tree = QuadTree.from_grid(p_occupied, prior)
+    tree = QuadTree.from_grid(p_occupied, prior, copy=False)
     points = information_plane(tree, methods=args.methods, points=args.points,
                                betas=args.betas, relaxations=args.relaxations,
                                time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap,
@@ -404,7 +404,7 @@ def _plan(args: argparse.Namespace) -> int:
     _check_numbers(args, _NUMBERS)
     p_occupied, prior = load_grid(args.map, args.unknown_policy, args.unknown_probability)
     started = time.perf_counter()
-    tree = QuadTree.from_grid(p_occupied, prior)
+    tree = QuadTree.from_grid(p_occupied, prior, copy=False)
     result = solve(tree, D=args.D, D_hat=args.D_hat, max_leaves=args.max_leaves,
                    time_limit=args.time_limit, mip_rel_gap=args.mip_rel_gap,
                    workers=args.workers)

@@ -268,12 +268,12 @@ def map_tree(occupancy: np.ndarray, settings: Settings,
     focus = settings.focus
     if settings.prior != 'focus' or focus is None:
         if memory is None:
-            return QuadTree.from_grid(p_occupied, prior), False
+            return QuadTree.from_grid(p_occupied, prior, copy=False), False
         before = memory.tree
         if before is None:
-            memory.tree = QuadTree.from_grid(p_occupied, prior)
+            memory.tree = QuadTree.from_grid(p_occupied, prior, copy=False)
             return memory.tree, False
-        memory.tree = before.updated(p_occupied, prior)
+        memory.tree = before.updated(p_occupied, prior, copy=False)
         # An update keeps dIx (the prior is the same); a tree built anew has its own.
         return memory.tree, memory.tree.dIx is before.dIx
     weights = focus_weights(occupancy.shape, focus.resolution, (focus.u, focus.v),

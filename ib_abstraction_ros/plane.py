@@ -42,7 +42,7 @@ import time
 import numpy as np
 
 from .errors import InputError
-from .quadtree import level_offset, QuadTree
+from .quadtree import QuadTree
 from .solvers import Abstraction, convex_relaxation, informative_core, qtree_search, solve
 from .solvers.tree_knapsack import TreeKnapsack
 
@@ -108,7 +108,7 @@ def uniform_tree(tree: QuadTree, k: int) -> np.ndarray:
             or not 0 <= k <= tree.depth:
         raise InputError(f'k must be an integer in 0..{tree.depth}, got {k!r}')
     expanded = np.zeros(tree.num_nodes, dtype=bool)
-    expanded[:level_offset(tree.depth - int(k))] = True
+    expanded[:tree.offsets[tree.depth - int(k)]] = True
     return expanded
 
 

@@ -13,27 +13,30 @@
 # limitations under the License.
 
 """
-The full quadtree T_W of a grid and the trees pruned from it.
+The quadtree T_W of a grid over the map's cells, and the trees pruned from it.
 
 The (H, W) grid sits at the low corner of the smallest 2^L x 2^L square; padding cells get
-p(x) = 0. Level k of the tree is a 2^k x 2^k array of nodes, level L holds the cells, and the
-children of node (k, r, c) are (k + 1, 2r + i, 2c + j) for i, j in {0, 1}. The interior nodes
-N_int(T_W) of levels 0..L-1 are numbered level by level in row-major order, so node
-(k, r, c) has id ``(4^k - 1) / 3 + r 2^k + c``. A pruned tree is the boolean vector z over
-these ids that marks its expanded (interior) nodes.
+p(x) = 0. Level k of the tree holds the nodes (k, r, c) of that square that overlap the map,
+``r < ceil(H / 2^(L - k))`` and likewise c: the nodes wholly in the padding have no mass and
+no gain, and are not stored. Level L holds the cells. The children of (k, r, c) are the nodes
+(k + 1, 2r + i, 2c + j), i, j in {0, 1}, that overlap the map. The interior nodes N_int(T_W)
+of levels 0..L-1 are numbered level by level in row-major order: node (k, r, c) has id
+``offsets[k] + r cols_k + c``. A pruned tree is the boolean vector z over these ids that marks
+its expanded (interior) nodes.
 """
 
 import dataclasses
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import InputError
-from .information import entropy, mutual_information, relevant_split_information, xlogx
+from .information import mutual_information, relevant_split_information, xlogx
 
-__all__ = ['Leaves', 'QuadTree', 'leaf_occupancy', 'level_offset', 'padded_depth',
-           'paint_leaves']
+__all__ = ['Leaves', 'QuadTree', 'leaf_occupancy', 'level_offset', 'level_shape',
+           'padded_depth', 'paint_leaves', 'reduce_to_parents']
 
 
 def padded_depth(shape: tuple[int, int]) -> int:
@@ -56,7 +59,7 @@ def padded_depth(shape: tuple[int, int]) -> int:
 
 def level_offset(level: int) -> int:
     """
-    Return the id of the first node of a level, ``(4^level - 1) / 3``.
+    Return the number of nodes above a level of a full quadtree, ``(4^level - 1) / 3``.
 
     Parameters
     ----------
@@ -66,11 +69,45 @@ def level_offset(level: int) -> int:
     Returns
     -------
     int
-        The number of nodes above the level.
+        The nodes of levels 0..level-1 of a full quadtree: the interior nodes of a full
+        subtree of depth ``level``.
 
     """
     return ((1 << (2 * level)) - 1) // 3
 
+
+def level_shape(shape: tuple[int, int], depth: int, level: int) -> tuple[int, int]:
+    """
+    Return (rows, cols) of the nodes of a level that overlap the map.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        (H, W) of the map.
+    depth : int
+        L, the depth of its tree.
+    level : int
+        k in 0..L.
+
+    Returns
+    -------
+    tuple of int
+        ``ceil(H / 2^(L - k))`` and ``ceil(W / 2^(L - k))``.
+
+    """
+    block = 1 << (depth - level)
+    return -(-shape[0] // block), -(-shape[1] // block)
+
+
+def _level_offsets(shape: tuple[int, int], depth: int) -> tuple[int, ...]:
+    """Return the id of the first node of each level 0..L; the last is |N_int(T_W)|."""
+    sizes = [math.prod(level_shape(shape, depth, level)) for level in range(depth)]
+    return tuple(int(offset) for offset in np.cumsum([0] + sizes))
+
+
+# The bottom level is reduced this many cell rows (an even number) at a time, so that the
+# temporaries of a map's cells stay a few of its rows.
+_BAND_ROWS = 512
 
 _CHUNK = 1 << 20
 
@@ -83,23 +120,39 @@ def _even(level_array: np.ndarray, fill) -> np.ndarray:
     return np.pad(level_array, ((0, rows % 2), (0, cols % 2)), constant_values=fill)
 
 
-def _children_reduce(ufunc, level_array: np.ndarray, fill) -> np.ndarray:
-    """Combine the four children of every node of the level above with a binary ufunc."""
+def reduce_to_parents(ufunc, level_array: np.ndarray, fill) -> np.ndarray:
+    """
+    Combine the children of every node of the level above with a binary ufunc.
+
+    Parameters
+    ----------
+    ufunc : numpy.ufunc
+        A binary ufunc, e.g. ``np.add`` or ``np.logical_or``.
+    level_array : ndarray
+        One value per node of a level, (rows, cols).
+    fill
+        The value of the children outside the map, neutral for ``ufunc``.
+
+    Returns
+    -------
+    ndarray
+        ``((c00 op c01) op (c10 op c11))`` per node of the level above, shape
+        ``(ceil(rows / 2), ceil(cols / 2))``.
+
+    """
     level_array = _even(level_array, fill)
     return ufunc(ufunc(level_array[0::2, 0::2], level_array[0::2, 1::2]),
                  ufunc(level_array[1::2, 0::2], level_array[1::2, 1::2]))
 
 
-def _sum_children(level_array: np.ndarray, fill) -> np.ndarray:
-    """Return the sum over the four children of every node of the level above."""
-    return _children_reduce(np.add, level_array, fill)
+def _sum_children(level_array: np.ndarray) -> np.ndarray:
+    """Return the sum over the children of every node of the level above."""
+    return reduce_to_parents(np.add, level_array, 0.0)
 
 
-def _level_view(per_node: np.ndarray, level: int, shape: tuple[int, int]) -> np.ndarray:
-    """Return the part of a per-node vector's level that overlaps the map, as 2-D."""
-    count = 1 << level
-    block = per_node[level_offset(level):level_offset(level + 1)].reshape(count, count)
-    return block[:shape[0], :shape[1]]
+def _cell_occupied(mass: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """Return p(x, y=1) = p(x) p(y=1|x) of cells, 0 where p(x) = 0 (and the value is NaN)."""
+    return np.where(mass > 0, mass * value, 0.0)
 
 
 def _relevance_step(child_mass: np.ndarray, child_occupied: np.ndarray,
@@ -110,10 +163,10 @@ def _relevance_step(child_mass: np.ndarray, child_occupied: np.ndarray,
     A node is mixed when two cells of positive mass below it differ in p(y=1|x); its
     uniform value is that common p(y=1|x), NaN when it is mixed or has no mass.
     """
-    occupied = _sum_children(child_occupied, 0.0)
-    low = _children_reduce(np.fmin, child_value, np.nan)
-    high = _children_reduce(np.fmax, child_value, np.nan)
-    mixed = (low < high) | _children_reduce(np.logical_or, child_mixed, False)
+    occupied = _sum_children(child_occupied)
+    low = reduce_to_parents(np.fmin, child_value, np.nan)
+    high = reduce_to_parents(np.fmax, child_value, np.nan)
+    mixed = (low < high) | reduce_to_parents(np.logical_or, child_mixed, False)
     value = np.where(mixed, np.nan, low)
     gain = np.zeros(occupied.shape)
     rows, cols = np.nonzero(mixed)
@@ -130,8 +183,68 @@ def _gather_children(level_array: np.ndarray, rows: np.ndarray, cols: np.ndarray
     return np.stack([level_array[2 * rows + i, 2 * cols + j] for i in (0, 1) for j in (0, 1)])
 
 
+class _Level(NamedTuple):
+    """One level of nodes: the sums the level above is built from, and its nodes' gains."""
+
+    mass: np.ndarray
+    occupied: np.ndarray
+    value: np.ndarray
+    mixed: np.ndarray
+    negentropy: np.ndarray
+    dIx: np.ndarray
+    dIy: np.ndarray
+
+
+def _parent_level(mass: np.ndarray, occupied: np.ndarray, value: np.ndarray,
+                  mixed: np.ndarray, negentropy: np.ndarray) -> _Level:
+    """Return the parents of a block of nodes: p(t), the relevance sums, dIx and dIy."""
+    parent_mass = _sum_children(mass)
+    parent_negentropy = xlogx(parent_mass)
+    dix = np.maximum(parent_negentropy - _sum_children(negentropy), 0.0)
+    parent_occupied, parent_value, parent_mixed, diy = _relevance_step(mass, occupied, value,
+                                                                       mixed)
+    return _Level(parent_mass, parent_occupied, parent_value, parent_mixed, parent_negentropy,
+                  dix, diy)
+
+
+def _cells_parent_level(mass: np.ndarray, value: np.ndarray, dix: np.ndarray, diy: np.ndarray,
+                        mixed: np.ndarray) -> tuple[_Level, float]:
+    """
+    Return the parents of the cells, and H(X), reducing the cells a band of rows at a time.
+
+    Bands of an even number of rows hold whole blocks of children, so each band gives its
+    parents' rows exactly; only p(x) and p(y=1|x) of the cells are held whole. The parents'
+    dIx, dIy and mixedness are written into the given arrays, of the parents' shape.
+    """
+    shape = dix.shape
+    level = _Level(np.empty(shape), np.empty(shape), np.empty(shape), mixed, np.empty(shape),
+                   dix, diy)
+    negentropy = []
+    for top in range(0, mass.shape[0], _BAND_ROWS):
+        band_mass, band_value = mass[top:top + _BAND_ROWS], value[top:top + _BAND_ROWS]
+        band_negentropy = xlogx(band_mass)
+        negentropy.append(float(band_negentropy.sum()))
+        band = _parent_level(band_mass, _cell_occupied(band_mass, band_value), band_value,
+                             np.zeros(band_mass.shape, dtype=bool), band_negentropy)
+        for whole, part in zip(level, band):
+            whole[top // 2:top // 2 + part.shape[0]] = part
+    return level, -math.fsum(negentropy) + 0.0
+
+
+def _cell_values(p_occupied: np.ndarray, prior: np.ndarray, copy: bool) -> np.ndarray:
+    """Return p(y=1|x) of the cells, NaN where p(x) = 0: p_occupied itself if not copy."""
+    if copy or prior.min() == 0:
+        return np.where(prior > 0, p_occupied, np.nan)
+    p_occupied.flags.writeable = False
+    return p_occupied
+
+
 def _validate_grid(p_occupied, prior) -> tuple[np.ndarray, np.ndarray]:
-    """Check the inputs of :meth:`QuadTree.from_grid` and return them as float64 arrays."""
+    """
+    Check the inputs of :meth:`QuadTree.from_grid` and return them as float64 arrays.
+
+    The uniform prior is one value broadcast, read-only, over the grid.
+    """
     p_occupied = np.asarray(p_occupied, dtype=np.float64)
     if p_occupied.ndim != 2 or min(p_occupied.shape) < 1:
         raise InputError(f'p(y=1|x) must be a 2-D array with H, W >= 1, got shape '
@@ -144,7 +257,7 @@ def _validate_grid(p_occupied, prior) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f'p(y=1|x) must lie in [0, 1]; {int(outside.sum())} values do not, '
                          f'e.g. {p_occupied[outside][0]!r}')
     if prior is None:
-        return p_occupied, np.full(p_occupied.shape, 1.0 / p_occupied.size)
+        return p_occupied, np.broadcast_to(np.float64(1.0 / p_occupied.size), p_occupied.shape)
     prior = np.asarray(prior, dtype=np.float64)
     if prior.shape != p_occupied.shape:
         raise InputError(f'the prior has shape {prior.shape}, p(y=1|x) has {p_occupied.shape}')
@@ -264,7 +377,7 @@ class Leaves:
 @dataclass(frozen=True, eq=False)
 class QuadTree:
     """
-    The full quadtree T_W of a grid with the gains of every interior node.
+    The quadtree T_W of a grid over the map's cells, with the gains of every interior node.
 
     Build it with :meth:`from_grid`.
 
@@ -274,11 +387,13 @@ class QuadTree:
         (H, W) of the grid.
     depth : int
         L; the padded square is 2^L cells wide.
+    offsets : tuple of int
+        The id of the first node of each level 0..L; ``offsets[L]`` is |N_int(T_W)|.
     mass : tuple of ndarray
-        p(t) for levels 0..L; level k covers the nodes (r, c) of the 2^k x 2^k level that
-        overlap the map, ``r < ceil(H / 2^(L - k))`` and likewise c. The rest has no mass.
+        p(t) for levels 0..L; level k holds the nodes that overlap the map,
+        :func:`level_shape`. Level L is the prior p(x), one value broadcast if uniform.
     occupied : tuple of ndarray
-        p(t, y=1) for levels 0..L, over the same extent.
+        p(t, y=1) for the interior levels 0..L-1; that of cells is :meth:`cell_occupied`.
     value : tuple of ndarray
         For levels 0..L, the p(y=1|x) that all cells of positive mass below a node share; NaN
         where they differ or there are none. Level L holds p(y=1|x) of the cells.
@@ -299,6 +414,7 @@ class QuadTree:
 
     shape: tuple[int, int]
     depth: int
+    offsets: tuple[int, ...]
     mass: tuple[np.ndarray, ...]
     occupied: tuple[np.ndarray, ...]
     value: tuple[np.ndarray, ...]
@@ -309,9 +425,12 @@ class QuadTree:
     I_XY: float
 
     @classmethod
-    def from_grid(cls, p_occupied, prior=None) -> 'QuadTree':
+    def from_grid(cls, p_occupied, prior=None, *, copy: bool = True) -> 'QuadTree':
         """
-        Build the full quadtree of a grid and every node's gains.
+        Build the quadtree of a grid and every node's gains.
+
+        Memory follows the map's cells: p(x) (unless uniform) and p(y=1|x) of the cells, and
+        about a third of that for the levels above.
 
         Parameters
         ----------
@@ -319,6 +438,9 @@ class QuadTree:
             p(y=1|x), shape (H, W), values in [0, 1]; row index is y.
         prior : array_like, optional
             p(x) of the same shape, non-negative; normalised here. Uniform by default.
+        copy : bool
+            False lets the tree keep a float64 ``p_occupied`` as p(y=1|x) of its cells when
+            every cell has p(x) > 0, and makes it read-only: the grid is then held once.
 
         Returns
         -------
@@ -332,35 +454,36 @@ class QuadTree:
 
         """
         p_occupied, prior = _validate_grid(p_occupied, prior)
-        height, width = p_occupied.shape
-        depth = padded_depth((height, width))
-        num_nodes = level_offset(depth)
-        dix, diy = np.zeros(num_nodes), np.zeros(num_nodes)
-        informative = np.zeros(num_nodes, dtype=bool)
-        # Levels are stored over the map's extent only; the padding beyond has no mass.
-        masses, occupieds = [prior], [prior * p_occupied]
-        values = [np.where(prior > 0, p_occupied, np.nan)]
-        mixed = np.zeros((height, width), dtype=bool)
-        negentropy = xlogx(prior)
-        for level in range(depth - 1, -1, -1):
-            mass = _sum_children(masses[-1], 0.0)
-            parent_negentropy = xlogx(mass)
-            dix_level = _level_view(dix, level, mass.shape)
-            dix_level[...] = np.maximum(parent_negentropy - _sum_children(negentropy, 0.0), 0.0)
-            occupied, value, mixed, gain = _relevance_step(masses[-1], occupieds[-1], values[-1],
-                                                           mixed)
-            _level_view(diy, level, mass.shape)[...] = gain
-            _level_view(informative, level, mass.shape)[...] = mixed
-            negentropy = parent_negentropy
-            masses.append(mass)
-            occupieds.append(occupied)
-            values.append(value)
-        return cls(shape=(height, width), depth=depth, mass=tuple(reversed(masses)),
-                   occupied=tuple(reversed(occupieds)), value=tuple(reversed(values)),
-                   dIx=dix, dIy=diy, informative=informative, H_X=entropy(prior),
-                   I_XY=float(diy.sum()))
+        shape = p_occupied.shape
+        depth = padded_depth(shape)
+        offsets = _level_offsets(shape, depth)
+        dix, diy = np.zeros(offsets[-1]), np.zeros(offsets[-1])
+        informative = np.zeros(offsets[-1], dtype=bool)
+        cell_value = _cell_values(p_occupied, prior, copy)
+        masses, occupieds, values = [prior], [], [cell_value]
+        del p_occupied      # a converted copy is freed before the levels are built
+        level, h_x = None, 0.0
+        for k in range(depth - 1, -1, -1):
+            nodes = slice(offsets[k], offsets[k + 1])
+            if k == depth - 1:
+                parents = level_shape(shape, depth, k)
+                level, h_x = _cells_parent_level(
+                    prior, cell_value, *(vector[nodes].reshape(parents)
+                                         for vector in (dix, diy, informative)))
+            else:
+                level = _parent_level(level.mass, level.occupied, level.value, level.mixed,
+                                      level.negentropy)
+                dix[nodes], diy[nodes], informative[nodes] = (
+                    part.ravel() for part in (level.dIx, level.dIy, level.mixed))
+            masses.append(level.mass)
+            occupieds.append(level.occupied)
+            values.append(level.value)
+        return cls(shape=shape, depth=depth, offsets=offsets,
+                   mass=tuple(reversed(masses)), occupied=tuple(reversed(occupieds)),
+                   value=tuple(reversed(values)), dIx=dix, dIy=diy, informative=informative,
+                   H_X=h_x,                    I_XY=float(diy.sum()))
 
-    def updated(self, p_occupied, prior=None) -> 'QuadTree':
+    def updated(self, p_occupied, prior=None, *, copy: bool = True) -> 'QuadTree':
         """
         Return the tree of a changed grid, recomputing only the nodes above changed cells.
 
@@ -374,6 +497,8 @@ class QuadTree:
             The new p(y=1|x), shape (H, W).
         prior : array_like, optional
             The new prior, as in :meth:`from_grid`.
+        copy : bool
+            As in :meth:`from_grid`, for a tree built anew.
 
         Returns
         -------
@@ -384,49 +509,68 @@ class QuadTree:
         given = prior
         p_occupied, prior = _validate_grid(p_occupied, prior)
         if p_occupied.shape != self.shape or not np.array_equal(prior, self.mass[-1]):
-            return QuadTree.from_grid(p_occupied, given)
+            return QuadTree.from_grid(p_occupied, given, copy=copy)
         known = prior > 0
-        rows, cols = np.nonzero(known & (p_occupied != self.value[-1]))
+        changed = known & (p_occupied != self.value[-1])
+        rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
         if rows.size == 0:
             return self
-        top, bottom, left, right = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        top, bottom, left, right = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
         occupieds = [a.copy() for a in self.occupied]
         values = [a.copy() for a in self.value]
         diy, informative = self.dIy.copy(), self.informative.copy()
         box = (slice(top, bottom), slice(left, right))
-        occupieds[-1][box] = prior[box] * p_occupied[box]
         values[-1][box] = np.where(known[box], p_occupied[box], np.nan)
-        mixed = np.zeros(self.shape, dtype=bool)
         for level in range(self.depth - 1, -1, -1):
             # The parents of the box, and their children's box aligned to pairs.
             top, bottom, left, right = top // 2, (bottom + 1) // 2, left // 2, (right + 1) // 2
             child = (slice(2 * top, 2 * bottom), slice(2 * left, 2 * right))
-            child_mixed = mixed[child] if level == self.depth - 1 else \
-                _level_view(informative, level + 1, self.mass[level + 1].shape)[child]
+            child_mass, child_value = self.mass[level + 1][child], values[level + 1][child]
+            if level == self.depth - 1:
+                child_occupied = _cell_occupied(child_mass, child_value)
+                child_mixed = np.zeros(child_mass.shape, dtype=bool)
+            else:
+                child_occupied = occupieds[level + 1][child]
+                child_mixed = self.level_of(informative, level + 1)[child]
             occupied, value, parent_mixed, gain = _relevance_step(
-                self.mass[level + 1][child], occupieds[level + 1][child],
-                values[level + 1][child], child_mixed)
+                child_mass, child_occupied, child_value, child_mixed)
             box = (slice(top, bottom), slice(left, right))
-            shape = self.mass[level].shape
             occupieds[level][box] = occupied
             values[level][box] = value
-            _level_view(diy, level, shape)[box] = gain
-            _level_view(informative, level, shape)[box] = parent_mixed
+            self.level_of(diy, level)[box] = gain
+            self.level_of(informative, level)[box] = parent_mixed
         return dataclasses.replace(self, occupied=tuple(occupieds), value=tuple(values),
                                    dIy=diy, informative=informative, I_XY=float(diy.sum()))
 
     @property
     def num_nodes(self) -> int:
         """Return |N_int(T_W)|, the number of interior nodes."""
-        return level_offset(self.depth)
+        return self.offsets[-1]
 
-    def level_of(self, expanded: np.ndarray, level: int) -> np.ndarray:
+    def level_shape(self, level: int) -> tuple[int, int]:
         """
-        Return one level of a per-node vector as a (2^k, 2^k) array.
+        Return (rows, cols) of the nodes of a level, those that overlap the map.
 
         Parameters
         ----------
-        expanded : ndarray
+        level : int
+            k in 0..L.
+
+        Returns
+        -------
+        tuple of int
+            :func:`level_shape` of this tree.
+
+        """
+        return self.mass[level].shape
+
+    def level_of(self, per_node: np.ndarray, level: int) -> np.ndarray:
+        """
+        Return one level of a per-node vector as a 2-D array.
+
+        Parameters
+        ----------
+        per_node : ndarray
             A vector over the interior node ids.
         level : int
             k in 0..L-1.
@@ -434,11 +578,31 @@ class QuadTree:
         Returns
         -------
         ndarray
-            A view of the level.
+            A view of the level, shape :meth:`level_shape`.
 
         """
-        count = 1 << level
-        return expanded[level_offset(level):level_offset(level + 1)].reshape(count, count)
+        return per_node[self.offsets[level]:self.offsets[level + 1]].reshape(
+            self.level_shape(level))
+
+    def to_children(self, level_array: np.ndarray, level: int) -> np.ndarray:
+        """
+        Return each node's value at each of its children, one level down.
+
+        Parameters
+        ----------
+        level_array : ndarray
+            One value per node of level k, shape :meth:`level_shape`.
+        level : int
+            k in 0..L-1.
+
+        Returns
+        -------
+        ndarray
+            One value per node of level k + 1: its parent's.
+
+        """
+        rows, cols = self.level_shape(level + 1)
+        return level_array.repeat(2, axis=0)[:rows].repeat(2, axis=1)[:, :cols]
 
     def parents(self, ids: np.ndarray) -> np.ndarray:
         """
@@ -457,7 +621,8 @@ class QuadTree:
         """
         level, row, col = self.coordinates(ids)
         up = np.maximum(level - 1, 0)
-        parent = ((1 << (2 * up)) - 1) // 3 + (row >> 1) * (1 << up) + (col >> 1)
+        offsets = np.asarray(self.offsets, dtype=np.int64)
+        parent = offsets[up] + (row >> 1) * self._level_cols()[up] + (col >> 1)
         return np.where(level > 0, parent, -1)
 
     def coordinates(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -472,14 +637,19 @@ class QuadTree:
         Returns
         -------
         tuple of ndarray
-            Level k and position (r, c) in the 2^k x 2^k level.
+            Level k and position (r, c) in the nodes of level k.
 
         """
         ids = np.asarray(ids, dtype=np.int64)
-        offsets = np.array([level_offset(k) for k in range(self.depth + 1)], dtype=np.int64)
+        offsets = np.asarray(self.offsets, dtype=np.int64)
         level = np.searchsorted(offsets, ids, side='right') - 1
-        local = ids - offsets[level]
-        return level, local >> level, local & ((np.int64(1) << level) - 1)
+        row, col = np.divmod(ids - offsets[level], self._level_cols()[level])
+        return level, row, col
+
+    def _level_cols(self) -> np.ndarray:
+        """Return the nodes in a row of each level 0..L."""
+        return np.array([self.level_shape(level)[1] for level in range(self.depth + 1)],
+                        dtype=np.int64)
 
     def is_tree(self, expanded: np.ndarray) -> bool:
         """
@@ -517,9 +687,26 @@ class QuadTree:
         """
         return math.fsum(self.dIx[expanded]), math.fsum(self.dIy[expanded])
 
+    def cell_occupied(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """
+        Return p(x, y=1) of cells.
+
+        Parameters
+        ----------
+        rows, cols : ndarray of int
+            Cell indices.
+
+        Returns
+        -------
+        ndarray of float
+            p(x) p(y=1|x), 0 where p(x) = 0.
+
+        """
+        return _cell_occupied(self.mass[-1][rows, cols], self.value[-1][rows, cols])
+
     def leaves(self, expanded: np.ndarray) -> Leaves:
         """
-        Return the leaves of a pruned tree that overlap the map.
+        Return the leaves of a pruned tree; every node overlaps the map.
 
         Parameters
         ----------
@@ -532,25 +719,18 @@ class QuadTree:
             Position, size, p(t) and p(t, y=1) of every leaf.
 
         """
-        height, width = self.shape
-        side = 1 << self.depth
         parts = []
         for level in range(self.depth + 1):
-            count = 1 << level
-            block = side // count
-            if level == 0:
-                is_leaf = np.ones((1, 1), dtype=bool)
-            else:
-                parent = self.level_of(expanded, level - 1)
-                is_leaf = np.repeat(np.repeat(parent, 2, axis=0), 2, axis=1)
+            is_leaf = np.ones((1, 1), dtype=bool) if level == 0 else \
+                self.to_children(self.level_of(expanded, level - 1), level - 1)
             if level < self.depth:
                 is_leaf = is_leaf & ~self.level_of(expanded, level)
-            rows = (np.arange(count) * block < height)[:, None]
-            cols = (np.arange(count) * block < width)[None, :]
-            row, col = np.nonzero(is_leaf & rows & cols)
+            row, col = np.nonzero(is_leaf)
+            block = 1 << (self.depth - level)
+            occupied = self.occupied[level][row, col] if level < self.depth else \
+                self.cell_occupied(row, col)
             parts.append((np.full(row.size, level), row * block, col * block,
-                          np.full(row.size, block), self.mass[level][row, col],
-                          self.occupied[level][row, col]))
+                          np.full(row.size, block), self.mass[level][row, col], occupied))
         level, row, col, size, mass, occupied = (np.concatenate(a) for a in zip(*parts))
         return Leaves(shape=self.shape, depth=self.depth, level=level, row=row, col=col,
                       size=size, mass=mass, occupied=occupied)

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import SolverError
-from ..quadtree import Leaves, QuadTree
+from ..quadtree import Leaves, QuadTree, reduce_to_parents
 
 __all__ = ['Abstraction', 'make_abstraction', 'StabilityReport']
 
@@ -108,11 +108,9 @@ def _minimal(tree: QuadTree, expanded: np.ndarray) -> np.ndarray:
     useful = np.zeros(tree.num_nodes, dtype=bool)
     below = False
     for level in range(tree.depth - 1, -1, -1):
-        count = 1 << level
         here = tree.level_of(expanded, level) & ((tree.level_of(tree.dIy, level) > 0) | below)
         tree.level_of(useful, level)[...] = here
-        if level:
-            below = here.reshape(count // 2, 2, count // 2, 2).any(axis=(1, 3))
+        below = reduce_to_parents(np.logical_or, here, False)
     return useful
 
 

@@ -24,7 +24,7 @@ from .abstraction import Abstraction, make_abstraction
 from .highs import precedence_model, run_highs
 from .problem import informative_core, reachable_budget, reachable_floor, validate_budget
 from ..errors import InputError, SolverError
-from ..quadtree import QuadTree
+from ..quadtree import QuadTree, reduce_to_parents
 
 __all__ = ['convex_relaxation', 'qtree_search']
 
@@ -144,17 +144,16 @@ def _lagrangian_tree(tree: QuadTree, price: float) -> np.ndarray:
     q_value = np.empty(tree.num_nodes)
     below = 0.0
     for level in range(tree.depth - 1, -1, -1):
-        count = 1 << level
         q = tree.level_of(tree.dIy, level) - price * tree.level_of(tree.dIx, level) + below
         tree.level_of(q_value, level)[...] = q
-        if level:
-            below = np.maximum(q, 0.0).reshape(count // 2, 2, count // 2, 2).sum(axis=(1, 3))
+        below = reduce_to_parents(np.add, np.maximum(q, 0.0), 0.0)
     expanded = np.zeros(tree.num_nodes, dtype=bool)
     parent_open = np.ones((1, 1), dtype=bool)
     for level in range(tree.depth):
         z = parent_open & (tree.level_of(q_value, level) > 0)
         tree.level_of(expanded, level)[...] = z
-        parent_open = np.repeat(np.repeat(z, 2, axis=0), 2, axis=1)
+        if level < tree.depth - 1:
+            parent_open = tree.to_children(z, level)
     return expanded
 
 

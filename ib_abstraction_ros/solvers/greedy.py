@@ -65,7 +65,7 @@ def greedy_tree(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None) -> Abstr
     form, bound = validate_budget(D, D_hat, max_leaves)
     started = time.perf_counter()
     core = informative_core(tree)
-    cost = node_costs(tree, max_leaves)[core.ids]
+    cost = node_costs(tree, max_leaves, core.ids)
     if form == 'relevance':
         bound = reachable_floor(tree, bound, math.fsum(core.gain))
     else:

@@ -100,5 +100,5 @@ def solve(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None, method: str = 
     if previous is None or not stability:
         return optimum
     return stable_choice(optimum, previous, stability,
-                         Budget.of(tree, D=D, D_hat=D_hat, max_leaves=max_leaves),
+                         Budget.of(D=D, D_hat=D_hat, max_leaves=max_leaves),
                          Limits(time_limit, mip_rel_gap, workers))

@@ -101,7 +101,6 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
 
     """
     form, bound = validate_budget(D, D_hat, max_leaves)
-    node_cost = node_costs(tree, max_leaves)
     workers = _checked_options(tree, start, time_limit, mip_rel_gap, workers)
     method = 'milp-full' if full else 'milp'
     started = time.perf_counter()
@@ -111,7 +110,7 @@ def solve_milp(tree: QuadTree, *, D=None, D_hat=None, max_leaves=None,
     else:
         core = informative_core(tree)
         ids, parent = core.ids, core.parent
-    cost, gain = node_cost[ids], tree.dIy[ids]
+    cost, gain = node_costs(tree, max_leaves, ids), tree.dIy[ids]
     total_gain, total_cost = math.fsum(gain.tolist()), math.fsum(cost.tolist())
     if form == 'relevance':
         bound = reachable_floor(tree, bound, total_gain)

@@ -114,7 +114,7 @@ def informative_core(tree: QuadTree) -> Core:
     return Core(ids=ids, parent=parent, cost=tree.dIx[ids], gain=tree.dIy[ids])
 
 
-def leaf_costs(tree: QuadTree) -> np.ndarray:
+def leaf_costs(tree: QuadTree, ids: np.ndarray | None = None) -> np.ndarray:
     """
     Return c(t), the leaves each node's expansion adds: its children over the map, minus 1.
 
@@ -122,26 +122,26 @@ def leaf_costs(tree: QuadTree) -> np.ndarray:
     ----------
     tree : QuadTree
         The full tree.
+    ids : ndarray of int, optional
+        The interior nodes wanted; all of them, by id, by default.
 
     Returns
     -------
     ndarray of float
-        Integer costs by node id; 0 for nodes wholly outside the map.
+        Integer costs, 0 to 3.
 
     """
-    cost = np.zeros(tree.num_nodes)
-    for level in range(tree.depth):
-        count = 1 << level
-        rows, cols = tree.mass[level + 1].shape
-        across = np.clip(rows - 2 * np.arange(count), 0, 2)[:, None] * \
-            np.clip(cols - 2 * np.arange(count), 0, 2)[None, :]
-        tree.level_of(cost, level)[...] = np.maximum(across - 1, 0)
-    return cost
+    ids = np.arange(tree.num_nodes) if ids is None else np.asarray(ids, dtype=np.int64)
+    level, row, col = tree.coordinates(ids)
+    below = np.array([tree.level_shape(k + 1) for k in range(tree.depth)],
+                     dtype=np.int64).reshape(-1, 2)
+    across = np.minimum(below[level, 0] - 2 * row, 2) * np.minimum(below[level, 1] - 2 * col, 2)
+    return (across - 1).astype(np.float64)
 
 
-def node_costs(tree: QuadTree, max_leaves) -> np.ndarray:
-    """Return the cost of each node in the budget's form: dIx, or the leaves it adds."""
-    return tree.dIx if max_leaves is None else leaf_costs(tree)
+def node_costs(tree: QuadTree, max_leaves, ids: np.ndarray) -> np.ndarray:
+    """Return the cost of nodes in the budget's form: dIx, or the leaves each adds."""
+    return tree.dIx[ids] if max_leaves is None else leaf_costs(tree, ids)
 
 
 def validate_budget(D, D_hat, max_leaves=None) -> tuple[str, float]:

@@ -50,17 +50,21 @@ STABLE_METHODS = ('milp', 'milp-full')
 
 
 class Budget(NamedTuple):
-    """A budget in its solver's form: the rate form or not, D or D_hat, and the cost per node."""
+    """A budget in its solver's form: the rate form or not, D or D_hat, and its max_leaves."""
 
     rate: bool
     bound: float
-    node_cost: np.ndarray
+    max_leaves: int | None
 
     @classmethod
-    def of(cls, tree: QuadTree, D=None, D_hat=None, max_leaves=None) -> 'Budget':
+    def of(cls, D=None, D_hat=None, max_leaves=None) -> 'Budget':
         """Return the budget of exactly one of D, D_hat and max_leaves, as the MILP reads it."""
         form, bound = validate_budget(D, D_hat, max_leaves)
-        return cls(form == 'rate', bound, node_costs(tree, max_leaves))
+        return cls(form == 'rate', bound, max_leaves)
+
+    def costs(self, tree: QuadTree, ids: np.ndarray) -> np.ndarray:
+        """Return the cost of nodes in this budget's form: dIx, or the leaves each adds."""
+        return node_costs(tree, self.max_leaves, ids)
 
 
 def checked_stability(stability: float, previous: Abstraction | None, tree: QuadTree) -> float:
@@ -139,7 +143,8 @@ def _evaluated(optimum: Abstraction, expanded: np.ndarray, budget: Budget) -> Ab
 def _meets(abstraction: Abstraction, budget: Budget) -> bool:
     """Whether a tree meets the budget by its exactly rounded sums."""
     if budget.rate:
-        return math.fsum(budget.node_cost[abstraction.expanded]) <= budget.bound
+        ids = np.flatnonzero(abstraction.expanded)
+        return math.fsum(budget.costs(abstraction.tree, ids)) <= budget.bound
     return abstraction.I_Y >= budget.bound
 
 
@@ -173,7 +178,7 @@ def _near(optimum: Abstraction, last: Abstraction, stability: float, budget: Bud
     if dropped == 0 or slack <= 0 or remaining <= 0:
         return None
     mu = slack * abs(bound) / (2 * dropped)
-    cost, gain = budget.node_cost[core.ids], tree.dIy[core.ids]
+    cost, gain = budget.costs(tree, core.ids), tree.dIy[core.ids]
     if budget.rate:
         gain = gain + mu * kept
     else:

@@ -39,7 +39,7 @@ def random_rooted_subtree(tree, rng):
         return expanded
     expanded[0] = rng.random() < 0.9
     for level in range(1, tree.depth):
-        parent = np.repeat(np.repeat(tree.level_of(expanded, level - 1), 2, 0), 2, 1)
+        parent = tree.to_children(tree.level_of(expanded, level - 1), level - 1)
         tree.level_of(expanded, level)[...] = parent & (rng.random(parent.shape) < 0.6)
     return expanded
 
@@ -64,7 +64,8 @@ def test_gains_sum_to_entropy_and_information(shape, prior):
     h_y = -(py * math.log(py) + (1 - py) * math.log(1 - py))
     h_y_x = -(px * (p * np.log(p) + (1 - p) * np.log(1 - p))).sum()
     assert math.isclose(tree.I_XY, h_y - h_y_x, rel_tol=1e-10)
-    cells = tree.occupied[-1], tree.mass[-1] - tree.occupied[-1]
+    occupied = tree.cell_occupied(*np.indices(shape))
+    cells = occupied, tree.mass[-1] - occupied
     assert math.isclose(tree.I_XY, mutual_information(*cells), rel_tol=1e-12)
     assert (tree.dIx >= 0).all() and (tree.dIy >= 0).all()
 
@@ -79,8 +80,31 @@ def test_padding_has_no_mass_and_grid_sits_at_low_corner():
     # The upper quadrants are padding: the root splits 12 cells against 3.
     assert np.allclose(tree.mass[1], [[12 / 15, 3 / 15]])
     assert math.isclose(tree.dIx[0], -(0.8 * math.log(0.8) + 0.2 * math.log(0.2)))
-    assert math.isclose(tree.occupied[-1][2, 4], 1 / 15)
+    assert math.isclose(tree.cell_occupied(2, 4), 1 / 15)
     assert math.isclose(tree.occupied[0][0, 0], p.mean(), rel_tol=1e-12)
+    # Only the nodes over the map are stored: 1 + 2 + 6 interior nodes, not 1 + 4 + 16.
+    assert tree.offsets == (0, 1, 3, 9) and tree.num_nodes == 9
+
+
+@pytest.mark.parametrize('shape', [(3, 5), (17, 6), (1, 9), (33, 33), (64, 40)])
+def test_tree_over_the_map_is_the_padded_square_tree_on_its_nodes(shape):
+    # The padded square's tree, built with p(x) = 0 on the padding, holds the same nodes
+    # over the map, and nothing but empty nodes elsewhere.
+    p = np.round(np.random.default_rng(6).random(shape), 1)
+    tree = QuadTree.from_grid(p)
+    side = 1 << tree.depth
+    square_p, square_prior = np.zeros((side, side)), np.zeros((side, side))
+    square_p[:shape[0], :shape[1]] = p
+    square_prior[:shape[0], :shape[1]] = 1.0
+    square = QuadTree.from_grid(square_p, square_prior)
+    assert square.depth == tree.depth
+    assert np.allclose((square.H_X, square.I_XY), (tree.H_X, tree.I_XY), rtol=1e-14, atol=0)
+    for level in range(tree.depth):
+        rows, cols = tree.level_shape(level)
+        for name in ('dIx', 'dIy', 'informative'):
+            full = square.level_of(getattr(square, name), level)
+            assert np.array_equal(full[:rows, :cols], tree.level_of(getattr(tree, name), level))
+            assert not full[rows:].any() and not full[:, cols:].any()
 
 
 def test_split_information_of_a_single_node_by_hand():
@@ -195,17 +219,21 @@ def test_bad_grids_are_rejected(p, prior, match):
         QuadTree.from_grid(p, prior)
 
 
-def test_coordinates_and_parents_round_trip():
-    tree, _ = random_tree((8, 8), 0)
+@pytest.mark.parametrize('shape', [(8, 8), (5, 7), (12, 3)])
+def test_coordinates_and_parents_round_trip(shape):
+    tree, _ = random_tree(shape, 0)
     ids = np.arange(tree.num_nodes)
     level, row, col = tree.coordinates(ids)
-    assert ids.tolist() == [level_offset(k) + r * (1 << k) + c
+    cols = [tree.level_shape(k)[1] for k in range(tree.depth)]
+    assert ids.tolist() == [tree.offsets[k] + r * cols[k] + c
                             for k, r, c in zip(level, row, col)]
+    assert all(r < tree.level_shape(k)[0] and c < cols[k] for k, r, c in zip(level, row, col))
     for node, parent in zip(ids, tree.parents(ids)):
         k, r, c = level[node], row[node], col[node]
-        expected = -1 if k == 0 else level_offset(k - 1) + (r // 2) * (1 << (k - 1)) + c // 2
+        expected = -1 if k == 0 else tree.offsets[k - 1] + (r // 2) * cols[k - 1] + c // 2
         assert parent == expected
-    assert list(itertools.islice(tree.parents(ids), 6)) == [-1, 0, 0, 0, 0, 1]
+    if shape == (8, 8):
+        assert list(itertools.islice(tree.parents(ids), 6)) == [-1, 0, 0, 0, 0, 1]
 
 
 @pytest.mark.parametrize('shape,box', [((37, 53), (3, 9, 40, 52)), ((64, 64), (0, 1, 0, 1)),
@@ -260,3 +288,20 @@ def test_split_gain_of_nearly_occupied_tiny_masses_is_finite_and_exact():
         for joint in joints for i in range(4) if joint[i] > 0)
     assert np.isfinite(gain).all()
     assert math.isclose(gain[0], reference, rel_tol=1e-12)
+
+
+def test_a_tree_that_may_keep_the_grid_holds_it_once_read_only():
+    p = np.round(np.random.default_rng(8).random((9, 13)), 1)
+    kept = QuadTree.from_grid(p, copy=False)
+    assert kept.value[-1] is p and not p.flags.writeable
+    with pytest.raises(ValueError, match='read-only'):
+        p[0, 0] = 0.5
+    copied = QuadTree.from_grid(np.round(np.random.default_rng(8).random((9, 13)), 1))
+    assert copied.value[-1] is not p and copied.value[-1].flags.writeable
+    for name in ('dIx', 'dIy', 'informative'):
+        assert np.array_equal(getattr(kept, name), getattr(copied, name))
+    # With cells of p(x) = 0 the tree holds its own values, NaN there.
+    q, prior = p.copy(), np.ones(p.shape)
+    prior[0, 0] = 0.0
+    tree = QuadTree.from_grid(q, prior, copy=False)
+    assert q.flags.writeable and np.isnan(tree.value[-1][0, 0])
