@@ -26,7 +26,7 @@ ib_abstraction:
     # in [0, 1)
     stability: 0.0
     # >= 1
-    max_cells: 16777216
+    max_cells: 67108864
     # true or false
     publish_borders: false
     # >= 1

@@ -112,7 +112,7 @@ class Settings:
     time_limit: float = 10.0
     mip_rel_gap: float = 1e-6
     stability: float = 0.0
-    max_cells: int = 16_777_216
+    max_cells: int = 67_108_864
     publish_borders: bool = False
     markers_max_leaves: int = 200_000
     budgets: tuple[float, ...] = ()

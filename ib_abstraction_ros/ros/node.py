@@ -95,7 +95,6 @@ from ..focus_tracking import FocusPose
 from ..pipeline import budget_names
 from ..pipeline import infeasibility
 from ..pipeline import Settings
-from ..quadtree import padded_depth
 from ..scenarios import make_scenario
 from ..scheduling import MAX_SOLVES
 from ..scheduling import Requests
@@ -395,11 +394,10 @@ class AbstractionNode(Node):
         """Start solving a map, in place of the newer running solve if two run."""
         msg, occupancy = current
         height, width = occupancy.shape
-        side = 1 << padded_depth((height, width))
-        if side * side > settings.max_cells:
-            self._reporter.report(f'map not abstracted: the {width} x {height} map pads to a '
-                                  f'{side} x {side} quadtree of {side * side} cells, over '
-                                  f'max_cells = {settings.max_cells}', msg, settings)
+        if height * width > settings.max_cells:
+            self._reporter.report(f'map not abstracted: the {width} x {height} map has '
+                                  f'{height * width} cells, over max_cells = '
+                                  f'{settings.max_cells}', msg, settings)
             return
         origin = msg.info.origin
         settings, reason = focused_settings(

@@ -216,8 +216,8 @@ PARAMETERS = {
                       'keeps most of its nodes; 0 publishes the optimum. /diagnostics says '
                       'which (stability_outcome) and what it lost.', 'in [0, 1)',
                       _share_below_one),
-    'max_cells': Spec(_SOLVE.max_cells, "Largest map accepted, in cells of the quadtree's "
-                      'padded 2^L x 2^L square; larger maps are rejected.', '>= 1',
+    'max_cells': Spec(_SOLVE.max_cells, 'Largest map accepted, in map cells (width x height); '
+                      'larger maps are rejected. The default takes 8192 x 8192.', '>= 1',
                       _at_least_one),
     'publish_borders': Spec(_SOLVE.publish_borders, 'Add the leaf outlines (namespace borders) to '
                             'abstract_map_markers.', ''),

@@ -45,7 +45,6 @@ from ..pipeline import Outcome
 from ..pipeline import preferred
 from ..pipeline import Settings
 from ..pipeline import solve_map
-from ..quadtree import padded_depth
 
 __all__ = ['SolveJob', 'SolverProcess', 'start_fork_server']
 
@@ -247,14 +246,13 @@ class SolveJob:
     def _died(self) -> str:
         """Say that both attempts' processes died, and what most often kills them."""
         height, width = self._occupancy.shape
-        side = 1 << padded_depth((height, width))
         codes = ' and '.join(str(code) for code in self._exit_codes)
         # The kernel's out-of-memory killer sends SIGKILL.
         cause = ('killed, most likely for memory' if -signal.SIGKILL in self._exit_codes
                  else 'it crashed, or was killed')
         return (f'the solver process ended without a result twice (exit codes {codes}: '
-                f'{cause}); the map is {width} x {height} cells, its quadtree {side} x {side} '
-                f'= {side * side} cells, with max_cells = {self.settings.max_cells}')
+                f'{cause}); the map is {width} x {height} = {height * width} cells, with '
+                f'max_cells = {self.settings.max_cells}')
 
     def _settle(self, now: float, missing: Callable[[int], Outcome] | None) -> None:
         """Give the budgets without an outcome ``missing(index)`` and stop the process."""

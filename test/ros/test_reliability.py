@@ -242,8 +242,8 @@ def test_a_solver_process_that_dies_twice_is_reported_with_the_likely_cause(ros)
     assert client.spin_until(lambda: client.status_for(2, error=True), TIMEOUT)
     message = client.status_for(2, error=True)[1].message
     assert 'ended without a result twice (exit codes -11 and -9: killed, most likely for ' \
-        'memory)' in message and 'the map is 2048 x 2048 cells' in message \
-        and 'max_cells = 16777216' in message, message
+        'memory)' in message and 'the map is 2048 x 2048 = 4194304 cells' in message \
+        and 'max_cells = 67108864' in message, message
     assert len(client.grids) == 1
     msg = small(3)
     assert corpus.same_grid(serve(client, msg), corpus.expected_grid(msg))
