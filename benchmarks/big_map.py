@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--period', type=float, default=5.0,
                         help='least seconds from one map to the next')
     parser.add_argument('--grace', type=float, default=120.0,
-                        help='seconds to wait for a map\'s status')
+                        help="seconds to wait for a map's status")
     parser.add_argument('--out', type=Path, default=ROOT / 'docs' / 'results' / 'big_map.md')
     args = parser.parse_args(argv)
     measured = stamp(ROOT)
