@@ -85,11 +85,12 @@ def extract_revision(revision: str, into: Path) -> Path:
 
 
 def run_cli(package_root: Path, arguments: list[str]) -> CliRun:
-    """Run the CLI of the package under a folder in a process of its own."""
+    """Run the CLI of the package under a folder in a process of its own, from that folder."""
     environment = dict(os.environ, PYTHONPATH=str(package_root))
     started = time.perf_counter()
     process = subprocess.Popen([sys.executable, '-c', _RUN_CLI, *arguments, '--json'],
-                               env=environment, stdout=subprocess.PIPE, text=True)
+                               cwd=package_root, env=environment, stdout=subprocess.PIPE,
+                               text=True)
     output = process.stdout.read()
     _, status, usage = os.wait4(process.pid, 0)
     seconds = time.perf_counter() - started
