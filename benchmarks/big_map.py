@@ -25,7 +25,9 @@ maps of ``--node-sides`` (latched, one each, ``--period`` s apart at least). Per
 gives the latency from its publication to its abstraction's status on ``/diagnostics``, the
 status and gap, the leaves, the peak resident memory of the node and of its processes
 (solver processes included) from its publication to its status, and the sizes of the grid
-and marker messages received.
+and marker messages received. A solver process forks workers for a slow proof: the RSS of
+each counts the pages it shares with its solver process, so summed RSS counts them once a
+process; summed PSS counts each page once, the memory the processes take.
 """
 
 import argparse
@@ -44,7 +46,7 @@ from ib_abstraction_ros.maps import MapData
 from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.testing.clients import SoakClient, status_values
-from ib_abstraction_ros.testing.processes import NodeProcess
+from ib_abstraction_ros.testing.processes import NodeProcess, Peak
 from ib_abstraction_ros.testing.report import command_line
 from ib_abstraction_ros.testing.report import markdown_table
 from ib_abstraction_ros.testing.report import stamp
@@ -59,7 +61,7 @@ NAMESPACE = '/big_map'
 TITLE = 'Big maps: time and memory of the CLI and the node'
 CLI_HEADER = ['package', 'median s', 'peak RSS MB', 'B a map cell', 'status', 'I_Y', 'leaves']
 NODE_HEADER = ['map', 'cells', 'latency s', 'status', 'gap', 'leaves', 'peak RSS node MB',
-               'peak RSS processes MB', 'grid MB', 'markers MB']
+               'peak RSS processes MB', 'peak PSS processes MB', 'grid MB', 'markers MB']
 # The commit before the tree followed the map's cells.
 BEFORE = 'e55ab93'
 _RUN_CLI = 'import sys; from ib_abstraction_ros.cli import main; sys.exit(main(sys.argv[1:]))'
@@ -141,7 +143,7 @@ def node_rows(args: argparse.Namespace) -> list[list[object]]:
     domain_id = 30 + os.getpid() % 20
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(NAMESPACE, domain_id, {})
+    node = NodeProcess(NAMESPACE, domain_id, {}, proportional=True)
     client = SoakClient(context, NAMESPACE)
     markers: list[MarkerArray] = []
     client.node.create_subscription(MarkerArray, 'abstract_map_markers', markers.append, 10)
@@ -158,8 +160,7 @@ def node_rows(args: argparse.Namespace) -> list[list[object]]:
             client.spin_until(lambda: client.status_for(sec) is not None, args.grace)
             answer = client.status_for(sec)
             client.spin_for(max(args.period - (time.monotonic() - published), 1.0))
-            peak_node, peak_tree = node.peak_since(published)
-            rows.append(_node_row(side, published, answer, peak_node, peak_tree,
+            rows.append(_node_row(side, published, answer, node.peak_since(published),
                                   _size_mb([grid for _, grid in client.grids], sec),
                                   _size_mb(markers, sec)))
             print(' | '.join(map(str, rows[-1])), flush=True)
@@ -172,8 +173,8 @@ def node_rows(args: argparse.Namespace) -> list[list[object]]:
     return rows
 
 
-def _node_row(side: int, published: float, answer, peak_node: int, peak_tree: int,
-              grid_mb: str, markers_mb: str) -> list[object]:
+def _node_row(side: int, published: float, answer, peak: Peak, grid_mb: str,
+              markers_mb: str) -> list[object]:
     """Return the page's row of one map."""
     values = {} if answer is None else status_values(answer[1])
     if answer is not None and answer[1].level == answer[1].ERROR:
@@ -182,8 +183,8 @@ def _node_row(side: int, published: float, answer, peak_node: int, peak_tree: in
     return [f'{side} x {side}', f'{side * side / 1e6:.1f} M',
             'none' if answer is None else f'{answer[0] - published:.2f}',
             values.get('status', '-'), f'{float(gap):.1e}' if gap else '-',
-            values.get('leaves', '-'), f'{peak_node / 1024:.0f}', f'{peak_tree / 1024:.0f}',
-            grid_mb, markers_mb]
+            values.get('leaves', '-'), f'{peak.node / 1024:.0f}', f'{peak.processes / 1024:.0f}',
+            f'{peak.processes_pss / 1024:.0f}', grid_mb, markers_mb]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -114,7 +114,7 @@ def run_frames(client: SoakClient, node: NodeProcess, markers: list,
     client.spin_until(lambda: all(client.status_for(sec) for sec in range(1, len(frames) + 1)),
                       args.grace)
     rows = []
-    for sec, ((source, shape), start, (peak_node, peak_tree)) in enumerate(
+    for sec, ((source, shape), start, (peak_node, peak_tree, _)) in enumerate(
             zip(frames, published, peaks), start=1):
         answer = client.status_for(sec)
         rows.append(FrameRow(

@@ -176,7 +176,7 @@ def _corpus(client: SoakClient, node: NodeProcess, report: SoakReport, count: in
                 failures.append(f'no abstraction of good map {sec}')
         if not node.alive():
             break
-    peak, _ = node.peak_since(start)
+    peak = node.peak_since(start).node
     report.figures.update({
         'corpus: malformed maps sent': bad, 'corpus: good maps sent': good,
         'corpus: rejections with a reason': with_reason,
@@ -391,7 +391,7 @@ def _load(client: SoakClient, node: NodeProcess, report: SoakReport, sec: int, s
                    and 'solve_seconds' in status_values(status)]
     last_solve = (float(status_values(client.status_for(last)[1])['solve_seconds'])
                   if client.status_for(last) else math.nan)
-    peak, peak_tree = node.peak_since(start)
+    peak, peak_tree, _ = node.peak_since(start)
     report.figures.update({
         'load: maps sent': f'{sent} of {size} x {size} at {rate:g} Hz for {seconds:g} s',
         'load: abstractions published': len(results),
@@ -549,7 +549,7 @@ def run(domain_id: int, seed: int = 0, quick: bool = False,
         print('Load', flush=True)
         sec = _load(client, node, report, sec, 512 if quick else 1024, 10.0,
                     10.0 if quick else 60.0)
-        peak, _ = node.peak_since(0.0)
+        peak = node.peak_since(0.0).node
         report.figures.update({
             'RSS at the end (MiB)': round(node.rss() / 1024, 1),
             'RSS growth over the run (MiB)': round((node.rss() - baseline) / 1024, 1),

@@ -22,6 +22,7 @@ import sys
 import tempfile
 import threading
 import time
+from typing import NamedTuple
 
 
 def _stat(pid: int) -> list[str] | None:
@@ -85,6 +86,33 @@ def rss_kib(pid: int) -> int | None:
     return None
 
 
+def pss_kib(pid: int) -> int | None:
+    """
+    Return a process's proportional set size in KiB, or None if it is gone.
+
+    Each page it shares counts a share: summed over processes that fork from one another, PSS
+    counts a shared page once, and RSS once a process.
+
+    Parameters
+    ----------
+    pid : int
+        The process.
+
+    Returns
+    -------
+    int or None
+        Pss from ``/proc/<pid>/smaps_rollup``.
+
+    """
+    try:
+        for line in Path(f'/proc/{pid}/smaps_rollup').read_text().splitlines():
+            if line.startswith('Pss:'):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
 def solver_processes(pid: int) -> list[int]:
     """
     Return the solver processes of a node's process: the children of its fork server.
@@ -131,6 +159,14 @@ def _yaml(value: object) -> str:
     return repr(value)
 
 
+class Peak(NamedTuple):
+    """Memory of a node process, in KiB: its RSS, its process tree's RSS and PSS summed."""
+
+    node: int
+    processes: int
+    processes_pss: int | None
+
+
 class NodeProcess:
     """
     ``abstraction_node`` as a process of its own, sampled for memory.
@@ -147,11 +183,14 @@ class NodeProcess:
         How to start it; ``python -m ib_abstraction_ros.node`` by default.
     session : bool
         Start it in a session (and process group) of its own, as a terminal would.
+    proportional : bool
+        Also sample the PSS of its processes, which costs the kernel a walk of their pages.
 
     """
 
     def __init__(self, namespace: str, domain_id: int, parameters: dict[str, object],
-                 command: list[str] | None = None, session: bool = False) -> None:
+                 command: list[str] | None = None, session: bool = False,
+                 proportional: bool = False) -> None:
         self.namespace = namespace
         self._log = tempfile.TemporaryFile(mode='w+')
         arguments = ['--ros-args', '-r', f'__ns:={namespace}',
@@ -166,30 +205,38 @@ class NodeProcess:
                                         stdout=self._log, stderr=subprocess.STDOUT,
                                         start_new_session=session)
         self.pid = self.process.pid
-        self.samples: list[tuple[float, int, int]] = []
+        self._proportional = proportional
+        self.samples: list[tuple[float, Peak]] = []
         self._sampling = threading.Event()
         self._sampler = threading.Thread(target=self._sample, daemon=True)
         self._sampler.start()
 
     def _sample(self) -> None:
-        """Record (time, node RSS, RSS of the node and its descendants) every 0.2 s."""
+        """Record the time and the :class:`Peak` fields every 0.2 s."""
         while not self._sampling.wait(0.2):
             node = rss_kib(self.pid)
             if node is None:
                 return
-            total = sum(rss_kib(pid) or 0 for pid in process_tree(self.pid))
-            self.samples.append((time.monotonic(), node, total))
+            tree = process_tree(self.pid)
+            total = sum(rss_kib(pid) or 0 for pid in tree)
+            proportional = sum(pss_kib(pid) or 0 for pid in tree) if self._proportional \
+                else None
+            self.samples.append((time.monotonic(), Peak(node, total, proportional)))
 
     def rss(self) -> int:
         """Return the node's VmRSS now, in KiB (0 once it is gone)."""
         return rss_kib(self.pid) or 0
 
-    def peak_since(self, start: float) -> tuple[int, int]:
-        """Return the largest node and process-tree RSS sampled since a time, in KiB."""
-        recent = [(node, total) for when, node, total in self.samples if when >= start]
+    def peak_since(self, start: float) -> 'Peak':
+        """Return the largest memory of each kind sampled since a time, in KiB."""
+        recent = [sample for when, sample in self.samples if when >= start]
         if not recent:
-            return self.rss(), self.rss()
-        return max(node for node, _ in recent), max(total for _, total in recent)
+            return Peak(self.rss(), self.rss(), None)
+        proportional = [sample.processes_pss for sample in recent
+                        if sample.processes_pss is not None]
+        return Peak(max(sample.node for sample in recent),
+                    max(sample.processes for sample in recent),
+                    max(proportional) if proportional else None)
 
     def fds(self) -> int | None:
         """Return how many file descriptors the node holds."""
