@@ -234,9 +234,11 @@ def preferred(milp: Outcome, fallback: Outcome | None, settings: Settings) -> Ou
     Return the better tree of a MILP stopped short of optimality and the fallback.
 
     Its gap is against the tighter of the two bounds. An optimal MILP or a failed solve is
-    returned as it is.
+    returned as it is, and so is a tree the stability kept, or chose near the last one: it is
+    within the stability of the MILP's bound, so of the fallback too, and it keeps the leaves.
     """
-    if fallback is None or milp.error or milp.status == 'optimal':
+    stable = milp.stability is not None and milp.stability.outcome != 'optimum'
+    if fallback is None or milp.error or milp.status == 'optimal' or stable:
         return milp
     rate = settings.budget_mode != 'relevance'
     better = fallback if (fallback.I_Y > milp.I_Y if rate else fallback.I_X < milp.I_X) else milp

@@ -38,7 +38,7 @@ class StabilityReport(NamedTuple):
     Attributes
     ----------
     outcome : str
-        ``kept``, ``repaired`` or ``optimum`` (see the module).
+        ``kept``, ``near`` or ``optimum`` (see :mod:`~ib_abstraction_ros.solvers.stability`).
     loss : float
         The relative loss of the tree chosen against the bound on the new optimum.
     leaves_changed : int

@@ -14,6 +14,7 @@
 
 """The node's ROS-free pipeline: fallback trees, the preferred tree, feasibility, painting."""
 
+import dataclasses
 import math
 import time
 
@@ -25,6 +26,7 @@ from ib_abstraction_ros.quadtree import paint_leaves
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import solve
+from ib_abstraction_ros.solvers import StabilityReport
 import numpy as np
 import pytest
 from reference import reference_index_grid
@@ -103,6 +105,18 @@ def test_preferred_tree_is_the_better_one_with_the_tighter_bound():
     greedy = Outcome(I_X=4.0, I_Y=0.1, status='time_limit', bound=1.0, fallback=True)
     best = pipeline.preferred(milp, greedy, relevance)
     assert best.I_X == 4.0 and math.isclose(best.gap, (4.0 - 2.0) / 4.0)
+
+
+@pytest.mark.parametrize('outcome', ['kept', 'near'])
+def test_a_tree_the_stability_chose_is_kept_over_a_better_fallback(outcome):
+    Outcome = pipeline.Outcome
+    report = StabilityReport(outcome, 1e-4, 3, 1e-4)
+    milp = Outcome(I_X=2.9, I_Y=0.2999, status='time_limit', bound=0.30, stability=report)
+    greedy = Outcome(I_X=3.0, I_Y=0.29995, status='time_limit', bound=0.40, fallback=True)
+    assert pipeline.preferred(milp, greedy, settings()) is milp
+    # The optimum of a solve that ran out of time still gives way to a better fallback.
+    optimum = dataclasses.replace(milp, stability=report._replace(outcome='optimum'))
+    assert pipeline.preferred(optimum, greedy, settings()).fallback
 
 
 def test_an_infeasible_tree_is_never_published():
