@@ -37,7 +37,8 @@ def test_random_trees_match_brute_force(chunk):
     # others merging on the cost lattice wherever it holds (ties in quarters).
     tuning = Tuning(tighten_points=0) if chunk % 2 else merge_by_key_whenever()
     if chunk % 3 == 1:
-        tuning = replace(tuning, small_tree=0, coarse_gap=0.0, cost_bin=0.05)
+        tuning = replace(tuning, small_tree=0, coarse_gap_rate=0.0,
+                         coarse_gap_relevance=0.0, cost_bin=0.05)
     if chunk < 3:
         tuning = replace(tuning, tiny_per_top=1)
     rng = np.random.default_rng(1000 + chunk)
@@ -68,8 +69,9 @@ def test_quadtree_core_matches_brute_force(monkeypatch, seed, small_tree, near_g
     # every step of the ladder in two workers (whatever the cores); and with a top tree
     # deepened on the ladder. A large tree makes a coarse run first, whatever its gap, in bins
     # that drop points on odd seeds. Frontiers merge by key on the even seeds' lattice.
-    tuning = replace(merge_by_key_whenever(), small_tree=small_tree, coarse_gap=0.0,
-                     cost_bin=0.05 if seed % 2 else 1e-4, near_gap=near_gap, fork_seconds=0.0)
+    tuning = replace(merge_by_key_whenever(), small_tree=small_tree, coarse_gap_rate=0.0,
+                     coarse_gap_relevance=0.0, cost_bin=0.05 if seed % 2 else 1e-4,
+                     near_gap=near_gap, fork_seconds=0.0)
     if seed % 2:
         tuning = replace(tuning, tiny_per_top=1)     # a top tree of up to 40 nodes
     if deep:

@@ -385,12 +385,14 @@ class _Solve:
         Return the incumbent improved from the best top assignments.
 
         Greedy walks from their Lagrangian sets, and on a tree that is not small whose
-        incumbent is still more than ``tuning.coarse_gap`` from the bound, a coarse run on them.
+        incumbent is still more than the tuning's coarse gap of its form from the bound, a coarse
+        run on them.
         """
         best, tops = self._runs.top_lagrangian(objective, top_level, best_top, incumbent)
         value = best.value(objective.rate)
-        far = (bound_gap(best_top.bound, value, objective.rate)
-               > objective.tuning.coarse_gap * abs(value))
+        tuning = objective.tuning
+        coarse_gap = tuning.coarse_gap_rate if objective.rate else tuning.coarse_gap_relevance
+        far = bound_gap(best_top.bound, value, objective.rate) > coarse_gap * abs(value)
         if not self._verification.small_tree and far:
             best = self._runs.coarse_run(objective, top_level, best, tops)
         return best

@@ -112,12 +112,18 @@ class Tuning:
     lagrangian_assignments: int = 2
     lagrangian_limit: int = 300
     lagrangian_starts: int = 1
-    # search: on a tree that is not small whose incumbent is more than coarse_gap from the bound
-    # (relative), a coarse run at the incumbent on the best coarse_assignments top assignments
-    # keeps, per node, the best point of each cost bin of cost_bin times the budget (rate) or
-    # the incumbent's cost (relevance): on quantised noise it takes a gap of 1.1% at
-    # D = 0.45 H(X) to 0.7% in 0.1 s.
-    coarse_gap: float = 1e-2
+    # search: on a tree that is not small whose incumbent is more than coarse_gap_rate (rate
+    # form) or coarse_gap_relevance from the bound (relative), a coarse run at the incumbent on
+    # the best coarse_assignments top assignments keeps, per node, the best point of each cost
+    # bin of cost_bin times the budget (rate) or the incumbent's cost (relevance): on quantised
+    # noise it takes a gap of 1.1% at D = 0.45 H(X) to 0.7% in 0.1 s. In the rate form the bins
+    # fall on the budget's side and the gain is kept exactly: on the building maps of 11 and 12 M
+    # cells of a SLAM stream at D = 0.3 H(X) the coarse run, in 0.1 to 0.3 s, finds a set from
+    # which the solve proves the optimum in 0.4 and 1.1 s, where the ladder alone was 3e-4 and
+    # 6e-3 from it after 5 s. In the relevance form they fall on the objective, the cost, and
+    # the run costs more than it finds, so it runs only far from the bound.
+    coarse_gap_rate: float = 1e-4
+    coarse_gap_relevance: float = 1e-2
     coarse_assignments: int = 2
     cost_bin: float = 1e-4
     # search: the root points, best first, of which the first that meets the budget is the set.
