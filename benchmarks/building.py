@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     body = [__doc__.split('\n\n', 1)[1].strip().replace('``', '`'), '',
             *markdown_table(HEADER, rows), '',
             f'{proven} of {len(rows)} budgets proven within {args.time_limit:g} s; {close} of '
-            f'{len(rows)} at a gap of {TARGET_GAP:g} or less.']
+            f'{len(rows)} at a gap of {TARGET_GAP:.0e} or less.']
     write_page(args.out, TITLE, command_line('python benchmarks/building.py', argv), measured,
                body)
     print(f'wrote {args.out}')
