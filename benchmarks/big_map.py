@@ -38,23 +38,25 @@ from pathlib import Path
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 
-from ib_abstraction_ros.maps import MapData
-from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid
-from ib_abstraction_ros.scenarios import make_scenario
-from ib_abstraction_ros.testing.clients import SoakClient, status_values
-from ib_abstraction_ros.testing.processes import NodeProcess, Peak
-from ib_abstraction_ros.testing.report import command_line
-from ib_abstraction_ros.testing.report import markdown_table
-from ib_abstraction_ros.testing.report import stamp
-from ib_abstraction_ros.testing.report import write_page
-import rclpy
-from rclpy.context import Context
-from rclpy.serialization import serialize_message
-from visualization_msgs.msg import MarkerArray
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from compare import extract_package  # noqa: E402
+from ib_abstraction_ros.maps import MapData  # noqa: E402
+from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid  # noqa: E402
+from ib_abstraction_ros.scenarios import make_scenario  # noqa: E402
+from ib_abstraction_ros.testing.clients import SoakClient  # noqa: E402
+from ib_abstraction_ros.testing.processes import NodeProcess, Peak  # noqa: E402
+from ib_abstraction_ros.testing.report import command_line  # noqa: E402
+from ib_abstraction_ros.testing.report import markdown_table  # noqa: E402
+from ib_abstraction_ros.testing.report import stamp  # noqa: E402
+from ib_abstraction_ros.testing.report import write_page  # noqa: E402
+from live_map import answer_values, last_size, megabytes  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 NAMESPACE = '/big_map'
@@ -74,16 +76,6 @@ class CliRun:
     seconds: float
     peak_kib: int
     answer: dict
-
-
-def extract_revision(revision: str, into: Path) -> Path:
-    """Extract the package of a git revision into a folder; return the folder."""
-    archive = into / 'before.tar'
-    subprocess.run(['git', '-C', str(ROOT), 'archive', '-o', str(archive), revision,
-                    'ib_abstraction_ros'], check=True)
-    with tarfile.open(archive) as files:
-        files.extractall(into, filter='data')
-    return into
 
 
 def run_cli(package_root: Path, arguments: list[str]) -> CliRun:
@@ -108,7 +100,7 @@ def cli_rows(args: argparse.Namespace) -> list[list[object]]:
     cells = args.cli_side * args.cli_side
     with tempfile.TemporaryDirectory() as folder:
         packages = {'this checkout': ROOT,
-                    args.before: extract_revision(args.before, Path(folder))}
+                    args.before: extract_package(args.before, Path(folder)).parent}
         runs = {name: [] for name in packages}
         for _ in range(args.repeats):
             for name, root in packages.items():
@@ -124,18 +116,6 @@ def cli_rows(args: argparse.Namespace) -> list[list[object]]:
     (now, now_peak), (then, then_peak) = medians['this checkout'], medians[args.before]
     rows.append(['ratio', f'{now / then:.2f}x', f'{now_peak / then_peak:.2f}x', '', '', '', ''])
     return rows
-
-
-def _size_mb(messages: list, sec: int) -> str:
-    """Return the serialized size in MB of the last message of a map stamp, '-' if none."""
-    sizes = [len(serialize_message(msg)) / 1e6 for msg in messages if _stamp_of(msg) == sec]
-    return f'{sizes[-1]:.2f}' if sizes else '-'
-
-
-def _stamp_of(msg) -> int | None:
-    if isinstance(msg, MarkerArray):
-        return msg.markers[0].header.stamp.sec if msg.markers else None
-    return msg.header.stamp.sec
 
 
 def node_rows(args: argparse.Namespace) -> list[list[object]]:
@@ -161,8 +141,8 @@ def node_rows(args: argparse.Namespace) -> list[list[object]]:
             answer = client.status_for(sec)
             client.spin_for(max(args.period - (time.monotonic() - published), 1.0))
             rows.append(_node_row(side, published, answer, node.peak_since(published),
-                                  _size_mb([grid for _, grid in client.grids], sec),
-                                  _size_mb(markers, sec)))
+                                  last_size([grid for _, grid in client.grids], sec),
+                                  last_size(markers, sec)))
             print(' | '.join(map(str, rows[-1])), flush=True)
             client.grids.clear()
             markers.clear()
@@ -173,18 +153,16 @@ def node_rows(args: argparse.Namespace) -> list[list[object]]:
     return rows
 
 
-def _node_row(side: int, published: float, answer, peak: Peak, grid_mb: str,
-              markers_mb: str) -> list[object]:
+def _node_row(side: int, published: float, answer, peak: Peak, grid_mb: float | None,
+              markers_mb: float | None) -> list[object]:
     """Return the page's row of one map."""
-    values = {} if answer is None else status_values(answer[1])
-    if answer is not None and answer[1].level == answer[1].ERROR:
-        values['status'] = 'ERROR: ' + answer[1].message
+    values = {} if answer is None else answer_values(answer[1])
     gap = values.get('gap', '')
     return [f'{side} x {side}', f'{side * side / 1e6:.1f} M',
             'none' if answer is None else f'{answer[0] - published:.2f}',
-            values.get('status', '-'), f'{float(gap):.1e}' if gap else '-',
+            values.get('status', values.get('error', '-')), f'{float(gap):.1e}' if gap else '-',
             values.get('leaves', '-'), f'{peak.node / 1024:.0f}', f'{peak.processes / 1024:.0f}',
-            f'{peak.processes_pss / 1024:.0f}', grid_mb, markers_mb]
+            f'{peak.processes_pss / 1024:.0f}', megabytes(grid_mb), megabytes(markers_mb)]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,14 +51,19 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 BEFORE = 'ib_before'
 
 
-def import_revision(revision: str, into: Path) -> type:
-    """Return the TreeKnapsack class of a git revision, extracted into the folder into."""
+def extract_package(revision: str, into: Path) -> Path:
+    """Extract the package of a git revision into the folder into; return its folder."""
     archive = into / 'before.tar'
     subprocess.run(['git', '-C', str(REPOSITORY), 'archive', '-o', str(archive), revision,
                     'ib_abstraction_ros'], check=True)
     with tarfile.open(archive) as files:
         files.extractall(into, filter='data')
-    (into / 'ib_abstraction_ros').rename(into / BEFORE)
+    return into / 'ib_abstraction_ros'
+
+
+def import_revision(revision: str, into: Path) -> type:
+    """Return the TreeKnapsack class of a git revision, extracted into the folder into."""
+    extract_package(revision, into).rename(into / BEFORE)
     sys.path.insert(0, str(into))
     # The tree knapsack moved under solvers/ in the restructuring of issue 14.
     layout = 'solvers.tree_knapsack' if (into / BEFORE / 'solvers').is_dir() else 'tree_knapsack'

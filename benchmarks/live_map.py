@@ -77,15 +77,15 @@ class FrameRow:
                 values.get('status', values.get('error', '-')),
                 f'{float(gap):.1e}' if gap else '-', values.get('leaves', '-'),
                 values.get('leaves_changed', '-'), f'{self.peak_node_mb:.0f}',
-                f'{self.peak_tree_mb:.0f}', _megabytes(self.grid_mb),
-                _megabytes(self.markers_mb)]
+                f'{self.peak_tree_mb:.0f}', megabytes(self.grid_mb),
+                megabytes(self.markers_mb)]
 
 
-def _megabytes(size: float | None) -> str:
+def megabytes(size: float | None) -> str:
     return '-' if size is None else f'{size:.2f}'
 
 
-def _last_size(messages: list, sec: int) -> float | None:
+def last_size(messages: list, sec: int) -> float | None:
     """Return the serialized size in MB of the last message of a map stamp, None if none."""
     sizes = [len(serialize_message(msg)) / 1e6 for msg in messages if _stamp_of(msg) == sec]
     return sizes[-1] if sizes else None
@@ -119,13 +119,13 @@ def run_frames(client: SoakClient, node: NodeProcess, markers: list,
         answer = client.status_for(sec)
         rows.append(FrameRow(
             source, shape, None if answer is None else answer[0] - start,
-            {} if answer is None else _values(answer[1]), peak_node / 1024, peak_tree / 1024,
-            _last_size([grid for _, grid in client.grids], sec), _last_size(markers, sec)))
+            {} if answer is None else answer_values(answer[1]), peak_node / 1024, peak_tree / 1024,
+            last_size([grid for _, grid in client.grids], sec), last_size(markers, sec)))
         print(' | '.join(map(str, rows[-1].cells())), flush=True)
     return rows
 
 
-def _values(status) -> dict[str, str]:
+def answer_values(status) -> dict[str, str]:
     """Return a status's values, its message as 'error' on an ERROR."""
     values = status_values(status)
     if status.level == status.ERROR:

@@ -77,13 +77,7 @@ def rss_kib(pid: int) -> int | None:
         VmRSS from ``/proc/<pid>/status``.
 
     """
-    try:
-        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-            if line.startswith('VmRSS:'):
-                return int(line.split()[1])
-    except OSError:
-        return None
-    return None
+    return _kib_field(pid, 'status', 'VmRSS:')
 
 
 def pss_kib(pid: int) -> int | None:
@@ -104,9 +98,14 @@ def pss_kib(pid: int) -> int | None:
         Pss from ``/proc/<pid>/smaps_rollup``.
 
     """
+    return _kib_field(pid, 'smaps_rollup', 'Pss:')
+
+
+def _kib_field(pid: int, name: str, key: str) -> int | None:
+    """Return the KiB of a ``key`` line of ``/proc/<pid>/<name>``, None if it is gone."""
     try:
-        for line in Path(f'/proc/{pid}/smaps_rollup').read_text().splitlines():
-            if line.startswith('Pss:'):
+        for line in Path(f'/proc/{pid}/{name}').read_text().splitlines():
+            if line.startswith(key):
                 return int(line.split()[1])
     except OSError:
         return None
