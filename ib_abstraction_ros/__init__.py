@@ -21,7 +21,8 @@ uses no ROS:
 
 ``quadtree``
     :class:`~ib_abstraction_ros.quadtree.QuadTree`, the tree of a map and its gains, and the
-    :class:`~ib_abstraction_ros.quadtree.Leaves` of an abstraction.
+    :class:`~ib_abstraction_ros.quadtree.Leaves` of an abstraction (defined in ``leaves``, with
+    the painting of the grid).
 ``solvers``
     :func:`~ib_abstraction_ros.solvers.solve` and its methods: the exact tree knapsack, the
     paper's MILP in HiGHS, Q-tree search, the relaxation and the greedy tree.
