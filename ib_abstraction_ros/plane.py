@@ -35,7 +35,6 @@ rate-optimal at its own budget: the MILP at ``D = I_X`` of a point keeps exactly
 """
 
 import dataclasses
-import heapq
 import math
 import time
 
@@ -45,6 +44,7 @@ from .errors import InputError
 from .quadtree import QuadTree
 from .solvers import Abstraction, convex_relaxation, informative_core, qtree_search, solve
 from .solvers.tree_knapsack import TreeKnapsack
+from .summation import cumulative_fsums
 
 __all__ = [
     'COMPARISONS',
@@ -69,6 +69,8 @@ TRADEOFF_COLUMNS = ('I_X', 'I_Y', 'leaves')
 
 # Relative margin by which a Lagrangian tree must beat a chord to be a new hull vertex.
 _HULL_TOLERANCE = 1e-12
+# The most entries (core nodes x prices) of the tables of a batch of Lagrangian trees.
+_BATCH_ENTRIES = 1 << 22
 
 
 def kept_share(i_y: float, i_xy: float) -> float:
@@ -395,11 +397,79 @@ def _core(tree: QuadTree) -> _Core:
     return _Core(cost=core.cost, gain=core.gain, solver=solver, extra_leaves=rows * cols - 1)
 
 
-def _lagrangian_point(core: _Core, price: float) -> tuple[float, float, float]:
-    """Return (I_X, I_Y, leaves) of the tree maximising z.dIy - price z.dIx."""
-    chosen = core.solver.lagrangian_sets([price])[:, 0]
-    return (math.fsum(core.cost[chosen]), math.fsum(core.gain[chosen]),
-            float(1 + int(core.extra_leaves[chosen].sum())))
+def _past(deadline: float | None) -> bool:
+    """Return whether a ``time.monotonic()`` deadline has passed."""
+    return deadline is not None and time.monotonic() > deadline
+
+
+def _lagrangian_batches(core: _Core, prices: np.ndarray, deadline: float | None = None):
+    """
+    Yield the Lagrangian sets of the prices, (first price's index, sets), a batch at a time.
+
+    A batch's tables take at most :data:`_BATCH_ENTRIES` entries; none starts past deadline.
+    """
+    width = max(1, _BATCH_ENTRIES // core.cost.size)
+    for begin in range(0, prices.size, width):
+        if _past(deadline):
+            return
+        yield begin, core.solver.lagrangian_sets(prices[begin:begin + width])
+
+
+def _approximate_points(core: _Core, prices: np.ndarray,
+                        deadline: float | None = None) -> np.ndarray:
+    """Return (I_X, I_Y, leaves) of the trees maximising z.dIy - price z.dIx, summed in float64."""
+    points = np.full((prices.size, 3), np.nan)
+    for begin, take in _lagrangian_batches(core, prices, deadline):
+        chosen = take.T.astype(np.float64)
+        points[begin:begin + take.shape[1]] = np.column_stack(
+            (chosen @ core.cost, chosen @ core.gain, 1.0 + chosen @ core.extra_leaves))
+    return points
+
+
+def _exact_points(core: _Core, prices: np.ndarray) -> list[tuple[float, float, float]]:
+    """
+    Return (I_X, I_Y, leaves) of the Lagrangian trees of the prices, sums exactly rounded.
+
+    The trees are nested, larger as the price falls (Q falls with it, rounding included):
+    a node first chosen at the j-th highest price is in the trees of that price and the lower
+    ones, so one exact pass sums them all (:func:`.summation.cumulative_fsums`).
+    """
+    prices = np.sort(prices)[::-1]
+    first = np.zeros(core.cost.size, np.int64)    # the trees a node is not in: the first it is
+    for _, take in _lagrangian_batches(core, prices):
+        first += take.shape[1] - take.sum(axis=1)
+    count = prices.size
+    leaves = 1 + np.cumsum(np.bincount(first, weights=core.extra_leaves, minlength=count + 1))
+    return list(zip(cumulative_fsums(core.cost, first, count),
+                    cumulative_fsums(core.gain, first, count), leaves[:count].tolist()))
+
+
+def _hull_prices(core: _Core, room: int, deadline: float | None) -> np.ndarray:
+    """
+    Return the prices of the whole core (0) and of up to room more hull vertices.
+
+    Chord refinement, a round at a time: the longest chords, in the plane normalised by its
+    extent, are refined at once, each by the Lagrangian tree at its slope, a new vertex if it
+    lies above the chord.
+    """
+    root, whole = np.array([0.0, 0.0, 1.0]), _approximate_points(core, np.zeros(1))[0]
+    scale = np.maximum(whole[:2], 1e-300)
+    prices, chords = [0.0], [(root, whole)]
+    while chords and room > 0 and not _past(deadline):
+        chords.sort(key=lambda chord: -float(np.sum(((chord[1] - chord[0])[:2] / scale) ** 2)))
+        batch, chords = chords[:room], chords[room:]
+        slopes = np.array([(high[1] - low[1]) / (high[0] - low[0]) for low, high in batch])
+        middles = _approximate_points(core, slopes, deadline)
+        for (low, high), slope, middle in zip(batch, slopes, middles):
+            margin = _HULL_TOLERANCE * (high[1] + slope * high[0])
+            if not (low[0] < middle[0] < high[0]
+                    and middle[1] - slope * middle[0] > low[1] - slope * low[0] + margin):
+                continue      # a hull edge, or a chord the deadline left
+            prices.append(float(slope))
+            room -= 1
+            chords += [(a, b) for a, b in ((low, middle), (middle, high))
+                       if b[0] > a[0] and b[1] > a[1]]
+    return np.array(prices)
 
 
 def tradeoff_curve(tree: QuadTree, max_points: int = 256,
@@ -409,10 +479,11 @@ def tradeoff_curve(tree: QuadTree, max_points: int = 256,
 
     The vertices are found by chord refinement: between two known vertices, the Lagrangian
     tree at the chord's slope is a new vertex if it lies above the chord, and the chord is a
-    hull edge otherwise. Every vertex is the tree that maximises ``z.dIy - lambda z.dIx`` for
-    some lambda > 0, so no tree of rate at most its I_X keeps more relevant information: the
-    MILP at ``D = I_X`` keeps exactly its I_Y. Between two vertices the MILP's optimum lies
-    between the lower vertex's I_Y and the chord.
+    hull edge otherwise. The longest chords are refined first, as many at once as there is
+    room for, in one pass over the tree. Every vertex is the tree that maximises
+    ``z.dIy - lambda z.dIx`` for some lambda > 0, so no tree of rate at most its I_X keeps
+    more relevant information: the MILP at ``D = I_X`` keeps exactly its I_Y. Between two
+    vertices the MILP's optimum lies between the lower vertex's I_Y and the chord.
 
     Parameters
     ----------
@@ -426,11 +497,11 @@ def tradeoff_curve(tree: QuadTree, max_points: int = 256,
     Returns
     -------
     numpy.ndarray
-        ``float64`` (n, 3), columns :data:`TRADEOFF_COLUMNS`: I_X and I_Y in nats and the
-        number of leaves that overlap the map, by increasing I_X and I_Y. The first row is
-        the root alone, ``(0, 0, 1)``; then come the hull's vertices, the last of them the
-        whole informative core, which keeps all of I(X;Y); the last row is the full tree,
-        ``(H(X), I(X;Y), H W)``. Rows are distinct.
+        ``float64`` (n, 3), columns :data:`TRADEOFF_COLUMNS`: I_X and I_Y in nats, exactly
+        rounded sums, and the number of leaves that overlap the map, by increasing I_X and
+        I_Y. The first row is the root alone, ``(0, 0, 1)``; then come the hull's vertices, the
+        last of them the whole informative core, which keeps all of I(X;Y); the last row is the
+        full tree, ``(H(X), I(X;Y), H W)``. Rows are distinct.
 
     Raises
     ------
@@ -441,37 +512,14 @@ def tradeoff_curve(tree: QuadTree, max_points: int = 256,
     if max_points < 2:
         raise InputError(f'max_points must be at least 2, got {max_points!r}')
     height, width = tree.shape
-    root = (0.0, 0.0, 1.0)
+    points, full = [(0.0, 0.0, 1.0)], (tree.H_X, tree.I_XY, float(height * width))
     informative = _core(tree)
-    points, full = [root], (tree.H_X, tree.I_XY, float(height * width))
     if informative.cost.size and tree.I_XY > 0:
-        core = _lagrangian_point(informative, 0.0)
+        vertices = _exact_points(informative, _hull_prices(informative, max_points - 3, deadline))
+        points += dict.fromkeys(vertices)      # in order, a vertex found twice once
+        core = points[-1]
         # The sums of the core are exact; H(X) and I(X;Y) may differ from them by rounding.
         full = (max(tree.H_X, core[0]), core[1], full[2])
-        vertices = {root, core}
-        # Refine the longest chord first, in the plane normalised by its extent.
-        scale_x, scale_y = max(core[0], 1e-300), max(core[1], 1e-300)
-
-        def chord(low, high):
-            length = ((high[0] - low[0]) / scale_x) ** 2 + ((high[1] - low[1]) / scale_y) ** 2
-            return (-length, low, high)
-
-        chords = [chord(root, core)]
-        while chords and len(vertices) + 1 < max_points:
-            if deadline is not None and time.monotonic() > deadline:
-                break
-            _, low, high = heapq.heappop(chords)
-            if not (high[0] > low[0] and high[1] > low[1]):
-                continue
-            slope = (high[1] - low[1]) / (high[0] - low[0])
-            middle = _lagrangian_point(informative, slope)
-            margin = _HULL_TOLERANCE * (high[1] + slope * high[0])
-            if (low[0] < middle[0] < high[0]
-                    and middle[1] - slope * middle[0] > low[1] - slope * low[0] + margin):
-                vertices.add(middle)
-                heapq.heappush(chords, chord(low, middle))
-                heapq.heappush(chords, chord(middle, high))
-        points = sorted(vertices)
     if full != points[-1]:
         points.append(full)
     return np.array(points, dtype=np.float64).reshape(-1, len(TRADEOFF_COLUMNS))

@@ -24,10 +24,12 @@ from ib_abstraction_ros.information import entropy, mutual_information
 from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.plane import (COMPARISONS, default_betas, default_budgets,
                                       dominance_pairs, information_plane, kept_share,
-                                      milp_curve, qtree_points, uniform_points, uniform_tree)
+                                      milp_curve, qtree_points, tradeoff_curve, uniform_points,
+                                      uniform_tree)
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import informative_core, qtree_search, solve
+from ib_abstraction_ros.solvers.tree_knapsack import TreeKnapsack
 import numpy as np
 import pytest
 
@@ -213,6 +215,47 @@ def test_maps_without_information_and_of_one_cell():
             list(range(tree.depth + 1))
         for other, best in dominance_pairs(points):
             assert best['I_Y'] >= other['I_Y']
+
+
+def lagrangian_points(tree, prices):
+    """Return (I_X, I_Y) of the Lagrangian trees of the prices, summed one by one with fsum."""
+    core = informative_core(tree)
+    take = TreeKnapsack(core.cost, core.gain, core.parent).lagrangian_sets(prices)
+    return [(math.fsum(core.cost[column]), math.fsum(core.gain[column])) for column in take.T]
+
+
+@pytest.mark.parametrize('name, size, seed', [('terrain', 32, 3), ('floorplan', 40, 1),
+                                              ('slam', 48, 0)])
+def test_tradeoff_curve_is_the_hull_of_the_lagrangian_trees(name, size, seed):
+    tree = scenario_tree(name, size, seed)
+    curve = tradeoff_curve(tree, max_points=1000)
+    assert tuple(curve[0]) == (0.0, 0.0, 1.0) and curve[-1, 2] == tree.shape[0] * tree.shape[1]
+    vertices = curve[1:-1]
+    slopes = np.diff(curve[:-1, 1]) / np.diff(curve[:-1, 0])
+    assert (np.diff(curve[:-1, 0]) > 0).all() and (np.diff(slopes) < 0).all()
+    # Every vertex is a Lagrangian tree, summed exactly: at a price between its two slopes.
+    middles = np.append(np.sqrt(slopes[:-1] * slopes[1:]), 0.0)
+    assert lagrangian_points(tree, middles) == [tuple(row) for row in vertices[:, :2]]
+    # No Lagrangian tree lies above the hull.
+    for i_x, i_y in lagrangian_points(tree, np.geomspace(slopes[0] * 2, slopes[-1] / 2, 200)):
+        assert i_y <= np.interp(i_x, curve[:-1, 0], curve[:-1, 1]) * (1 + 1e-12) + 1e-300
+    # Each vertex is what the MILP keeps at D = its I_X, exactly.
+    for i_x, i_y, leaves in vertices[np.linspace(0, len(vertices) - 1, 6).astype(int)]:
+        abstraction = solve(tree, D=i_x, mip_rel_gap=0.0)
+        assert (abstraction.I_X, abstraction.I_Y, len(abstraction.leaves)) == (i_x, i_y, leaves)
+
+
+def test_tradeoff_curve_within_its_points_and_deadline():
+    tree = scenario_tree('terrain', 32, 3)
+    whole = tradeoff_curve(tree, max_points=1000)
+    for most in (2, 3, 10):
+        curve = tradeoff_curve(tree, max_points=most)
+        assert len(curve) <= max(most, 3)
+        assert set(map(tuple, curve)) <= set(map(tuple, whole))
+    late = tradeoff_curve(tree, max_points=100, deadline=0.0)
+    np.testing.assert_array_equal(late, whole[[0, -2, -1]])
+    with pytest.raises(InputError):
+        tradeoff_curve(tree, max_points=1)
 
 
 def test_kept_share():
