@@ -45,6 +45,7 @@ from .solvers import greedy_tree
 from .solvers import solve
 from .solvers import StabilityReport
 from .solvers.stability import STABLE_METHODS
+from .solvers.tree_knapsack.workers import left_out
 
 __all__ = [
     'BUDGET_KEYS',
@@ -314,25 +315,28 @@ def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
         tree, updated = map_tree(occupancy, settings, memory)
         if memory is not None and (before is None or before.shape != tree.shape):
             memory.last.clear()
-        for index, budget in enumerate(budgets if settings.method != 'greedy' else ()):
-            try:
-                fallback = _painted(fallback_tree(tree, budget), occupancy)
-            except Exception:  # no tree meets the budget: the MILP's outcome says why
-                continue
-            send(False, dataclasses.replace(fallback, budget=index))
-        # The curve comes after the fallbacks, so that they are out as early as they can be.
-        plane = _plane(tree, started + PLANE_SHARE * settings.time_limit)
-        for index, budget in enumerate(budgets):
-            time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
-            last = None if memory is None else memory.last.get(index)
-            outcome, abstraction = _solved_tree(
-                tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT), last)
-            if memory is not None and abstraction is not None:
-                memory.last[index] = abstraction
-            send(True, dataclasses.replace(_painted(outcome, occupancy), budget=index,
-                                           plane=plane, gains_updated=updated,
-                                           started_from_last=last is not None))
-            finished += 1
+        # The solver's workers work on the informative core alone.
+        with left_out([occupancy, *tree.arrays()]):
+            for index, budget in enumerate(budgets if settings.method != 'greedy' else ()):
+                try:
+                    fallback = _painted(fallback_tree(tree, budget), occupancy)
+                except Exception:  # no tree meets the budget: the MILP's outcome says why
+                    continue
+                send(False, dataclasses.replace(fallback, budget=index))
+            # The curve comes after the fallbacks, so that they are out as early as they can be.
+            plane = _plane(tree, started + PLANE_SHARE * settings.time_limit)
+            for index, budget in enumerate(budgets):
+                time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
+                last = None if memory is None else memory.last.get(index)
+                outcome, abstraction = _solved_tree(
+                    tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT),
+                    last)
+                if memory is not None and abstraction is not None:
+                    memory.last[index] = abstraction
+                send(True, dataclasses.replace(_painted(outcome, occupancy), budget=index,
+                                               plane=plane, gains_updated=updated,
+                                               started_from_last=last is not None))
+                finished += 1
         return
     except AbstractionError as error:
         failure = Outcome(error=str(error))

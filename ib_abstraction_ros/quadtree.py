@@ -438,6 +438,10 @@ class QuadTree:
         return dataclasses.replace(self, occupied=tuple(occupieds), value=tuple(values),
                                    dIy=diy, informative=informative, I_XY=float(diy.sum()))
 
+    def arrays(self) -> list[np.ndarray]:
+        """Return the arrays the tree holds, its memory."""
+        return [*self.mass, *self.occupied, *self.value, self.dIx, self.dIy, self.informative]
+
     @property
     def num_nodes(self) -> int:
         """Return |N_int(T_W)|, the number of interior nodes."""

@@ -27,7 +27,7 @@ from ib_abstraction_ros.maps import occupancy_to_probability
 from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.solvers import informative_core, solve
 from ib_abstraction_ros.solvers.tree_knapsack import search, TreeKnapsack, Tuning
-from ib_abstraction_ros.solvers.tree_knapsack.workers import Workers
+from ib_abstraction_ros.solvers.tree_knapsack.workers import left_out, Workers
 import numpy as np
 import pytest
 
@@ -95,6 +95,33 @@ def test_a_worker_is_kept_for_the_next_task_and_one_that_dies_is_reported():
         assert isinstance(results_of(workers)[os._exit, 3], ChildProcessError)
         workers.start((worker_pid, 'after'))
         assert results_of(workers)[worker_pid, 'after'] not in (first, os.getpid())
+
+
+def mapped(address):
+    """Return whether an address lies in a mapping of the process that runs it."""
+    for line in Path('/proc/self/maps').read_text().splitlines():
+        low, high = (int(end, 16) for end in line.split()[0].split('-'))
+        if low <= address < high:
+            return True
+    return False
+
+
+def test_arrays_left_out_are_not_in_the_workers_memory():
+    large, small = np.ones(5 << 20), np.ones(1000)        # 40 MiB, and 8 kB
+    middle = [large.ctypes.data + large.nbytes // 2, small.ctypes.data]
+    with left_out([large, small, large[::2]]):
+        with Workers(call) as workers:
+            workers.start((mapped, middle[0]))
+            workers.start((mapped, middle[1]))
+            workers.start((float, small.sum()))
+            results = results_of(workers)
+    assert results == {(mapped, middle[0]): False, (mapped, middle[1]): True,
+                       (float, 1000.0): 1000.0}
+    # Outside the context, and in this process all along, the array is whole.
+    with Workers(call) as workers:
+        workers.start((mapped, middle[0]))
+        assert results_of(workers) == {(mapped, middle[0]): True}
+    assert large.sum() == 5 << 20
 
 
 def test_waiting_ends_at_the_deadline_and_leaving_kills_every_worker():

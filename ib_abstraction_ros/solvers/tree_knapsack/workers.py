@@ -21,20 +21,67 @@ time, sending back each result on its pipe; it is kept for the next task, as its
 written cost it a copy each. It dies with the process that forked it (Linux's parent-death
 signal), so a solve that is killed, as the node kills a solve past its time limit, leaves no
 worker behind.
+
+A caller that holds large arrays a worker never reads, such as the map and its quadtree around
+the informative core, names them with :func:`left_out`: the workers forked meanwhile do not
+map their memory at all (``MADV_DONTFORK``), so it counts in no worker's resident memory.
 """
 
+import contextlib
 import ctypes
 from multiprocessing.connection import Connection, Pipe, wait
 import os
 import signal
 import sys
 import time
-from typing import Callable, Hashable, NamedTuple
+from typing import Callable, Hashable, Iterable, Iterator, NamedTuple
 import warnings
+
+import numpy as np
 
 # prctl's option that signals a process when the thread that forked it ends.
 _PR_SET_PDEATHSIG = 1
 _LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
+# madvise's advice to leave a range out of the children forked from now on, and to undo it.
+_MADV_DONTFORK, _MADV_DOFORK = 10, 11
+# The least buffer left out: glibc's largest mmap threshold, so that the buffer is a mapping
+# of its own, which nothing else shares.
+_LEFT_OUT_LEAST = 32 << 20
+_PAGE = os.sysconf('SC_PAGE_SIZE') if hasattr(os, 'sysconf') else 4096
+# The buffers left out of the workers forked now, as (start, length) page ranges.
+_left_out: list[tuple[int, int]] = []
+
+
+def _page_range(array: np.ndarray) -> tuple[int, int] | None:
+    """Return the whole pages of an array's own large buffer, (start, length), or None."""
+    if not (array.flags.owndata and array.flags.c_contiguous
+            and array.nbytes >= _LEFT_OUT_LEAST):
+        return None
+    start = -(-array.ctypes.data // _PAGE) * _PAGE
+    end = (array.ctypes.data + array.nbytes) // _PAGE * _PAGE
+    return (start, end - start) if end > start else None
+
+
+@contextlib.contextmanager
+def left_out(arrays: Iterable[np.ndarray]) -> Iterator[None]:
+    """
+    Leave the arrays' memory out of the workers forked within the context.
+
+    Only arrays of at least 32 MiB that own their buffer are left out; a worker must not read
+    any of them (it would fault). Nested contexts add to each other.
+    """
+    ranges = [span for span in map(_page_range, arrays) if span is not None]
+    _left_out.extend(ranges)
+    try:
+        yield
+    finally:
+        del _left_out[len(_left_out) - len(ranges):]
+
+
+def _advise(advice: int) -> None:
+    """Give every range left out the madvise advice."""
+    for start, length in _left_out:
+        _LIBC.madvise(ctypes.c_void_p(start), ctypes.c_size_t(length), advice)
 
 
 def available_cores() -> int:
@@ -145,7 +192,11 @@ class Workers:
             # Python 3.12 warns of forking a process with threads. The worker only computes on
             # its own copy of the arrays and leaves with os._exit, taking no lock of theirs.
             warnings.simplefilter('ignore', DeprecationWarning)
-            pid = os.fork()
+            _advise(_MADV_DONTFORK)
+            try:
+                pid = os.fork()
+            finally:
+                _advise(_MADV_DOFORK)       # in the worker, of ranges it does not have
         if pid == 0:
             parent_end.close()
             _serve(worker_end, parent, self._run)
