@@ -77,8 +77,8 @@ PLANE_POINTS = 128
 # The share of time_limit the tradeoff curve may take, from the start of the solve.
 PLANE_SHARE = 0.1
 
-# The MILP gets what building the tree and the fallback leave of time_limit, less this
-# reserve for the solver's own work after the MILP, in seconds.
+# The MILP gets what building the tree and the fallback leave of time_limit, less the time
+# its tree will take to be made and painted and this reserve, in seconds.
 _MILP_RESERVE = 0.1
 # The smallest time limit handed to the MILP, in seconds.
 _MIN_TIME_LIMIT = 1e-3
@@ -292,6 +292,21 @@ def _plane(tree: QuadTree, deadline: float) -> np.ndarray | None:
         return None
 
 
+def _fallbacks(tree: QuadTree, occupancy: np.ndarray, budgets: list[Settings],
+               send: Callable[[bool, Outcome], None]) -> float:
+    """Send each budget's fallback tree, painted; return the longest one took, in seconds."""
+    longest = 0.0
+    for index, budget in enumerate(budgets):
+        begun = time.monotonic()
+        try:
+            fallback = _painted(fallback_tree(tree, budget), occupancy)
+        except Exception:  # no tree meets the budget: the MILP's outcome says why
+            continue
+        send(False, dataclasses.replace(fallback, budget=index))
+        longest = max(longest, time.monotonic() - begun)
+    return longest
+
+
 def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
               send: Callable[[bool, Outcome], None],
               memory: Memory | None = None) -> None:
@@ -304,7 +319,8 @@ def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
     computed once after the fallbacks in at most a tenth of the time limit, rides on every
     MILP outcome as ``plane``.
     The MILPs get what is left of ``settings.time_limit``, counted from ``started``
-    (``time.monotonic()`` in the node when the solve was started), less a reserve. With a
+    (``time.monotonic()`` in the node when the solve was started), less a reserve and, per
+    MILP, the time a fallback tree took to be made and painted, as its tree will. With a
     memory, the tree is updated from the last map's where it can be, and each budget's MILP
     starts from that budget's last tree, if the trees have the same shape.
     """
@@ -317,20 +333,18 @@ def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
             memory.last.clear()
         # The solver's workers work on the informative core alone.
         with left_out([occupancy, *tree.arrays()]):
-            for index, budget in enumerate(budgets if settings.method != 'greedy' else ()):
-                try:
-                    fallback = _painted(fallback_tree(tree, budget), occupancy)
-                except Exception:  # no tree meets the budget: the MILP's outcome says why
-                    continue
-                send(False, dataclasses.replace(fallback, budget=index))
+            after = _fallbacks(tree, occupancy,
+                               budgets if settings.method != 'greedy' else [], send)
             # The curve comes after the fallbacks, so that they are out as early as they can be.
             plane = _plane(tree, started + PLANE_SHARE * settings.time_limit)
             for index, budget in enumerate(budgets):
-                time_limit = settings.time_limit - (time.monotonic() - started) - _MILP_RESERVE
+                left = len(budgets) - index
+                # Each tree left is then made and painted, as long as a fallback tree took.
+                time_limit = (settings.time_limit - (time.monotonic() - started)
+                              - _MILP_RESERVE - left * after) / left
                 last = None if memory is None else memory.last.get(index)
                 outcome, abstraction = _solved_tree(
-                    tree, budget, max(time_limit / (len(budgets) - index), _MIN_TIME_LIMIT),
-                    last)
+                    tree, budget, max(time_limit, _MIN_TIME_LIMIT), last)
                 if memory is not None and abstraction is not None:
                     memory.last[index] = abstraction
                 send(True, dataclasses.replace(_painted(outcome, occupancy), budget=index,
