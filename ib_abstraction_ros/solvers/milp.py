@@ -166,9 +166,10 @@ def _core_tree(cost: np.ndarray, gain: np.ndarray, parent: np.ndarray, form: str
     warm_start, fast_bound = None, None
     if not full:
         share = _EXACT_SHARE if cost.size <= _HIGHS_FALLBACK_NODES else 1.0
+        # Its share of time_limit counts from the solve's start, the core's extraction included.
         exact = TreeKnapsack(cost, gain, parent).solve(
             form, bound,
-            deadline=time.monotonic() + share * time_limit,
+            deadline=time.monotonic() + share * time_limit - (time.perf_counter() - started),
             rel_gap=mip_rel_gap, start=start, workers=workers)
         if exact.optimal:
             return 'optimal', exact.chosen, exact.bound
