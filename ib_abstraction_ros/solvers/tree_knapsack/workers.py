@@ -48,8 +48,9 @@ _MADV_DONTFORK, _MADV_DOFORK = 10, 11
 # of its own, which nothing else shares.
 _LEFT_OUT_LEAST = 32 << 20
 _PAGE = os.sysconf('SC_PAGE_SIZE') if hasattr(os, 'sysconf') else 4096
-# The buffers left out of the workers forked now, as (start, length) page ranges.
-_left_out: list[tuple[int, int]] = []
+# The arrays left out of the workers forked now, with their page ranges (start, length):
+# held, so that no buffer is freed and its pages given to an array a worker reads.
+_left_out: list[tuple[np.ndarray, int, int]] = []
 
 
 def _page_range(array: np.ndarray) -> tuple[int, int] | None:
@@ -70,17 +71,18 @@ def left_out(arrays: Iterable[np.ndarray]) -> Iterator[None]:
     Only arrays of at least 32 MiB that own their buffer are left out; a worker must not read
     any of them (it would fault). Nested contexts add to each other.
     """
-    ranges = [span for span in map(_page_range, arrays) if span is not None]
-    _left_out.extend(ranges)
+    held = [(array, *span) for array in arrays
+            if (span := _page_range(array)) is not None]
+    _left_out.extend(held)
     try:
         yield
     finally:
-        del _left_out[len(_left_out) - len(ranges):]
+        del _left_out[len(_left_out) - len(held):]
 
 
 def _advise(advice: int) -> None:
     """Give every range left out the madvise advice."""
-    for start, length in _left_out:
+    for _, start, length in _left_out:
         _LIBC.madvise(ctypes.c_void_p(start), ctypes.c_size_t(length), advice)
 
 
