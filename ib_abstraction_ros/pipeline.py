@@ -273,7 +273,9 @@ def map_tree(occupancy: np.ndarray, settings: Settings,
         if memory is None:
             return QuadTree.from_grid(p_occupied, prior, copy=False), False
         before = memory.tree
-        if before is None:
+        if before is None or before.shape != p_occupied.shape:
+            # The last map's tree is dropped before this one is built, not held beside it.
+            memory.tree = before = None
             memory.tree = QuadTree.from_grid(p_occupied, prior, copy=False)
             return memory.tree, False
         memory.tree = before.updated(p_occupied, prior, copy=False)
@@ -327,10 +329,9 @@ def solve_map(occupancy: np.ndarray, settings: Settings, started: float,
     budgets = budget_settings(settings)
     finished = 0
     try:
-        before = None if memory is None else memory.tree
-        tree, updated = map_tree(occupancy, settings, memory)
-        if memory is not None and (before is None or before.shape != tree.shape):
+        if memory is not None and (memory.tree is None or memory.tree.shape != occupancy.shape):
             memory.last.clear()
+        tree, updated = map_tree(occupancy, settings, memory)
         # The solver's workers work on the informative core alone.
         with left_out([occupancy, *tree.arrays()]):
             after = _fallbacks(tree, occupancy,
