@@ -47,15 +47,13 @@ from compare import extract_package  # noqa: E402
 from ib_abstraction_ros.maps import MapData  # noqa: E402
 from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid  # noqa: E402
 from ib_abstraction_ros.scenarios import make_scenario  # noqa: E402
-from ib_abstraction_ros.testing.clients import SoakClient  # noqa: E402
-from ib_abstraction_ros.testing.processes import NodeProcess, Peak  # noqa: E402
+from ib_abstraction_ros.testing.clients import node_session  # noqa: E402
+from ib_abstraction_ros.testing.processes import Peak  # noqa: E402
 from ib_abstraction_ros.testing.report import command_line  # noqa: E402
 from ib_abstraction_ros.testing.report import markdown_table  # noqa: E402
 from ib_abstraction_ros.testing.report import stamp  # noqa: E402
 from ib_abstraction_ros.testing.report import write_page  # noqa: E402
 from live_map import answer_values, last_size, megabytes  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -121,14 +119,10 @@ def cli_rows(args: argparse.Namespace) -> list[list[object]]:
 def node_rows(args: argparse.Namespace) -> list[list[object]]:
     """Send each map to a node with its defaults; return a row each."""
     domain_id = 30 + os.getpid() % 20
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(NAMESPACE, domain_id, {}, proportional=True)
-    client = SoakClient(context, NAMESPACE)
-    markers: list[MarkerArray] = []
-    client.node.create_subscription(MarkerArray, 'abstract_map_markers', markers.append, 10)
-    rows = []
-    try:
+    with node_session(NAMESPACE, domain_id, {}, proportional=True) as (node, client):
+        markers: list[MarkerArray] = []
+        client.node.create_subscription(MarkerArray, 'abstract_map_markers', markers.append, 10)
+        rows = []
         for sec, side in enumerate(args.node_sides, start=1):
             occupancy = make_scenario('floorplan', side)
             msg = map_to_occupancy_grid(MapData(occupancy, 0.05, (0.0, 0.0, 0.0)))
@@ -146,10 +140,6 @@ def node_rows(args: argparse.Namespace) -> list[list[object]]:
             print(' | '.join(map(str, rows[-1])), flush=True)
             client.grids.clear()
             markers.clear()
-    finally:
-        client.close()
-        node.close()
-        rclpy.try_shutdown(context=context)
     return rows
 
 

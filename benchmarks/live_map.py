@@ -36,14 +36,12 @@ import time
 
 from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid
 from ib_abstraction_ros.scenarios.exploration import slam_frames
-from ib_abstraction_ros.testing.clients import SoakClient, status_values
+from ib_abstraction_ros.testing.clients import node_session, SoakClient, status_values
 from ib_abstraction_ros.testing.processes import NodeProcess
 from ib_abstraction_ros.testing.report import command_line
 from ib_abstraction_ros.testing.report import markdown_table
 from ib_abstraction_ros.testing.report import stamp
 from ib_abstraction_ros.testing.report import write_page
-import rclpy
-from rclpy.context import Context
 from rclpy.serialization import serialize_message
 from visualization_msgs.msg import MarkerArray
 
@@ -150,19 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     measured = stamp(ROOT)
     domain_id = 30 + os.getpid() % 20
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(NAMESPACE, domain_id, {'D': args.D, 'stability': args.stability,
-                                              'time_limit': args.period})
-    client = SoakClient(context, NAMESPACE)
-    markers: list[MarkerArray] = []
-    client.node.create_subscription(MarkerArray, 'abstract_map_markers', markers.append, 10)
-    try:
+    parameters = {'D': args.D, 'stability': args.stability, 'time_limit': args.period}
+    with node_session(NAMESPACE, domain_id, parameters) as (node, client):
+        markers: list[MarkerArray] = []
+        client.node.create_subscription(MarkerArray, 'abstract_map_markers', markers.append, 10)
         rows = run_frames(client, node, markers, args)
-    finally:
-        client.close()
-        node.close()
-        rclpy.try_shutdown(context=context)
     answered = sum(row.latency is not None and row.latency <= args.period for row in rows)
     body = [__doc__.split('\n\n', 1)[1].strip().replace('``', '`'), '',
             *markdown_table(HEADER, [row.cells() for row in rows]), '',

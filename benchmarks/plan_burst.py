@@ -36,8 +36,7 @@ from ib_abstraction_ros.maps import load_map
 from ib_abstraction_ros.planning import blocked_cells
 from ib_abstraction_ros.ros import conversions
 from ib_abstraction_ros.ros.qos import SERVICE_QOS
-from ib_abstraction_ros.testing.clients import SoakClient
-from ib_abstraction_ros.testing.processes import NodeProcess
+from ib_abstraction_ros.testing.clients import node_session, SoakClient
 from ib_abstraction_ros.testing.report import command_line
 from ib_abstraction_ros.testing.report import markdown_table
 from ib_abstraction_ros.testing.report import stamp
@@ -45,8 +44,6 @@ from ib_abstraction_ros.testing.report import write_page
 from nav_msgs.msg import MapMetaData
 from nav_msgs.srv import GetPlan
 import numpy as np
-import rclpy
-from rclpy.context import Context
 from std_msgs.msg import Header
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -123,20 +120,12 @@ def main(argv=None) -> int:
     measured = stamp(ROOT)
     domain_id = 50 + os.getpid() % 50
     map_data = load_map(MAP)
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(NAMESPACE, domain_id, {'budget_mode': 'leaves',
-                                              'max_leaves': MAX_LEAVES})
-    client = SoakClient(context, NAMESPACE)
-    try:
+    parameters = {'budget_mode': 'leaves', 'max_leaves': MAX_LEAVES}
+    with node_session(NAMESPACE, domain_id, parameters) as (node, client):
         client.publisher.publish(map_message(map_data, map_data.occupancy, 1))
         if not client.spin_until(lambda: client.grid_for(1), 120.0):
             raise RuntimeError(f'no abstraction of the first map:\n{node.output()}')
         result = burst(client, map_data, args.requests, args.seed, args.window)
-    finally:
-        client.close()
-        node.close()
-        rclpy.try_shutdown(context=context)
     latency = result['latency']
     # Latency p50, p99 and largest, in ms; '-' when nothing was answered.
     latencies = [f'{1e3 * value:.0f}' for value in (np.percentile(latency, 50),

@@ -37,16 +37,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from ib_abstraction_ros.maps import MapData  # noqa: E402
 from ib_abstraction_ros.ros.sequences import map_to_occupancy_grid  # noqa: E402
-from ib_abstraction_ros.testing.clients import SoakClient  # noqa: E402
-from ib_abstraction_ros.testing.processes import NodeProcess  # noqa: E402
+from ib_abstraction_ros.testing.clients import node_session, SoakClient  # noqa: E402
 from ib_abstraction_ros.testing.report import command_line  # noqa: E402
 from ib_abstraction_ros.testing.report import markdown_table  # noqa: E402
 from ib_abstraction_ros.testing.report import stamp  # noqa: E402
 from ib_abstraction_ros.testing.report import write_page  # noqa: E402
 from live_map import answer_values  # noqa: E402
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from stability import flipped  # noqa: E402
 from sweep import occupancy_of  # noqa: E402
 
@@ -140,19 +137,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     measured = stamp(ROOT)
     domain_id = 30 + os.getpid() % 20
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(NAMESPACE, domain_id, {'D': args.D})
-    client = SoakClient(context, NAMESPACE)
     rows = []
-    try:
+    with node_session(NAMESPACE, domain_id, {'D': args.D}) as (_, client):
         for index, name in enumerate(args.maps):
             answers = map_answers(client, name, args, first=1 + index * (2 * args.changes + 1))
             rows.append(summary_row(name, args.D, answers))
-    finally:
-        client.close()
-        node.close()
-        rclpy.try_shutdown(context=context)
     body = [__doc__.split('\n\n', 1)[1].strip().replace('``', '`'), '',
             *markdown_table(HEADER, rows)]
     write_page(args.out, TITLE, command_line('python benchmarks/updates.py', argv), measured,

@@ -49,6 +49,7 @@ from ib_abstraction_ros.quadtree import QuadTree
 from ib_abstraction_ros.ros import conversions
 from ib_abstraction_ros.scenarios import make_scenario
 from ib_abstraction_ros.solvers import solve
+from ib_abstraction_ros.testing.clients import node_session
 from ib_abstraction_ros.testing.clients import SoakClient
 from ib_abstraction_ros.testing.clients import status_values
 from ib_abstraction_ros.testing.clients import TIMEOUT
@@ -70,8 +71,6 @@ from ib_abstraction_ros.testing.report import write_page
 from nav_msgs.msg import MapMetaData
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
-import rclpy
-from rclpy.context import Context
 from std_msgs.msg import Header
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -518,11 +517,7 @@ def run(domain_id: int, seed: int = 0, quick: bool = False,
                           ('terrain', 2048, SOAK_D), ('floorplan', 2048, SOAK_D)], 3.0)
     report.figures['long solve map'] = f'{long_map.info.width} x {long_map.info.height}'
     namespace = '/soak_' + uuid.uuid4().hex[:10]
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = NodeProcess(namespace, domain_id, {'D': SOAK_D}, command)
-    client = SoakClient(context, namespace)
-    try:
+    with node_session(namespace, domain_id, {'D': SOAK_D}, command=command) as (node, client):
         if not client.parameters.wait_for_services(timeout_sec=TIMEOUT):
             report.check('the node starts', False, node.output())
             return report
@@ -559,10 +554,6 @@ def run(domain_id: int, seed: int = 0, quick: bool = False,
         sec = _responsiveness(client, node, report, sec, long_map, 12 if quick else 40)
         print('Shutdown', flush=True)
         _shutdown(node, report)
-    finally:
-        client.close()
-        node.close()
-        rclpy.try_shutdown(context=context)
     return report
 
 

@@ -14,13 +14,15 @@
 
 """A client of a node over DDS: it publishes maps, sets parameters and keeps what comes back."""
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+import contextlib
 import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import OccupancyGrid
+import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -28,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
+from .processes import NodeProcess
 from ..ros.qos import MAP_QOS
 from ..ros.qos import result_qos
 
@@ -140,3 +143,24 @@ class SoakClient:
         """Destroy the client node."""
         self.node.destroy_node()
         self.executor.shutdown()
+
+
+@contextlib.contextmanager
+def node_session(namespace: str, domain_id: int, parameters: dict[str, object],
+                 **process) -> Iterator[tuple[NodeProcess, SoakClient]]:
+    """
+    Run ``abstraction_node`` as a process of its own, and a client of it, on a domain id.
+
+    ``process`` goes to :class:`.processes.NodeProcess`. On leaving, the client, the node's
+    process and the client's context end.
+    """
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = NodeProcess(namespace, domain_id, parameters, **process)
+    client = SoakClient(context, namespace)
+    try:
+        yield node, client
+    finally:
+        client.close()
+        node.close()
+        rclpy.try_shutdown(context=context)
