@@ -468,16 +468,18 @@ def _shutdown(node: NodeProcess, report: SoakReport) -> None:
 
 
 def _long_map(candidates: list[tuple[str, int, float]], seconds: float) -> OccupancyGrid:
-    """Return the first candidate map whose MILP needs more than ``seconds``."""
+    """Return the first candidate map whose MILP needs more than ``seconds``, else the slowest."""
+    slowest = (-1.0, None)
     for name, size, D in candidates:
         occupancy = make_scenario(name, size)
         tree = QuadTree.from_grid(*occupancy_to_probability(occupancy))
         abstraction = solve(tree, D=D, method='milp', time_limit=seconds)
         print(f'  {name} {size} x {size}, D = {D}: {abstraction.status} in '
               f'{abstraction.seconds:.2f} s', flush=True)
+        slowest = max(slowest, (abstraction.seconds, occupancy), key=lambda pair: pair[0])
         if abstraction.status != 'optimal':
             break
-    return _map_message(occupancy)
+    return _map_message(slowest[1])
 
 
 def _map_message(occupancy: np.ndarray) -> OccupancyGrid:
